@@ -1,0 +1,182 @@
+"""``tpil``: one sub-command per pipeline step. Bad input: one line on stderr, exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NoReturn
+
+from tpil.errors import TpilError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad flag in one line (no usage block) and exits with 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+# --- info --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class InfoConfig:
+    """:param file: dataset to summarise. :param json: print the summary as JSON."""
+
+    file: str
+    json: bool = False
+
+
+def format_summary(s: dict[str, object]) -> str:
+    views = s["views"]
+    assert isinstance(views, dict)
+    split = s["split"]
+    assert isinstance(split, dict)
+    lengths = s["trajectory_length"]
+    assert isinstance(lengths, dict)
+    rows = [
+        ("file", s["path"]),
+        ("env", s["env_id"]),
+        ("trajectories", s["trajectories"]),
+        ("views", f"1 FPV + {views['tpv']} TPV"),
+        ("frames per view", s["frames_per_view"]),
+        ("frames, all views", s["frames_total"]),
+        ("trajectory length", f"{lengths['min']}..{lengths['max']}"),
+        ("split", f"{split['train']} train / {split['test']} test"),
+        ("expert success", f"{float(s['success_rate']):.1%}"),  # type: ignore[arg-type]
+        ("image size", f"{s['image_size']}x{s['image_size']}"),
+        ("fps", s["fps"]),
+        ("created by", s["created_by"]),
+    ]
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+def run_info(cfg: InfoConfig) -> None:
+    from tpil.data.dataset import open_dataset
+
+    with open_dataset(cfg.file) as ds:
+        s = ds.summary()
+    print(json.dumps(s, indent=2) if cfg.json else format_summary(s))
+
+
+# --- collect -----------------------------------------------------------------------------------------
+def run_collect(args: argparse.Namespace) -> None:
+    from tpil.data.collect import CollectConfig, collect
+
+    cfg = CollectConfig(
+        env=args.env,
+        trajectories=args.trajectories,
+        views=args.views,
+        size=args.size,
+        out=args.out,
+        seed=args.seed,
+        test_fraction=args.test_fraction,
+        workers=args.workers,
+        overwrite=args.overwrite,
+    )
+    summary = collect(cfg, progress=not args.quiet)
+    print(format_summary(summary))
+
+
+# --- export-video ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ExportVideoConfig:
+    """:param file: dataset. :param traj: trajectory name (``tpil info`` lists the count; names are
+    ``traj_0000``...). :param out: .mp4 or .gif (default: next to the dataset). :param scale: pixel
+    upscaling. :param fps: playback rate (default: the dataset's)."""
+
+    file: str
+    traj: str
+    out: str | None = None
+    scale: int = 2
+    fps: float | None = None
+
+
+def run_export_video(cfg: ExportVideoConfig) -> None:
+    from tpil.data.dataset import open_dataset
+    from tpil.viz.video import trajectory_grid_frames, write_video
+
+    if cfg.scale < 1:
+        raise TpilError(f"--scale must be at least 1, got {cfg.scale}")
+    with open_dataset(cfg.file) as ds:
+        traj = ds[cfg.traj]
+        frames = trajectory_grid_frames(traj, cfg.scale)
+        fps = cfg.fps or float(ds.attrs.get("fps", 10.0)) or 10.0
+    out = cfg.out or str(Path(cfg.file).with_name(f"{Path(cfg.file).stem}-{cfg.traj}.mp4"))
+    path = write_video(frames, out, fps)
+    print(f"wrote {path} ({frames.shape[0]} frames, {frames.shape[2]}x{frames.shape[1]}, FPV + TPV grid)")
+
+
+# --- demo --------------------------------------------------------------------------------------------
+def run_demo(args: argparse.Namespace) -> None:
+    """The whole pipeline on a small default. Today: collect a small Panda dataset and summarise it."""
+    from tpil.data.collect import CollectConfig, collect
+
+    out = args.out
+    print(f"[demo] collecting 4 Panda trajectories (1 FPV + 9 TPV, 64x64) into {out}")
+    summary = collect(CollectConfig(env="panda", trajectories=4, views=9, size=64, out=out, overwrite=True))
+    print(format_summary(summary))
+
+
+# --- entry point -------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="tpil", description="Third-person imitation learning with egomotion.")
+    from tpil import __version__
+
+    ap.add_argument("--version", action="version", version=f"tpil {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    c = sub.add_parser("collect", help="record expert trajectories (FPV + TPV) into an HDF5 dataset")
+    c.add_argument("env", help="environment: panda (or a tpil/... Gymnasium id)")
+    c.add_argument("--trajectories", type=int, default=30, help="number of trajectories (default 30)")
+    c.add_argument("--views", type=int, default=9, help="third-person views to record (default 9)")
+    c.add_argument("--size", type=int, default=64, help="image side in pixels, >= 16 (default 64)")
+    c.add_argument("--out", required=True, help="output .h5 file")
+    c.add_argument("--seed", type=int, default=0, help="trajectory i uses seed + i (default 0)")
+    c.add_argument("--test-fraction", type=float, default=0.2, help="trajectories kept for test (0.2)")
+    c.add_argument("--workers", type=int, default=0, help="worker processes (default: all cores)")
+    c.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    i = sub.add_parser("info", help="summarise a dataset")
+    i.add_argument("file")
+    i.add_argument("--json", action="store_true", help="print JSON")
+
+    v = sub.add_parser("export-video", help="write an mp4/GIF grid of all views of one trajectory")
+    v.add_argument("file")
+    v.add_argument("--traj", required=True, help="trajectory name, e.g. traj_0000")
+    v.add_argument("--out", default=None, help=".mp4 or .gif (default: next to the dataset)")
+    v.add_argument("--scale", type=int, default=2, help="pixel upscaling (default 2)")
+    v.add_argument("--fps", type=float, default=None, help="playback rate (default: the dataset's)")
+
+    d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")
+    d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")
+    return ap
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
+    "collect": run_collect,
+    "info": lambda a: run_info(InfoConfig(a.file, a.json)),
+    "export-video": lambda a: run_export_video(ExportVideoConfig(a.file, a.traj, a.out, a.scale, a.fps)),
+    "demo": run_demo,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        COMMANDS[args.command](args)
+    except TpilError as e:
+        print(f"tpil {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"tpil {args.command}: interrupted; nothing half-written was kept", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

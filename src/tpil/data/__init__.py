@@ -1,0 +1,1 @@
+"""Datasets of synchronized FPV/TPV trajectories: HDF5 layout, collection, samplers."""

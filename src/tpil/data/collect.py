@@ -1,0 +1,201 @@
+"""Run an oracle expert and record synchronized FPV + TPV frames, actions and per-step state.
+
+Trajectory ``i`` is seeded with ``seed + i``, so a file's content does not depend on how many worker
+processes made it. Workers each own one environment; the parent writes the HDF5 file in order.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from tpil.data.dataset import DatasetWriter, assign_split
+from tpil.envs import ENV_IDS
+from tpil.envs.cameras import rig_to_json
+from tpil.errors import TpilError
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """What ``tpil collect`` records.
+
+    :param env: short name (``panda``) or Gymnasium id (``tpil/PandaPick-v0``).
+    :param trajectories: number of expert trajectories.
+    :param views: number of third-person views (the first ``views`` cameras of the env's rig).
+    :param size: image side in pixels (>= 16).
+    :param out: output ``.h5`` path.
+    :param seed: trajectory ``i`` uses ``seed + i``; the train/test split is seeded with ``seed`` too.
+    :param test_fraction: share of trajectories kept for test (the paper keeps 20%).
+    :param workers: worker processes (0: all cores, at most one per trajectory).
+    :param overwrite: replace an existing ``out``.
+    :param env_kwargs: extra keyword arguments for the environment.
+    """
+
+    env: str = "panda"
+    trajectories: int = 30
+    views: int = 9
+    size: int = 64
+    out: str = "data/panda.h5"
+    seed: int = 0
+    test_fraction: float = 0.2
+    workers: int = 0
+    overwrite: bool = False
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+def resolve_env_id(name: str) -> str:
+    if name in ENV_IDS:
+        return ENV_IDS[name]
+    if name in ENV_IDS.values():
+        return name
+    known = ", ".join(sorted(ENV_IDS))
+    raise TpilError(f"ENV: unknown environment {name!r}; choose one of: {known}")
+
+
+def make_env(env_id: str, size: int, env_kwargs: dict[str, Any]) -> Any:
+    """The unwrapped env (collection uses its camera and state methods)."""
+    import tpil  # noqa: F401  (registers the ids in a fresh worker)
+
+    return gym.make(env_id, image_size=size, **env_kwargs).unwrapped
+
+
+def make_expert(env: Any) -> Any:
+    from tpil.envs.experts import PandaPickExpert
+    from tpil.envs.panda import PandaPickEnv
+
+    if isinstance(env, PandaPickEnv):
+        return PandaPickExpert(env)
+    raise TpilError(f"no oracle expert for {type(env).__name__}")
+
+
+def rig_size(env_id: str) -> int:
+    env = make_env(env_id, 16, {})
+    try:
+        return len(env.tpv_cameras)
+    finally:
+        env.close()
+
+
+def rollout(env: Any, expert: Any, seed: int, views: int) -> dict[str, Any]:
+    """One expert episode. Frame ``t`` is the observation the expert acted on with ``actions[t]``."""
+    obs, info = env.reset(seed=seed)
+    expert.reset()
+    view_idx = list(range(views))
+    fpv, tpv, actions = [], [], []
+    states: dict[str, list[Any]] = {}
+    success = False
+    for _ in range(env.max_steps):
+        fpv.append(obs)
+        tpv.append(env.render_tpv(view_idx))
+        for k, v in asdict(env.state()).items():
+            states.setdefault(k, []).append(v)
+        action = expert.act()
+        actions.append(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        success = success or bool(info["is_success"])
+        if terminated or truncated:
+            break
+    return {
+        "fpv": np.stack(fpv),
+        "tpv": np.stack(tpv, axis=1),  # (V, T, H, W, 3)
+        "actions": np.stack(actions),
+        "states": {k: np.asarray(v) for k, v in states.items()},
+        "success": success,
+        "final_continuous_reward": float(info["continuous_reward"]),
+        "tpv_view_matrices": env.tpv_view_matrices()[:views],
+        "tpv_projection_matrices": env.tpv_projection_matrices()[:views],
+    }
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any]) -> None:
+    env = make_env(env_id, size, env_kwargs)
+    _WORKER["env"] = env
+    _WORKER["expert"] = make_expert(env)
+
+
+def _worker_rollout(args: tuple[int, int]) -> dict[str, Any]:
+    seed, views = args
+    return rollout(_WORKER["env"], _WORKER["expert"], seed, views)
+
+
+def _rollouts(cfg: CollectConfig, env_id: str) -> Iterator[dict[str, Any]]:
+    jobs = [(cfg.seed + i, cfg.views) for i in range(cfg.trajectories)]
+    workers = cfg.workers or mp.cpu_count() or 1
+    workers = max(1, min(workers, cfg.trajectories))
+    if workers == 1:
+        env = make_env(env_id, cfg.size, cfg.env_kwargs)
+        expert = make_expert(env)
+        try:
+            for seed, views in jobs:
+                yield rollout(env, expert, seed, views)
+        finally:
+            env.close()
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_worker_init, initargs=(env_id, cfg.size, cfg.env_kwargs)) as pool:
+        yield from pool.imap(_worker_rollout, jobs)
+
+
+def validate(cfg: CollectConfig) -> str:
+    """Check the flags before anything is written; returns the resolved env id."""
+    env_id = resolve_env_id(cfg.env)
+    if cfg.trajectories < 1:
+        raise TpilError(f"--trajectories must be at least 1, got {cfg.trajectories}")
+    if cfg.size < 16:
+        raise TpilError(f"--size must be at least 16 pixels, got {cfg.size}")
+    if not 0.0 <= cfg.test_fraction < 1.0:
+        raise TpilError(f"--test-fraction must be in [0, 1), got {cfg.test_fraction}")
+    n = rig_size(env_id)
+    if not 1 <= cfg.views <= n:
+        raise TpilError(f"--views must be between 1 and {n} (the cameras of {env_id}), got {cfg.views}")
+    return env_id
+
+
+def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
+    """Record ``cfg.trajectories`` expert trajectories into ``cfg.out``. Returns the file's summary."""
+    env_id = validate(cfg)
+    names = [f"traj_{i:04d}" for i in range(cfg.trajectories)]
+    split = assign_split(names, cfg.test_fraction, cfg.seed)
+    probe = make_env(env_id, cfg.size, cfg.env_kwargs)
+    rig = rig_to_json(probe.tpv_cameras[: cfg.views])
+    fps = float(probe.metadata.get("render_fps", 0))
+    probe.close()
+    config = {**asdict(cfg), "env_id": env_id}
+    attrs = {"tpv_cameras": rig, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction}
+    with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs) as writer:
+        bar = tqdm(total=cfg.trajectories, desc=f"collect {cfg.env}", unit="traj", disable=not progress)
+        n_frames = 0
+        for i, r in enumerate(_rollouts(cfg, env_id)):
+            writer.write_trajectory(
+                names[i],
+                r["fpv"],
+                r["tpv"],
+                r["actions"],
+                r["states"],
+                {
+                    "seed": cfg.seed + i,
+                    "split": split[names[i]],
+                    "success": r["success"],
+                    "final_continuous_reward": r["final_continuous_reward"],
+                    "tpv_view_matrices": r["tpv_view_matrices"],
+                    "tpv_projection_matrices": r["tpv_projection_matrices"],
+                    "tpv_cameras": rig,
+                },
+            )
+            n_frames += r["fpv"].shape[0] * (1 + r["tpv"].shape[0])
+            bar.update(1)
+            bar.set_postfix(frames=n_frames)
+        bar.close()
+    from tpil.data.dataset import open_dataset
+
+    with open_dataset(cfg.out) as ds:
+        return ds.summary()

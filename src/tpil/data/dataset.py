@@ -1,0 +1,300 @@
+"""The tpil multi-view dataset: one self-describing HDF5 file, no pickles (layout in ``docs/dataset.md``).
+
+Writing goes to a temporary file next to the target that is renamed only when the writer closes cleanly,
+so an interrupted run never leaves a file that looks complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import h5py
+import numpy as np
+
+from tpil.errors import DatasetError, TpilError
+
+FORMAT = "tpil-multiview"
+FORMAT_VERSION = 1
+SPLITS = ("train", "test")
+
+
+def assign_split(names: list[str], test_fraction: float = 0.2, seed: int = 0) -> dict[str, str]:
+    """A fixed, seeded split by trajectory: ``round(test_fraction * n)`` test trajectories (at least one
+    when there are two or more), the rest train. The same names and seed give the same split."""
+    n = len(names)
+    n_test = int(round(test_fraction * n))
+    if n >= 2:
+        n_test = min(max(n_test, 1), n - 1)
+    else:
+        n_test = 0
+    order = np.random.default_rng(seed).permutation(n)
+    test = {names[i] for i in order[:n_test]}
+    return {name: ("test" if name in test else "train") for name in names}
+
+
+def _attr_value(value: Any) -> Any:
+    if isinstance(value, dict | list | tuple) and not isinstance(value, np.ndarray):
+        if isinstance(value, dict) or any(isinstance(v, dict | str) for v in value):
+            return json.dumps(value)
+    return value
+
+
+class DatasetWriter:
+    """Writes trajectories into ``path`` via ``path + '.tmp-<pid>'``; renamed on a clean ``close``.
+
+    :param path: the final file.
+    :param env_id: the Gymnasium id the data came from (or ``"import"``).
+    :param image_size: side of the square images.
+    :param fps: frames per second of the recordings.
+    :param config: JSON-serialisable description of how the data was made.
+    :param overwrite: replace an existing ``path``; otherwise an existing file is refused.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        env_id: str,
+        image_size: int,
+        fps: float,
+        config: Mapping[str, Any],
+        overwrite: bool = False,
+        attrs: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise TpilError(f"--out: {self.path} already exists; pass --overwrite to replace it")
+        if self.path.is_dir():
+            raise TpilError(f"--out: {self.path} is a directory; give a file name such as data/x.h5")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
+        self.file = h5py.File(self.tmp, "w")
+        from tpil import __version__
+
+        root = self.file.attrs
+        root["format"] = FORMAT
+        root["format_version"] = FORMAT_VERSION
+        root["env_id"] = env_id
+        root["image_size"] = int(image_size)
+        root["fps"] = float(fps)
+        root["config"] = json.dumps(dict(config))
+        root["created_by"] = f"tpil {__version__}"
+        for k, v in (attrs or {}).items():
+            root[k] = _attr_value(v)
+        self.group = self.file.create_group("trajectories")
+        self._closed = False
+
+    def write_trajectory(
+        self,
+        name: str,
+        fpv: np.ndarray,
+        tpv: np.ndarray,
+        actions: np.ndarray,
+        states: Mapping[str, np.ndarray],
+        attrs: Mapping[str, Any],
+    ) -> None:
+        """Store one trajectory.
+
+        :param fpv: (T, H, W, 3) uint8.
+        :param tpv: (V, T, H, W, 3) uint8, synchronized with ``fpv``.
+        :param actions: (T, A) float32 or (T,) int64; ``actions[t]`` was taken after frame ``t``.
+        :param states: per-step arrays with a leading T axis.
+        :param attrs: scalars/JSON-able attributes; must include ``split`` ("train" or "test").
+        """
+        T = fpv.shape[0]
+        if fpv.ndim != 4 or fpv.shape[-1] != 3 or tpv.ndim != 5 or tpv.shape[1] != T or actions.shape[0] != T:
+            raise ValueError(
+                f"inconsistent shapes: fpv {fpv.shape}, tpv {tpv.shape}, actions {actions.shape}"
+            )
+        if attrs.get("split") not in SPLITS:
+            raise ValueError("attrs['split'] must be 'train' or 'test'")
+        g = self.group.create_group(name)
+        h, w = fpv.shape[1:3]
+        g.create_dataset("fpv", data=fpv.astype(np.uint8), chunks=(min(T, 16), h, w, 3), compression="lzf")
+        g.create_dataset("tpv", data=tpv.astype(np.uint8), chunks=(1, min(T, 16), h, w, 3), compression="lzf")
+        g.create_dataset("actions", data=actions)
+        sg = g.create_group("state")
+        for key, arr in states.items():
+            sg.create_dataset(key, data=np.asarray(arr))
+        for k, v in attrs.items():
+            g.attrs[k] = _attr_value(v)
+
+    def close(self) -> Path:
+        """Finish the file and move it into place. Returns the final path."""
+        if not self._closed:
+            self.file.attrs["num_trajectories"] = len(self.group)
+            self.file.close()
+            os.replace(self.tmp, self.path)
+            self._closed = True
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the temporary file; the target is left as it was."""
+        if not self._closed:
+            try:
+                self.file.close()
+            finally:
+                self.tmp.unlink(missing_ok=True)
+                self._closed = True
+
+    def __enter__(self) -> DatasetWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One trajectory of an open dataset; arrays are read lazily from the file."""
+
+    name: str
+    group: h5py.Group
+
+    @property
+    def fpv(self) -> h5py.Dataset:
+        """(T, H, W, 3) uint8."""
+        return self.group["fpv"]
+
+    @property
+    def tpv(self) -> h5py.Dataset:
+        """(V, T, H, W, 3) uint8."""
+        return self.group["tpv"]
+
+    @property
+    def actions(self) -> np.ndarray:
+        return np.asarray(self.group["actions"])
+
+    @property
+    def split(self) -> str:
+        return str(self.group.attrs["split"])
+
+    @property
+    def success(self) -> bool:
+        return bool(self.group.attrs.get("success", False))
+
+    @property
+    def length(self) -> int:
+        return int(self.group["fpv"].shape[0])
+
+    @property
+    def num_views(self) -> int:
+        return int(self.group["tpv"].shape[0])
+
+    def state(self, key: str) -> np.ndarray:
+        if key not in self.group["state"]:
+            raise DatasetError(
+                f"{self.group.file.filename}: trajectory {self.name} has no state field {key!r}"
+            )
+        return np.asarray(self.group["state"][key])
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        return dict(self.group.attrs)
+
+
+class Dataset:
+    """Read-only view of a tpil HDF5 dataset. Use :func:`open_dataset`; close it (or use ``with``)."""
+
+    def __init__(self, path: Path, file: h5py.File) -> None:
+        self.path = path
+        self.file = file
+        self.attrs: dict[str, Any] = dict(file.attrs)
+        self.names: list[str] = sorted(file["trajectories"].keys())
+
+    @property
+    def env_id(self) -> str:
+        return str(self.attrs["env_id"])
+
+    @property
+    def image_size(self) -> int:
+        return int(self.attrs["image_size"])
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return dict(json.loads(self.attrs.get("config", "{}")))
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __iter__(self) -> Iterator[Trajectory]:
+        return (self[n] for n in self.names)
+
+    def __getitem__(self, name: str) -> Trajectory:
+        if name not in self.file["trajectories"]:
+            raise DatasetError(
+                f"{self.path}: no trajectory named {name!r}; it has {', '.join(self.names[:5])}"
+                + (" ..." if len(self.names) > 5 else "")
+            )
+        return Trajectory(name, self.file["trajectories"][name])
+
+    def split_names(self, split: str) -> list[str]:
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}")
+        return [n for n in self.names if self[n].split == split]
+
+    def summary(self) -> dict[str, Any]:
+        trajs = list(self)
+        views = sorted({t.num_views for t in trajs})
+        frames = sum(t.length for t in trajs)
+        return {
+            "path": str(self.path),
+            "env_id": self.env_id,
+            "trajectories": len(trajs),
+            "views": {"fpv": 1, "tpv": views[0] if len(views) == 1 else views},
+            "frames_per_view": frames,
+            "frames_total": sum(t.length * (1 + t.num_views) for t in trajs),
+            "trajectory_length": {
+                "min": min((t.length for t in trajs), default=0),
+                "max": max((t.length for t in trajs), default=0),
+            },
+            "split": {s: len(self.split_names(s)) for s in SPLITS},
+            "success_rate": float(np.mean([t.success for t in trajs])) if trajs else 0.0,
+            "image_size": self.image_size,
+            "fps": float(self.attrs.get("fps", 0.0)),
+            "created_by": str(self.attrs.get("created_by", "")),
+        }
+
+    def close(self) -> None:
+        self.file.close()
+
+    def __enter__(self) -> Dataset:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_dataset(path: str | os.PathLike[str]) -> Dataset:
+    """Open a tpil dataset read-only, checking that it is one.
+
+    :raises DatasetError: the file is missing, not HDF5, or not in the tpil layout (the message says which).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise DatasetError(f"{p}: no such file; create one with `tpil collect` or `tpil import`")
+    if p.is_dir():
+        raise DatasetError(f"{p}: is a directory, not a tpil dataset (.h5 file)")
+    try:
+        f = h5py.File(p, "r")
+    except OSError:
+        raise DatasetError(f"{p}: not an HDF5 file; give a dataset written by `tpil collect`") from None
+    fmt = f.attrs.get("format")
+    if fmt != FORMAT or "trajectories" not in f:
+        f.close()
+        raise DatasetError(f"{p}: not a tpil dataset (attribute format={fmt!r}, expected {FORMAT!r})")
+    version = int(f.attrs.get("format_version", 0))
+    if version > FORMAT_VERSION:
+        f.close()
+        raise DatasetError(f"{p}: format_version {version} is newer than this tpil reads ({FORMAT_VERSION})")
+    return Dataset(p, f)

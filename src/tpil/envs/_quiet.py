@@ -1,0 +1,38 @@
+"""PyBullet's C core prints banners ("pybullet build time" on stderr, "argv[0]=" on stdout) straight to the
+process's file descriptors; this keeps them out of the CLI's output by pointing fds 1 and 2 at /dev/null
+for the duration of an import or a connect."""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from typing import TextIO
+
+
+@contextmanager
+def _fd_silenced(stream: TextIO) -> Iterator[None]:
+    try:
+        fd = stream.fileno()
+    except (AttributeError, OSError, ValueError):  # no real descriptor (some test runners)
+        yield
+        return
+    stream.flush()
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+@contextmanager
+def c_stdout_silenced() -> Iterator[None]:
+    with ExitStack() as stack:
+        stack.enter_context(_fd_silenced(sys.stdout))
+        stack.enter_context(_fd_silenced(sys.stderr))
+        yield

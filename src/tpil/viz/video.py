@@ -1,0 +1,64 @@
+"""Write a trajectory's views side by side as an mp4 (ffmpeg from imageio-ffmpeg) or a GIF (Pillow)."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from tpil.data.dataset import Trajectory
+from tpil.errors import TpilError
+
+
+def view_grid(frames: np.ndarray, cols: int | None = None, pad: int = 2) -> np.ndarray:
+    """Tile views into one image.
+
+    :param frames: (N, H, W, 3) uint8, the FPV first by convention.
+    :return: (rows*(H+pad)-pad, cols*(W+pad)-pad, 3) uint8, padding white.
+    """
+    n, h, w, _ = frames.shape
+    cols = cols or math.ceil(math.sqrt(n))
+    rows = math.ceil(n / cols)
+    out = np.full((rows * (h + pad) - pad, cols * (w + pad) - pad, 3), 255, dtype=np.uint8)
+    for i in range(n):
+        r, c = divmod(i, cols)
+        out[r * (h + pad) : r * (h + pad) + h, c * (w + pad) : c * (w + pad) + w] = frames[i]
+    return out
+
+
+def trajectory_grid_frames(traj: Trajectory, scale: int = 2) -> np.ndarray:
+    """(T, Hg, Wg, 3): per timestep, the FPV followed by every TPV, tiled and upscaled ``scale`` times."""
+    fpv = np.asarray(traj.fpv)  # (T, H, W, 3)
+    tpv = np.asarray(traj.tpv)  # (V, T, H, W, 3)
+    allv = np.concatenate([fpv[None], tpv], axis=0)  # (1+V, T, H, W, 3)
+    grids = np.stack([view_grid(allv[:, t]) for t in range(fpv.shape[0])])
+    if scale > 1:
+        grids = grids.repeat(scale, axis=1).repeat(scale, axis=2)
+    return grids
+
+
+def write_video(frames: np.ndarray, out: str | os.PathLike[str], fps: float) -> Path:
+    """Write (T, H, W, 3) uint8 frames to ``out`` (.mp4 or .gif) atomically (temporary file, then rename)."""
+    import imageio.v2 as imageio
+
+    path = Path(out)
+    suffix = path.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise TpilError(f"--out: {path} must end in .mp4 or .gif")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{suffix}")
+    try:
+        if suffix == ".mp4":
+            # even sizes for yuv420p
+            h, w = frames.shape[1] - frames.shape[1] % 2, frames.shape[2] - frames.shape[2] % 2
+            with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1, quality=8) as wr:
+                for f in frames:
+                    wr.append_data(np.ascontiguousarray(f[:h, :w]))  # type: ignore[attr-defined]
+        else:
+            imageio.mimsave(tmp, list(frames), duration=1000.0 / fps, loop=0)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path

@@ -1,0 +1,65 @@
+"""Smoke tests of each sub-command on a tiny budget, and every bad input: one line, exit code 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def tpil(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_collect_info_export(tmp_path: Path) -> None:
+    out = tmp_path / "d.h5"
+    r = tpil("collect", "panda", "--trajectories", "2", "--views", "2", "--size", "24", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "2 train" not in r.stdout and "1 train / 1 test" in r.stdout
+    assert out.exists() and not list(tmp_path.glob("*.tmp*"))
+    r = tpil("info", str(out))
+    assert r.returncode == 0 and "1 FPV + 2 TPV" in r.stdout and "expert success" in r.stdout
+    for ext in ("gif", "mp4"):
+        video = tmp_path / f"v.{ext}"
+        r = tpil("export-video", str(out), "--traj", "traj_0001", "--out", str(video))
+        assert r.returncode == 0, r.stderr
+        assert video.stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["collect", "minecraft", "--out", "{tmp}/x.h5"], "unknown environment"),
+        (["collect", "panda", "--views", "0", "--out", "{tmp}/x.h5"], "--views"),
+        (["collect", "panda", "--views", "10", "--out", "{tmp}/x.h5"], "--views"),
+        (["collect", "panda", "--size", "8", "--out", "{tmp}/x.h5"], "--size"),
+        (["collect", "panda", "--trajectories", "0", "--out", "{tmp}/x.h5"], "--trajectories"),
+        (["collect", "panda", "--size", "abc", "--out", "{tmp}/x.h5"], "--size"),
+        (["collect", "panda", "--out", "{tmp}/exists.h5"], "--overwrite"),
+        (["info", "{tmp}/exists.h5"], "not an HDF5 file"),
+        (["info", "{tmp}/missing.h5"], "no such file"),
+        (["export-video", "{tmp}/exists.h5", "--traj", "traj_0000"], "not an HDF5 file"),
+    ],
+)
+def test_bad_input_one_line_exit_2(tmp_path: Path, args: list[str], needle: str) -> None:
+    (tmp_path / "exists.h5").write_text("keep")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    r = tpil(*[a.format(tmp=tmp_path) for a in args])
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert (tmp_path / "exists.h5").read_text() == "keep"
+
+
+def test_export_video_unknown_trajectory(tiny_dataset: Path, tmp_path: Path) -> None:
+    r = tpil("export-video", str(tiny_dataset), "--traj", "nope", "--out", str(tmp_path / "v.gif"))
+    assert r.returncode == 2 and "no trajectory named 'nope'" in r.stderr
+    r = tpil("export-video", str(tiny_dataset), "--traj", "traj_0000", "--out", str(tmp_path / "v.avi"))
+    assert r.returncode == 2 and "--out" in r.stderr
+    assert list(tmp_path.iterdir()) == []

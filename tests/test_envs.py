@@ -1,0 +1,155 @@
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import tpil
+from tpil.envs.experts import PandaPickExpert
+from tpil.envs.panda import LIFT_SUCCESS, PandaPickEnv
+
+ALL_IDS = sorted(tpil.ENV_IDS.values())
+CONTROLS = ["ee", "joint"]
+
+
+@pytest.mark.parametrize("env_id", ALL_IDS)
+@pytest.mark.parametrize("control", CONTROLS)
+def test_checkers_pass(env_id: str, control: str) -> None:
+    env = gym.make(env_id, image_size=32, control=control, max_steps=10)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=False)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ALL_IDS)
+def test_same_seed_same_frames_and_expert_actions(env_id: str) -> None:
+    def run(env: PandaPickEnv, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        expert = PandaPickExpert(env)
+        obs, _ = env.reset(seed=seed)
+        frames, actions = [obs], []
+        for _ in range(8):
+            a = expert.act()
+            actions.append(a)
+            obs, *_ = env.step(a)
+            frames.append(obs)
+        return np.stack(frames), np.stack(actions), env.render_tpv([0, 4])
+
+    a = gym.make(env_id, image_size=32).unwrapped
+    b = gym.make(env_id, image_size=32).unwrapped
+    fa, aa, ta = run(a, 7)
+    run(b, 3)  # a different episode first: resets must not leak state
+    fb, ab, tb = run(b, 7)
+    np.testing.assert_array_equal(fa, fb)
+    np.testing.assert_array_equal(aa, ab)
+    np.testing.assert_array_equal(ta, tb)
+    fc, _, _ = run(b, 8)
+    assert not np.array_equal(fa, fc), "a different seed must move the object"
+    a.close()
+    b.close()
+
+
+@pytest.mark.parametrize("size", [16, 48])
+def test_render_shapes(size: int) -> None:
+    env = PandaPickEnv(image_size=size, render_mode="rgb_array", render_size=40)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (size, size, 3) and obs.dtype == np.uint8
+    assert env.observation_space.contains(obs)
+    tpv = env.render_tpv()
+    assert tpv.shape == (9, size, size, 3) and tpv.dtype == np.uint8
+    assert env.render_tpv([2, 5]).shape == (2, size, size, 3)
+    frame = env.render()
+    assert frame is not None and frame.shape == (40, 40, 3)
+    assert set(info) >= {"is_success", "distance", "continuous_reward"}
+    # the nine cameras see different images, and FPV differs from all of them
+    flat = tpv.reshape(9, -1).astype(np.int32)
+    assert all(not np.array_equal(flat[i], flat[j]) for i in range(9) for j in range(i))
+    env.close()
+
+
+def test_fpv_moves_with_the_end_effector() -> None:
+    """Egomotion: moving the hand changes the FPV image but not a TPV image of the static scene only."""
+    env = PandaPickEnv(image_size=32)
+    obs0, _ = env.reset(seed=0)
+    obs1, *_ = env.step(np.array([0.0, 1.0, 0.0, -1.0], dtype=np.float32))
+    diff = np.abs(obs0.astype(int) - obs1.astype(int)).mean()
+    assert diff > 5.0, f"FPV barely changed ({diff:.2f}) after a 5 cm move"
+    env.close()
+
+
+def test_action_spaces() -> None:
+    ee = PandaPickEnv(control="ee")
+    joint = PandaPickEnv(control="joint")
+    assert ee.action_space.shape == (4,)
+    assert joint.action_space.shape == (11,)
+    np.testing.assert_allclose(joint.action_space.low, -0.5)
+    np.testing.assert_allclose(joint.action_space.high, 0.5)
+    ee.close()
+    joint.close()
+
+
+def test_joint_mode_fixed_joint_dims_have_no_effect() -> None:
+    """Dims 7 and 8 of the paper's 11-d action belong to fixed joints of the URDF."""
+    a = PandaPickEnv(control="joint", image_size=16)
+    b = PandaPickEnv(control="joint", image_size=16)
+    a.reset(seed=1)
+    b.reset(seed=1)
+    base = np.full(11, 0.2, dtype=np.float32)
+    other = base.copy()
+    other[7:9] = -0.5
+    for _ in range(3):
+        a.step(base)
+        b.step(other)
+    np.testing.assert_allclose(a.state().joint_positions, b.state().joint_positions)
+    a.close()
+    b.close()
+
+
+def test_continuous_reward_is_best_closed_fraction() -> None:
+    env = PandaPickEnv(image_size=16)
+    _, info = env.reset(seed=0)
+    d0 = info["distance"]
+    assert info["continuous_reward"] == 0.0
+    best = d0
+    for a in ([0, 0, -1, -1], [0, 0, -1, -1], [0, 0, 1, -1], [0, 0, 1, -1], [0, 0, 1, -1]):  # down x2, up x3
+        _, _, _, _, info = env.step(np.asarray(a, dtype=np.float32))
+        best = min(best, info["distance"])
+        assert info["continuous_reward"] == pytest.approx(100.0 * (d0 - best) / d0)
+    assert info["distance"] > best  # moved away again, the reward keeps the best
+    env.close()
+
+
+def test_success_is_lift_of_5cm() -> None:
+    env = PandaPickEnv(image_size=16)
+    env.reset(seed=0)
+    s = env.state()
+    assert not s.is_success and abs(s.lift_height) < 1e-3
+    c = env.sim.client
+    pos, orn = c.getBasePositionAndOrientation(env.scene.object)
+    c.resetBasePositionAndOrientation(env.scene.object, (pos[0], pos[1], pos[2] + LIFT_SUCCESS + 0.001), orn)
+    assert env.state().is_success
+    env.close()
+
+
+def test_expert_succeeds_on_95_percent_of_seeds() -> None:
+    env = PandaPickEnv(image_size=16)
+    expert = PandaPickExpert(env)
+    wins = 0
+    seeds = range(100, 120)
+    for seed in seeds:
+        env.reset(seed=seed)
+        expert.reset()
+        for _ in range(env.max_steps):
+            _, _, _, _, info = env.step(expert.act())
+        wins += bool(info["is_success"])
+        assert expert.env.action_space.contains(expert.act())
+    assert wins / len(seeds) >= 0.95, f"expert lifted the object in {wins}/{len(seeds)} episodes"
+    env.close()
+
+
+def test_bad_constructor_arguments() -> None:
+    with pytest.raises(ValueError, match="control"):
+        PandaPickEnv(control="torque")
+    with pytest.raises(ValueError, match="image_size"):
+        PandaPickEnv(image_size=8)
