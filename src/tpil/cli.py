@@ -86,13 +86,15 @@ def run_collect(args: argparse.Namespace) -> None:
 class ExportVideoConfig:
     """:param file: dataset. :param traj: trajectory name (``tpil info`` lists the count; names are
     ``traj_0000``...). :param out: .mp4 or .gif (default: next to the dataset). :param scale: pixel
-    upscaling. :param fps: playback rate (default: the dataset's)."""
+    upscaling. :param fps: playback rate (default: the dataset's). :param frame: with a .png ``out``,
+    the timestep to draw (default: the middle one)."""
 
     file: str
     traj: str
     out: str | None = None
     scale: int = 2
     fps: float | None = None
+    frame: int | None = None
 
 
 def run_export_video(cfg: ExportVideoConfig) -> None:
@@ -105,6 +107,11 @@ def run_export_video(cfg: ExportVideoConfig) -> None:
         traj = ds[cfg.traj]
         frames = trajectory_grid_frames(traj, cfg.scale)
         fps = cfg.fps or float(ds.attrs.get("fps", 10.0)) or 10.0
+    if cfg.out and cfg.out.lower().endswith(".png"):
+        t = frames.shape[0] // 2 if cfg.frame is None else cfg.frame
+        if not 0 <= t < frames.shape[0]:
+            raise TpilError(f"--frame must be in [0, {frames.shape[0] - 1}] for {cfg.traj}, got {t}")
+        frames = frames[t : t + 1]
     out = cfg.out or str(Path(cfg.file).with_name(f"{Path(cfg.file).stem}-{cfg.traj}.mp4"))
     path = write_video(frames, out, fps)
     print(f"wrote {path} ({frames.shape[0]} frames, {frames.shape[2]}x{frames.shape[1]}, FPV + TPV grid)")
@@ -151,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", default=None, help=".mp4 or .gif (default: next to the dataset)")
     v.add_argument("--scale", type=int, default=2, help="pixel upscaling (default 2)")
     v.add_argument("--fps", type=float, default=None, help="playback rate (default: the dataset's)")
+    v.add_argument("--frame", type=int, default=None, help="timestep drawn when --out is a .png")
 
     d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")
     d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")
@@ -160,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
 COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "collect": run_collect,
     "info": lambda a: run_info(InfoConfig(a.file, a.json)),
-    "export-video": lambda a: run_export_video(ExportVideoConfig(a.file, a.traj, a.out, a.scale, a.fps)),
+    "export-video": lambda a: run_export_video(ExportVideoConfig(a.file, a.traj, a.out, a.scale, a.fps, a.frame)),
     "demo": run_demo,
 }
 

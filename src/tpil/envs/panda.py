@@ -211,12 +211,12 @@ class PandaRobot:
 
 
 class PandaScene:
-    """Static world: floor, desk and tray; plus the graspable object."""
+    """Static world: desk and tray; plus the graspable object."""
 
     def __init__(self, sim: Sim) -> None:
         c = sim.client
         tx, ty = TRAY_CENTER
-        sim.create_box((2.0, 2.0, 0.01), (0.3, 0.0, -0.76), (0.55, 0.55, 0.58, 1))  # floor
+        # No floor below the desk: a screen-filling box costs TinyRenderer ~0.26 ms a 64x64 frame (measured)
         sim.create_box((0.55, 0.45, 0.02), (0.35, 0.0, -0.02), (0.62, 0.45, 0.28, 1))  # desk, top at z=0
         floor_half = TRAY_FLOOR_TOP / 2
         sim.create_box(

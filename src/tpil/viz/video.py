@@ -40,17 +40,19 @@ def trajectory_grid_frames(traj: Trajectory, scale: int = 2) -> np.ndarray:
 
 
 def write_video(frames: np.ndarray, out: str | os.PathLike[str], fps: float) -> Path:
-    """Write (T, H, W, 3) uint8 frames to ``out`` (.mp4 or .gif) atomically (temporary file, then rename)."""
+    """Write (T, H, W, 3) uint8 frames to ``out`` (.mp4 or .gif; .png keeps frame 0) atomically."""
     import imageio.v2 as imageio
 
     path = Path(out)
     suffix = path.suffix.lower()
-    if suffix not in (".mp4", ".gif"):
-        raise TpilError(f"--out: {path} must end in .mp4 or .gif")
+    if suffix not in (".mp4", ".gif", ".png"):
+        raise TpilError(f"--out: {path} must end in .mp4, .gif or .png")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{suffix}")
     try:
-        if suffix == ".mp4":
+        if suffix == ".png":
+            imageio.imwrite(tmp, frames[0])
+        elif suffix == ".mp4":
             # even sizes for yuv420p
             h, w = frames.shape[1] - frames.shape[1] % 2, frames.shape[2] - frames.shape[2] % 2
             with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1, quality=8) as wr:

@@ -1,0 +1,86 @@
+"""Collection throughput: frames/s of expert rollouts (FPV + every TPV counted), low-poly vs stock meshes.
+
+Both rigs are measured in the same run and reported as a ratio; absolute numbers move with the machine's
+load. Also measures the end-to-end ``collect()`` (worker processes + HDF5 writing) with the low-poly rig.
+
+    python bench/collect.py [--trajectories 8] [--stock-trajectories 2] [--out bench/collect.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from tpil.data.collect import CollectConfig, collect, make_env, make_expert, rollout
+
+
+def rollout_fps(env_id: str, low_poly: bool, trajectories: int, views: int, size: int) -> dict[str, float]:
+    env = make_env(env_id, size, {"low_poly": low_poly})
+    expert = make_expert(env)
+    rollout(env, expert, 10_000, views)  # warm-up
+    frames = 0
+    t0 = time.perf_counter()
+    for i in range(trajectories):
+        r = rollout(env, expert, i, views)
+        frames += r["fpv"].shape[0] * (1 + r["tpv"].shape[0])
+    dt = time.perf_counter() - t0
+    env.close()
+    return {"frames": frames, "seconds": dt, "frames_per_s": frames / dt}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="tpil/PandaPick-v0")
+    ap.add_argument("--trajectories", type=int, default=8)
+    ap.add_argument("--stock-trajectories", type=int, default=2)
+    ap.add_argument("--views", type=int, default=9)
+    ap.add_argument("--size", type=int, default=64)
+    ap.add_argument("--out", default="bench/collect.json")
+    a = ap.parse_args()
+
+    low = rollout_fps(a.env, True, a.trajectories, a.views, a.size)
+    stock = rollout_fps(a.env, False, a.stock_trajectories, a.views, a.size)
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        summary = collect(
+            CollectConfig(trajectories=2 * a.trajectories, views=a.views, size=a.size, out=f"{d}/b.h5"),
+            progress=False,
+        )
+        e2e_s = time.perf_counter() - t0
+    e2e = {
+        "trajectories": summary["trajectories"],
+        "frames": summary["frames_total"],
+        "seconds": e2e_s,
+        "frames_per_s": summary["frames_total"] / e2e_s,
+        "workers": os.cpu_count(),
+    }
+    result = {
+        "env": a.env,
+        "views": a.views,
+        "size": a.size,
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "rollout_low_poly": low,
+        "rollout_stock": stock,
+        "ratio_low_poly_over_stock": low["frames_per_s"] / stock["frames_per_s"],
+        "collect_end_to_end_low_poly": e2e,
+    }
+    print(f"{'rig':<34}{'frames':>8}{'seconds':>9}{'frames/s':>10}")
+    print(f"{'low-poly, 1 process':<34}{low['frames']:>8}{low['seconds']:>9.2f}{low['frames_per_s']:>10.0f}")
+    print(
+        f"{'stock meshes, 1 process':<34}{stock['frames']:>8}{stock['seconds']:>9.2f}{stock['frames_per_s']:>10.0f}"
+    )
+    print(
+        f"{'low-poly, collect(), all cores':<34}{e2e['frames']:>8}{e2e_s:>9.2f}{e2e['frames_per_s']:>10.0f}"
+    )
+    print(f"ratio low-poly / stock (1 process each): {result['ratio_low_poly_over_stock']:.1f}x")
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
