@@ -70,13 +70,12 @@ def main() -> None:
         "collect_end_to_end_low_poly": e2e,
     }
     print(f"{'rig':<34}{'frames':>8}{'seconds':>9}{'frames/s':>10}")
-    print(f"{'low-poly, 1 process':<34}{low['frames']:>8}{low['seconds']:>9.2f}{low['frames_per_s']:>10.0f}")
-    print(
-        f"{'stock meshes, 1 process':<34}{stock['frames']:>8}{stock['seconds']:>9.2f}{stock['frames_per_s']:>10.0f}"
-    )
-    print(
-        f"{'low-poly, collect(), all cores':<34}{e2e['frames']:>8}{e2e_s:>9.2f}{e2e['frames_per_s']:>10.0f}"
-    )
+    for label, r in (
+        ("low-poly, 1 process", low),
+        ("stock meshes, 1 process", stock),
+        ("low-poly, collect(), all cores", e2e),
+    ):
+        print(f"{label:<34}{r['frames']:>8}{r['seconds']:>9.2f}{r['frames_per_s']:>10.0f}")
     print(f"ratio low-poly / stock (1 process each): {result['ratio_low_poly_over_stock']:.1f}x")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(result, indent=2))

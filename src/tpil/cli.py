@@ -168,7 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
 COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "collect": run_collect,
     "info": lambda a: run_info(InfoConfig(a.file, a.json)),
-    "export-video": lambda a: run_export_video(ExportVideoConfig(a.file, a.traj, a.out, a.scale, a.fps, a.frame)),
+    "export-video": lambda a: run_export_video(
+        ExportVideoConfig(a.file, a.traj, a.out, a.scale, a.fps, a.frame)
+    ),
     "demo": run_demo,
 }
 
