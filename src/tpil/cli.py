@@ -117,6 +117,40 @@ def run_export_video(cfg: ExportVideoConfig) -> None:
     print(f"wrote {path} ({frames.shape[0]} frames, {frames.shape[2]}x{frames.shape[1]}, FPV + TPV grid)")
 
 
+# --- train / evaluate --------------------------------------------------------------------------------
+def _train_config(a: argparse.Namespace) -> object:
+    from tpil.train import TrainConfig
+
+    kw = {f: getattr(a, f) for f in TrainConfig.__dataclass_fields__ if getattr(a, f, None) is not None}
+    if a.tc_only:
+        kw |= {"recon": False, "permute": "none"}
+    if a.no_recon:
+        kw["recon"] = False
+    return TrainConfig(**kw)
+
+
+def run_train(a: argparse.Namespace) -> None:
+    from tpil.train import TrainConfig, train
+
+    cfg = _train_config(a)
+    assert isinstance(cfg, TrainConfig)
+    result = train(cfg, resume=a.resume, overwrite=a.overwrite, progress=not a.quiet)
+    from tpil.evaluate import format_table
+
+    print(format_table([(cfg.out, result)]))
+    print(f"run saved in {cfg.out} ({result['train_seconds']:.0f} s)")
+
+
+def run_evaluate(a: argparse.Namespace) -> None:
+    from tpil.evaluate import evaluate_run, format_table
+
+    rows = []
+    for run in a.runs:
+        rows.append((run, evaluate_run(run, a.data, a.metric)))
+    print(format_table(rows))
+    print("test split: alignment = mean |i - nn(i)| / L over trajectories and TPV views (lower is better)")
+
+
 # --- demo --------------------------------------------------------------------------------------------
 def run_demo(args: argparse.Namespace) -> None:
     """The whole pipeline on a small default. Today: collect a small Panda dataset and summarise it."""
@@ -160,6 +194,39 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--fps", type=float, default=None, help="playback rate (default: the dataset's)")
     v.add_argument("--frame", type=int, default=None, help="timestep drawn when --out is a .png")
 
+    t = sub.add_parser("train", help="train a representation (dual AE or TCN) on a dataset's train split")
+    t.add_argument("--data", required=True, help="dataset .h5 with train and test splits")
+    t.add_argument("--out", required=True, help="run directory")
+    t.add_argument("--model", default="dual-ae", help="dual-ae | tcn-multi | tcn-single (default dual-ae)")
+    t.add_argument("--v-dim", dest="v_dim", type=int, help="viewpoint code size: 0, 4, 8 (default), 12")
+    t.add_argument("--steps", type=int, help="optimizer steps (default 2000)")
+    t.add_argument("--lr", type=float, help="Adam learning rate (default 3e-4)")
+    t.add_argument("--width", type=int, help="first-layer channels (default 16)")
+    t.add_argument("--groups", type=int, help="contrastive groups per step (default 4)")
+    t.add_argument("--k", type=int, help="timesteps per group (default 16)")
+    t.add_argument("--xi", type=int, help="min distance of a negative, in steps (default 5)")
+    t.add_argument("--tau", type=float, help="cosine scale of the critic (default 10)")
+    t.add_argument("--margin", type=float, help="TCN triplet margin (default 0.2)")
+    t.add_argument("--alpha", type=float, help="weight of L_tc (default 1)")
+    t.add_argument("--beta", type=float, help="weight of L_permute (default 1)")
+    t.add_argument("--permute", help="permute (default) | vmatch | none  (Table II)")
+    t.add_argument("--no-recon", action="store_true", help="drop L_recon (Table II)")
+    t.add_argument("--tc-only", action="store_true", help="L_tc alone (Table II)")
+    t.add_argument("--seed", type=int, help="seed (default 0)")
+    t.add_argument("--eval-every", dest="eval_every", type=int, help="steps between test evaluations")
+    t.add_argument("--ckpt-every", dest="ckpt_every", type=int, help="steps between checkpoints")
+    t.add_argument("--precision", help="fp32 (default) | bf16")
+    t.add_argument("--channels-last", dest="channels_last", action="store_const", const=True)
+    t.add_argument("--threads", type=int, help="torch threads (default: all cores)")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out up to --steps")
+    t.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    e = sub.add_parser("evaluate", help="alignment error of trained runs on the test split")
+    e.add_argument("runs", nargs="+", help="run directories")
+    e.add_argument("--data", default=None, help="dataset (default: the one the run was trained on)")
+    e.add_argument("--metric", default="euclidean", choices=["euclidean", "cosine"])
+
     d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")
     d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")
     return ap
@@ -171,6 +238,8 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "export-video": lambda a: run_export_video(
         ExportVideoConfig(a.file, a.traj, a.out, a.scale, a.fps, a.frame)
     ),
+    "train": run_train,
+    "evaluate": run_evaluate,
     "demo": run_demo,
 }
 

@@ -1,0 +1,102 @@
+"""Run directories: ``config.json`` (the resolved config), ``model.safetensors`` (weights),
+``trainer.safetensors`` + ``trainer.json`` (optimizer, RNG and step, for ``--resume``).
+
+Nothing here unpickles: loading a checkpoint never executes code. Every file is written to a temporary
+name and renamed, so a run killed mid-save keeps its previous checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from tpil.errors import TpilError
+
+CONFIG = "config.json"
+WEIGHTS = "model.safetensors"
+TRAINER = "trainer.safetensors"
+TRAINER_JSON = "trainer.json"
+
+
+def _atomic(path: Path, write: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_json(path: Path, obj: Any) -> None:
+    _atomic(path, lambda p: Path(p).write_text(json.dumps(obj, indent=2, sort_keys=True)))
+
+
+def save_weights(run: Path, model: torch.nn.Module) -> None:
+    state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    _atomic(run / WEIGHTS, lambda p: save_file(state, str(p)))
+
+
+def save_trainer(
+    run: Path, optimizer: torch.optim.Optimizer, generator: torch.Generator, meta: dict[str, Any]
+) -> None:
+    """Optimizer tensors and the torch generator into safetensors; hyper-parameters, step and the
+    sampler's numpy state into JSON."""
+    sd = optimizer.state_dict()
+    tensors: dict[str, torch.Tensor] = {"rng.torch": generator.get_state()}
+    scalars: dict[str, dict[str, Any]] = {}
+    for idx, st in sd["state"].items():
+        for key, val in st.items():
+            if isinstance(val, torch.Tensor):
+                tensors[f"optim.{idx}.{key}"] = val.detach().contiguous().cpu()
+            else:
+                scalars.setdefault(str(idx), {})[key] = val
+    _atomic(run / TRAINER, lambda p: save_file(tensors, str(p)))
+    write_json(run / TRAINER_JSON, {**meta, "param_groups": sd["param_groups"], "optim_scalars": scalars})
+
+
+def load_trainer(run: Path, optimizer: torch.optim.Optimizer, generator: torch.Generator) -> dict[str, Any]:
+    meta = json.loads((run / TRAINER_JSON).read_text())
+    tensors = load_file(str(run / TRAINER))
+    state: dict[int, dict[str, Any]] = {}
+    for name, val in tensors.items():
+        if name.startswith("optim."):
+            _, idx, key = name.split(".", 2)
+            state.setdefault(int(idx), {})[key] = val
+    for idx, sc in meta.get("optim_scalars", {}).items():
+        state.setdefault(int(idx), {}).update(sc)
+    optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+    generator.set_state(tensors["rng.torch"])
+    return dict(meta)
+
+
+def read_config(run: str | os.PathLike[str]) -> dict[str, Any]:
+    """The run's config; raises a clear error if ``run`` is not a trained run directory."""
+    r = Path(run)
+    if not r.is_dir():
+        raise TpilError(f"{r}: not a run directory (create one with `tpil train --out {r}`)")
+    if not (r / CONFIG).exists() or not (r / WEIGHTS).exists():
+        raise TpilError(
+            f"{r}: not a run directory: it has no {CONFIG} and {WEIGHTS} (train it with `tpil train`)"
+        )
+    try:
+        return dict(json.loads((r / CONFIG).read_text()))
+    except json.JSONDecodeError as e:
+        raise TpilError(f"{r / CONFIG}: not valid JSON ({e.msg} at line {e.lineno})") from None
+
+
+def load_weights(run: Path, model: torch.nn.Module) -> None:
+    try:
+        state = load_file(str(run / WEIGHTS))
+    except Exception as e:  # safetensors raises its own error types
+        raise TpilError(f"{run / WEIGHTS}: not a readable safetensors file ({e})") from None
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise TpilError(
+            f"{run / WEIGHTS}: weights do not match the model in {CONFIG} "
+            f"(missing {list(missing)[:3]}, unexpected {list(unexpected)[:3]})"
+        )

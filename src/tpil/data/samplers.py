@@ -1,0 +1,147 @@
+"""Batches for the representation losses, drawn from one split of a dataset held in memory.
+
+A step draws
+
+* ``groups`` *contrastive groups*: one trajectory, one TPV view, ``k`` distinct timesteps (as ``k / 2``
+  pairs ``t, t + delta`` with ``1 <= delta <= pos_window``, so single-view TCN finds near positives). Each
+  timestep gives an FPV frame and the TPV frame of the group's view: FPV anchor / TPV positive (and back),
+  and the frames of the group at least ``xi`` steps away are the negatives (``neg_mask``). The TPV frames
+  of a group share one view at different timesteps: the batch of the viewpoint permutation ``L_v``.
+* ``h_groups`` *view groups*: one trajectory, one timestep, ``h_views`` different TPVs: the batch of the
+  state permutation ``L_h``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tpil.data.dataset import Dataset
+from tpil.errors import DatasetError
+
+
+@dataclass
+class FrameStore:
+    """The frames of one split, in memory. ``fpv[i]``: (T_i, H, W, 3); ``tpv[i]``: (V, T_i, H, W, 3)."""
+
+    names: list[str]
+    fpv: list[np.ndarray]
+    tpv: list[np.ndarray]
+
+    @classmethod
+    def load(cls, ds: Dataset, split: str) -> FrameStore:
+        names = ds.split_names(split)
+        if not names:
+            raise DatasetError(f"{ds.path}: the {split!r} split is empty; collect more trajectories")
+        fpv = [np.asarray(ds[n].fpv) for n in names]
+        tpv = [np.asarray(ds[n].tpv) for n in names]
+        return cls(names, fpv, tpv)
+
+    @property
+    def num_views(self) -> int:
+        return int(min(t.shape[0] for t in self.tpv))
+
+    @property
+    def min_length(self) -> int:
+        return int(min(f.shape[0] for f in self.fpv))
+
+
+@dataclass
+class Batch:
+    """uint8 frames (H, W, 3 last) and their indices.
+
+    fpv, tpv: (G, K, H, W, 3); t: (G, K); view: (G,); traj: (G,); neg_mask: (G, K, K) with
+    ``|t_i - t_j| >= xi``; pos_mask: (G, K, K) with ``0 < |t_i - t_j| <= pos_window``;
+    h_tpv: (G2, M, H, W, 3) one timestep, M views; h_view: (G2, M).
+    """
+
+    fpv: np.ndarray
+    tpv: np.ndarray
+    t: np.ndarray
+    view: np.ndarray
+    traj: np.ndarray
+    neg_mask: np.ndarray
+    pos_mask: np.ndarray
+    h_tpv: np.ndarray
+    h_view: np.ndarray
+
+
+class MultiViewSampler:
+    """Draws :class:`Batch` es from a :class:`FrameStore` with its own seeded generator.
+
+    :param groups: contrastive groups per batch. :param k: timesteps per group (even, >= 2).
+    :param xi: minimum distance in steps of a negative. :param pos_window: max distance of a near positive.
+    :param h_groups: view groups per batch (0 to skip). :param h_views: TPVs per view group (>= 2).
+    """
+
+    def __init__(
+        self,
+        store: FrameStore,
+        groups: int,
+        k: int,
+        xi: int,
+        pos_window: int = 2,
+        h_groups: int = 0,
+        h_views: int = 2,
+        seed: int = 0,
+    ) -> None:
+        if k < 2 or k % 2:
+            raise ValueError("k must be even and at least 2")
+        if store.min_length < k:
+            raise DatasetError(f"trajectories of {store.min_length} frames are shorter than k = {k}")
+        if h_groups and store.num_views < h_views:
+            raise DatasetError(
+                f"the state permutation needs {h_views} TPV views per timestep; "
+                f"the data has {store.num_views}"
+            )
+        self.store, self.groups, self.k, self.xi = store, groups, k, xi
+        self.pos_window, self.h_groups, self.h_views = pos_window, h_groups, h_views
+        self.rng = np.random.default_rng(seed)
+
+    def _timesteps(self, length: int) -> np.ndarray:
+        """k distinct timesteps as k/2 pairs (t, t + delta), 1 <= delta <= pos_window."""
+        chosen: list[int] = []
+        taken: set[int] = set()
+        while len(chosen) < self.k:
+            t = int(self.rng.integers(0, length))
+            d = int(self.rng.integers(1, self.pos_window + 1))
+            partner = t + d if t + d < length else t - d
+            if t in taken or partner in taken or partner < 0:
+                if len(taken) >= length - 1:
+                    break
+                continue
+            chosen += [t, partner]
+            taken |= {t, partner}
+        if len(chosen) < self.k:  # very short trajectories: fill with distinct free steps
+            free = [t for t in range(length) if t not in taken]
+            chosen += list(self.rng.choice(free, self.k - len(chosen), replace=False))
+        return np.asarray(chosen[: self.k], dtype=np.int64)
+
+    def sample(self) -> Batch:
+        s, g = self.store, self.groups
+        traj = self.rng.integers(0, len(s.names), size=g)
+        view = np.array([self.rng.integers(0, s.tpv[i].shape[0]) for i in traj], dtype=np.int64)
+        t = np.stack([self._timesteps(s.fpv[i].shape[0]) for i in traj])  # (G, K)
+        fpv = np.stack([s.fpv[i][t[j]] for j, i in enumerate(traj)])  # (G, K, H, W, 3)
+        tpv = np.stack([s.tpv[i][view[j], t[j]] for j, i in enumerate(traj)])  # (G, K, H, W, 3)
+        dt = np.abs(t[:, :, None] - t[:, None, :])  # (G, K, K)
+        neg_mask = dt >= self.xi
+        pos_mask = (dt > 0) & (dt <= self.pos_window)
+        g2, m = self.h_groups, self.h_views
+        h_tpv = np.zeros((g2, m) + fpv.shape[2:], dtype=np.uint8)
+        h_view = np.zeros((g2, m), dtype=np.int64)
+        for j in range(g2):
+            i = int(self.rng.integers(0, len(s.names)))
+            tt = int(self.rng.integers(0, s.fpv[i].shape[0]))
+            vs = self.rng.choice(s.tpv[i].shape[0], size=m, replace=False)
+            h_tpv[j] = s.tpv[i][vs, tt]
+            h_view[j] = vs
+        return Batch(fpv, tpv, t, view, traj, neg_mask, pos_mask, h_tpv, h_view)
+
+    def state(self) -> dict[str, Any]:
+        return dict(self.rng.bit_generator.state)
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state

@@ -1,0 +1,104 @@
+"""Alignment of FPV and TPV embeddings on the TEST split (paper section V-C), for models and run dirs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from tpil import checkpoint as ckpt
+from tpil.data.dataset import open_dataset
+from tpil.data.samplers import FrameStore
+from tpil.errors import TpilError
+from tpil.metrics import alignment_error, cycle_error, kendall_tau
+
+
+@torch.no_grad()
+def embed_frames(model: nn.Module, frames: np.ndarray, view: str, batch: int = 256) -> np.ndarray:
+    """uint8 (T, H, W, 3) -> h (T, h_dim) with the encoder of ``view`` ("fpv" / "tpv"), eval mode."""
+    from tpil.train import to_images
+
+    was_training = model.training
+    model.eval()
+    out = []
+    for i in range(0, len(frames), batch):
+        out.append(model.embed(to_images(frames[i : i + batch]), view).float().numpy())  # type: ignore[operator]
+    model.train(was_training)
+    return np.concatenate(out)
+
+
+def evaluate_model(model: nn.Module, store: FrameStore, metric: str = "euclidean") -> dict[str, Any]:
+    """For every trajectory and TPV view: FPV frames as queries, that view's frames as references.
+
+    :return: means of alignment error, cycle error and Kendall's tau, plus per-view alignment errors.
+    """
+    per_view: dict[int, list[float]] = {}
+    al, cy, kt = [], [], []
+    for fpv, tpv in zip(store.fpv, store.tpv, strict=True):
+        h_f = embed_frames(model, fpv, "fpv")
+        for v in range(tpv.shape[0]):
+            h_t = embed_frames(model, tpv[v], "tpv")
+            e = alignment_error(h_f, h_t, metric)
+            al.append(e)
+            cy.append(cycle_error(h_f, h_t, metric))
+            kt.append(kendall_tau(h_f, h_t, metric))
+            per_view.setdefault(v, []).append(e)
+    return {
+        "alignment_error": float(np.mean(al)),
+        "alignment_error_std_over_trajectories_views": float(np.std(al)),
+        "cycle_error": float(np.mean(cy)),
+        "kendall_tau": float(np.mean(kt)),
+        "per_view_alignment_error": {str(v): float(np.mean(x)) for v, x in per_view.items()},
+        "trajectories": store.names,
+        "metric": metric,
+    }
+
+
+def load_run(run: str | Path) -> tuple[nn.Module, dict[str, Any]]:
+    """Rebuild the model of a run directory from its config and load its weights (no code executed)."""
+    from tpil.train import TrainConfig, build_model
+
+    config = ckpt.read_config(run)
+    try:
+        cfg = TrainConfig.from_dict(config["train"])
+        size = int(config["model"]["image_size"])
+    except (KeyError, TypeError) as e:
+        raise TpilError(
+            f"{Path(run) / ckpt.CONFIG}: missing field {e}; is this a tpil run directory?"
+        ) from None
+    model = build_model(cfg, size)
+    ckpt.load_weights(Path(run), model)
+    model.eval()
+    return model, config
+
+
+def evaluate_run(run: str | Path, data: str | None = None, metric: str = "euclidean") -> dict[str, Any]:
+    """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run."""
+    model, config = load_run(run)
+    path = data or config["data"]["path"]
+    with open_dataset(path) as ds:
+        if ds.image_size != config["model"]["image_size"]:
+            raise TpilError(
+                f"{path}: images are {ds.image_size}x{ds.image_size} but {run} was trained on "
+                f"{config['model']['image_size']}x{config['model']['image_size']}"
+            )
+        if not ds.split_names("test"):
+            raise TpilError(f"{path}: has no test split")
+        store = FrameStore.load(ds, "test")
+    result = evaluate_model(model, store, metric)
+    result |= {"run": str(run), "data": str(path), "model": config["model"]}
+    ckpt.write_json(Path(run) / "eval.json", result)
+    return result
+
+
+def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    head = f"{'run':<34}{'alignment':>10}{'cycle':>8}{'kendall':>9}"
+    lines = [head, "-" * len(head)]
+    for name, r in rows:
+        lines.append(
+            f"{name:<34}{r['alignment_error']:>10.4f}{r['cycle_error']:>8.3f}{r['kendall_tau']:>9.3f}"
+        )
+    return "\n".join(lines)

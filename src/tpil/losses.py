@@ -1,0 +1,101 @@
+"""The paper's losses as pure functions (section IV-B). Shapes: B batch, N negatives, D code size.
+
+``sg`` in the paper is ``Tensor.detach()`` here.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+
+def critic(h1: torch.Tensor, h2: torch.Tensor, tau: float) -> torch.Tensor:
+    """Log of the paper's critic ``d(h1, h2) = exp(cos(h1, h2) * tau)``: ``cos * tau``, on the last axis."""
+    return F.cosine_similarity(h1, h2, dim=-1, eps=1e-8) * tau
+
+
+def time_contrastive(
+    anchor: torch.Tensor,
+    positive: torch.Tensor,
+    negatives: torch.Tensor,
+    tau: float,
+    mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """InfoNCE time-contrastive loss, positive and negatives under stop-gradient:
+
+    ``-log d(a, sg(p)) / (d(a, sg(p)) + sum_i d(a, sg(n_i)))`` averaged over the batch.
+
+    :param anchor: (B, D).
+    :param positive: (B, D), the other modality at the anchor's timestep.
+    :param negatives: (B, N, D), frames at least ``xi`` steps away.
+    :param tau: scale of the cosine inside the exponential.
+    :param mask: optional (B, N) bool, True where a negative counts (for in-batch negatives).
+    :return: scalar.
+    """
+    pos = critic(anchor, positive.detach(), tau)  # (B,)
+    neg = critic(anchor[:, None, :], negatives.detach(), tau)  # (B, N)
+    if mask is not None:
+        neg = neg.masked_fill(~mask, float("-inf"))
+    logits = torch.cat([pos[:, None], neg], dim=1)  # (B, 1 + N)
+    return (torch.logsumexp(logits, dim=1) - pos).mean()
+
+
+def match(h_tpv: torch.Tensor, h_fpv: torch.Tensor) -> torch.Tensor:
+    """``E ||h^T - sg(h^F)||_2``: (B, D), (B, D) -> scalar mean L2 distance; FPV codes are the reference."""
+    return (h_tpv - h_fpv.detach()).norm(dim=1).mean()
+
+
+def reconstruction(recon: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``E_x sum (G(F(x)) - x)^2``: (B, C, H, W) x2 -> mean over B of the per-image sum of squared errors."""
+    return (recon - target).pow(2).flatten(1).sum(dim=1).mean()
+
+
+def permutation(recon: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The representation permutation error ``E ||G([h_i, v_k]) - x_i||_2`` (paper: an L2 norm, not
+    squared): (B, C, H, W) reconstructions from swapped codes and their targets -> scalar."""
+    return (recon - target).flatten(1).norm(dim=1).mean()
+
+
+def derangement(groups: int, k: int, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Indices that pair each of ``groups * k`` items (``k`` consecutive items a group) with ANOTHER item
+    of its own group: a random cyclic shift of a random order inside each group, so ``perm[i] != i``.
+
+    :return: (groups * k,) long; requires k >= 2.
+    """
+    if k < 2:
+        raise ValueError("a permutation needs at least 2 items per group")
+    order = torch.argsort(torch.rand(groups, k, generator=generator), dim=1)  # (G, k) random order
+    shift = torch.randint(1, k, (groups, 1), generator=generator)  # (G, 1) in 1..k-1
+    pos = torch.argsort(order, dim=1)  # position of each item in the order
+    partner = torch.gather(order, 1, (pos + shift) % k)  # (G, k)
+    return (partner + torch.arange(groups)[:, None] * k).reshape(-1)
+
+
+def triplet(
+    anchor: torch.Tensor, positive: torch.Tensor, negative: torch.Tensor, margin: float
+) -> torch.Tensor:
+    """TCN triplet loss ``mean max(0, ||a - p||^2 - ||a - n||^2 + margin)``: (B, D) x3 -> scalar."""
+    d_pos = (anchor - positive).pow(2).sum(dim=1)
+    d_neg = (anchor - negative).pow(2).sum(dim=1)
+    return F.relu(d_pos - d_neg + margin).mean()
+
+
+def vmatch(v: torch.Tensor, view: torch.Tensor) -> torch.Tensor:
+    """The Table II ablation ``L_vmatch = L_vsim + L_vdissim`` over all pairs of a batch of TPV codes.
+
+    The paper writes ``L_vsim = cos(v_i, v_j)`` for pairs from the same TPV, which minimised would push
+    same-view codes apart; we read it as the similarity term ``1 - cos(v_i, v_j)`` (same view) and keep
+    ``L_vdissim = max(cos(v_i, v_j), 0)`` (different views).
+
+    :param v: (B, Dv) viewpoint codes. :param view: (B,) long, the TPV index of each code.
+    :return: scalar, mean over the same-view pairs plus mean over the different-view pairs.
+    """
+    vn = F.normalize(v, dim=1, eps=1e-8)
+    cos = vn @ vn.T  # (B, B)
+    same = view[:, None] == view[None, :]
+    off_diag = ~torch.eye(len(v), dtype=torch.bool, device=v.device)
+    sim_pairs, dis_pairs = same & off_diag, ~same
+    zero = v.sum() * 0.0
+    l_sim = (1.0 - cos[sim_pairs]).mean() if sim_pairs.any() else zero
+    l_dis = F.relu(cos[dis_pairs]).mean() if dis_pairs.any() else zero
+    return l_sim + l_dis

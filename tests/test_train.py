@@ -1,0 +1,225 @@
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from tpil import train as train_mod
+from tpil.data.dataset import open_dataset
+from tpil.data.samplers import FrameStore, MultiViewSampler
+from tpil.errors import DatasetError, TpilError
+from tpil.evaluate import evaluate_run
+from tpil.train import TrainConfig, dual_ae_objective, train
+
+TINY = {"steps": 3, "k": 4, "xi": 2, "groups": 2, "h_groups": 2, "h_views": 2, "width": 4, "eval_every": 2}
+
+
+def tiny_cfg(data: Path, out: Path, **kw: object) -> TrainConfig:
+    return TrainConfig(data=str(data), out=str(out), **{**TINY, **kw})  # type: ignore[arg-type]
+
+
+def test_sampler_respects_the_method(tiny_dataset: Path) -> None:
+    with open_dataset(tiny_dataset) as ds:
+        store = FrameStore.load(ds, "train")
+        assert store.names == ds.split_names("train") and len(store.names) == 4
+        s = MultiViewSampler(store, groups=3, k=6, xi=3, pos_window=2, h_groups=2, h_views=3, seed=0)
+        for _ in range(5):
+            b = s.sample()
+            assert b.fpv.shape == (3, 6, 32, 32, 3) and b.tpv.shape == (3, 6, 32, 32, 3)
+            for g in range(3):
+                ti = b.t[g]
+                assert len(set(ti.tolist())) == 6  # distinct timesteps
+                np.testing.assert_array_equal(b.fpv[g], store.fpv[b.traj[g]][ti])
+                np.testing.assert_array_equal(b.tpv[g], store.tpv[b.traj[g]][b.view[g], ti])
+                dt = np.abs(ti[:, None] - ti[None, :])
+                np.testing.assert_array_equal(b.neg_mask[g], dt >= 3)
+                pairs = np.abs(ti[0::2] - ti[1::2])
+                assert np.all((pairs >= 1) & (pairs <= 2))  # near positives for single-view TCN
+            assert b.h_tpv.shape == (2, 3, 32, 32, 3)
+            for j in range(2):
+                assert len(set(b.h_view[j].tolist())) == 3  # different TPVs at one timestep
+
+
+def test_permutation_never_touches_the_fpv_branch(tiny_dataset: Path) -> None:
+    """beta * L_permute alone (alpha = 0, no recon) trains only the TPV auto-encoder."""
+    cfg = tiny_cfg(tiny_dataset, Path("unused"), alpha=0.0, recon=False)
+    with open_dataset(tiny_dataset) as ds:
+        store = FrameStore.load(ds, "train")
+    model = train_mod.build_model(cfg, 32)
+    sampler = MultiViewSampler(store, 2, 4, 2, h_groups=2, h_views=2, seed=0)
+    loss, metrics = dual_ae_objective(model, sampler.sample(), cfg, torch.Generator().manual_seed(0))
+    assert metrics["loss/permute_v"] > 0 and metrics["loss/permute_h"] > 0
+    loss.backward()
+    grads = {n: p.grad for n, p in model.named_parameters()}
+    assert all(g is None or float(g.abs().sum()) == 0 for n, g in grads.items() if "fpv" in n)
+    assert any(
+        g is not None and float(g.abs().sum()) > 0 for n, g in grads.items() if n.startswith("enc_tpv")
+    )
+    assert any(
+        g is not None and float(g.abs().sum()) > 0 for n, g in grads.items() if n.startswith("dec_tpv")
+    )
+
+
+def test_tc_only_trains_no_decoder(tiny_dataset: Path) -> None:
+    cfg = tiny_cfg(tiny_dataset, Path("unused"), recon=False, permute="none")
+    with open_dataset(tiny_dataset) as ds:
+        store = FrameStore.load(ds, "train")
+    model = train_mod.build_model(cfg, 32)
+    loss, m = dual_ae_objective(model, MultiViewSampler(store, 2, 4, 2).sample(), cfg, torch.Generator())
+    loss.backward()
+    assert m["loss/recon"] == 0.0 and m["loss/permute"] == 0.0
+    for n, p in model.named_parameters():
+        if n.startswith("dec_"):
+            assert p.grad is None
+        else:
+            assert p.grad is not None and float(p.grad.abs().sum()) > 0, n
+
+
+@pytest.mark.parametrize("model,v_dim", [("dual-ae", 8), ("dual-ae", 0), ("tcn-multi", 0), ("tcn-single", 0)])
+def test_train_evaluate_smoke(tiny_dataset: Path, tmp_path: Path, model: str, v_dim: int) -> None:
+    out = tmp_path / "run"
+    res = train(tiny_cfg(tiny_dataset, out, model=model, v_dim=v_dim), progress=False)
+    assert 0.0 <= res["alignment_error"] <= 1.0
+    for f in (
+        "config.json",
+        "model.safetensors",
+        "trainer.safetensors",
+        "trainer.json",
+        "train_summary.json",
+    ):
+        assert (out / f).exists(), f
+    assert list((out / "tb").iterdir())
+    ev = evaluate_run(out)
+    assert ev["alignment_error"] == pytest.approx(res["alignment_error"])
+    assert json.loads((out / "eval.json").read_text())["alignment_error"] == ev["alignment_error"]
+
+
+def test_same_seed_same_weights_and_resume_is_exact(tiny_dataset: Path, tmp_path: Path) -> None:
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    train(tiny_cfg(tiny_dataset, a, steps=4, ckpt_every=2), progress=False)
+    train(tiny_cfg(tiny_dataset, b, steps=4, ckpt_every=2), progress=False)
+    train(tiny_cfg(tiny_dataset, c, steps=2, ckpt_every=2), progress=False)
+    train(tiny_cfg(tiny_dataset, c, steps=4, ckpt_every=2), resume=True, progress=False)
+    wa, wb, wc = (load_file(str(p / "model.safetensors")) for p in (a, b, c))
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+        torch.testing.assert_close(wa[k], wc[k], rtol=0, atol=0)
+    other = tmp_path / "d"
+    train(tiny_cfg(tiny_dataset, other, steps=4, seed=1), progress=False)
+    wd = load_file(str(other / "model.safetensors"))
+    assert any(not torch.equal(wa[k], wd[k]) for k in wa)
+
+
+def test_nan_stops_and_keeps_last_good_checkpoint(
+    tiny_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls = {"n": 0}
+    real = train_mod.OBJECTIVES["dual-ae"]
+
+    def poisoned(*args: object) -> tuple[torch.Tensor, dict[str, float]]:
+        calls["n"] += 1
+        loss, m = real(*args)  # type: ignore[arg-type]
+        if calls["n"] == 3:
+            return loss * float("nan"), {**m, "loss/recon": float("nan")}
+        return loss, m
+
+    monkeypatch.setitem(train_mod.OBJECTIVES, "dual-ae", poisoned)
+    out = tmp_path / "run"
+    with pytest.raises(train_mod.TrainingDiverged, match="loss/recon is nan at step 2.*step 2"):
+        train(tiny_cfg(tiny_dataset, out, steps=5, ckpt_every=1), progress=False)
+    meta = json.loads((out / "trainer.json").read_text())
+    assert meta["step"] == 2
+    w = load_file(str(out / "model.safetensors"))
+    assert all(torch.isfinite(t).all() for t in w.values())
+
+
+def test_bad_training_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
+    with pytest.raises(TpilError, match="--v-dim"):
+        train(tiny_cfg(tiny_dataset, tmp_path / "x", v_dim=5), progress=False)
+    with pytest.raises(TpilError, match="--model"):
+        train(tiny_cfg(tiny_dataset, tmp_path / "x", model="vae"), progress=False)
+    # a dataset without a test split
+    from tpil.data.collect import CollectConfig, collect
+
+    no_test = tmp_path / "no_test.h5"
+    collect(
+        CollectConfig(
+            trajectories=1, views=1, size=32, out=str(no_test), workers=1, env_kwargs={"max_steps": 6}
+        ),
+        progress=False,
+    )
+    with pytest.raises(DatasetError, match="no test split"):
+        train(tiny_cfg(no_test, tmp_path / "y"), progress=False)
+    one_view = tmp_path / "one_view.h5"
+    collect(
+        CollectConfig(
+            trajectories=2, views=1, size=32, out=str(one_view), workers=1, env_kwargs={"max_steps": 6}
+        ),
+        progress=False,
+    )
+    with pytest.raises(DatasetError, match="at least 2 TPV views"):
+        train(tiny_cfg(one_view, tmp_path / "z"), progress=False)
+    # resume with different settings is refused
+    run = tmp_path / "r"
+    train(tiny_cfg(tiny_dataset, run, steps=2), progress=False)
+    with pytest.raises(TpilError, match="other settings"):
+        train(dataclasses.replace(tiny_cfg(tiny_dataset, run), tau=1.0), resume=True, progress=False)
+    with pytest.raises(TpilError, match="not empty"):
+        train(tiny_cfg(tiny_dataset, run), progress=False)
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_cli_train_evaluate_and_bad_runs(tiny_dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = _cli(
+        "train",
+        "--data",
+        str(tiny_dataset),
+        "--out",
+        str(out),
+        "--steps",
+        "2",
+        "--k",
+        "4",
+        "--xi",
+        "2",
+        "--width",
+        "4",
+        "--quiet",
+    )
+    assert r.returncode == 0, r.stderr
+    assert "alignment" in r.stdout
+    r = _cli("evaluate", str(out))
+    assert r.returncode == 0 and "runs" not in r.stderr
+    # image size mismatch between data and checkpoint
+    from tpil.data.collect import CollectConfig, collect
+
+    other = tmp_path / "s16.h5"
+    collect(
+        CollectConfig(
+            trajectories=2, views=2, size=16, out=str(other), workers=1, env_kwargs={"max_steps": 6}
+        ),
+        progress=False,
+    )
+    for args, needle in [
+        (("evaluate", str(out), "--data", str(other)), "trained on 32x32"),
+        (("evaluate", str(tmp_path)), "not a run directory"),
+        (("evaluate", str(tmp_path / "nope")), "not a run directory"),
+        (("train", "--data", str(tiny_dataset), "--out", str(tmp_path / "q"), "--v-dim", "3"), "--v-dim"),
+    ]:
+        r = _cli(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and needle in lines[0], r.stderr
