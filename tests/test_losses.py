@@ -119,3 +119,14 @@ def test_vmatch_matches_loop() -> None:
     assert float(losses.vmatch(v, view)) == pytest.approx(expected, rel=1e-5)
     same = torch.tensor([[1.0, 0.0], [2.0, 0.0], [0.0, 1.0]])  # views 0, 0 parallel; view 1 orthogonal
     assert float(losses.vmatch(same, torch.tensor([0, 0, 1]))) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_per_pixel_scaling() -> None:
+    r, x = torch.rand(2, 3, 4, 4), torch.rand(2, 3, 4, 4)
+    n = 3 * 4 * 4
+    assert float(losses.reconstruction(r, x, per_pixel=True)) == pytest.approx(
+        float(losses.reconstruction(r, x)) / n, rel=1e-6
+    )
+    assert float(losses.permutation(r, x, per_pixel=True)) == pytest.approx(
+        float(losses.permutation(r, x)) / math.sqrt(n), rel=1e-6
+    )

@@ -151,6 +151,31 @@ def run_evaluate(a: argparse.Namespace) -> None:
     print("test split: alignment = mean |i - nn(i)| / L over trajectories and TPV views (lower is better)")
 
 
+# --- reproduce ---------------------------------------------------------------------------------------
+def run_reproduce(a: argparse.Namespace) -> None:
+    from tpil.reproduce import ReproduceConfig, format_markdown, reproduce, with_steps
+
+    overrides = []
+    for item in a.set or []:
+        key, _, val = item.partition("=")
+        if not key or not _:
+            raise TpilError(f"--set: expected KEY=VALUE (a tpil train field), got {item!r}")
+        try:
+            overrides.append((key, json.loads(val)))
+        except json.JSONDecodeError:
+            overrides.append((key, val))
+    seeds = tuple(int(s) for s in a.seeds.split(","))
+    cfg = ReproduceConfig(
+        table=a.table, data=a.data, out=a.out, seeds=seeds, jobs=a.jobs, overrides=tuple(overrides)
+    )
+    cfg = with_steps(cfg, a.budget, a.steps)
+    if a.env != "panda":
+        raise TpilError(f"--env: only panda has a dataset for these tables so far, got {a.env!r}")
+    summary = reproduce(cfg)
+    print(format_markdown(summary))
+    print(f"{cfg.out}/table{cfg.table}.json written ({summary['wall_seconds']:.0f} s)")
+
+
 # --- demo --------------------------------------------------------------------------------------------
 def run_demo(args: argparse.Namespace) -> None:
     """The whole pipeline on a small default. Today: collect a small Panda dataset and summarise it."""
@@ -210,6 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--alpha", type=float, help="weight of L_tc (default 1)")
     t.add_argument("--beta", type=float, help="weight of L_permute (default 1)")
     t.add_argument("--permute", help="permute (default) | vmatch | none  (Table II)")
+    t.add_argument("--pixel-scale", dest="pixel_scale", help="image (paper's sums) | pixel (means)")
     t.add_argument("--no-recon", action="store_true", help="drop L_recon (Table II)")
     t.add_argument("--tc-only", action="store_true", help="L_tc alone (Table II)")
     t.add_argument("--seed", type=int, help="seed (default 0)")
@@ -227,6 +253,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--data", default=None, help="dataset (default: the one the run was trained on)")
     e.add_argument("--metric", default="euclidean", choices=["euclidean", "cosine"])
 
+    r = sub.add_parser("reproduce", help="train and evaluate every row of a paper table")
+    r.add_argument("--env", default="panda", help="panda (default)")
+    r.add_argument("--table", required=True, help="1 (alignment vs v_dim and TCN) or 2 (loss ablations)")
+    r.add_argument("--data", default="data/panda.h5", help="dataset (default data/panda.h5)")
+    r.add_argument("--out", default="results", help="runs and JSON go here (default results/)")
+    r.add_argument("--budget", default=None, help="quick (300 steps) | paper (1500 steps, default)")
+    r.add_argument("--steps", type=int, default=None, help="steps per row (overrides --budget)")
+    r.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
+    r.add_argument("--jobs", type=int, default=2, help="rows trained at once (default 2)")
+    r.add_argument("--set", action="append", help="KEY=VALUE applied to every row (a tpil train field)")
+
     d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")
     d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")
     return ap
@@ -240,6 +277,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     ),
     "train": run_train,
     "evaluate": run_evaluate,
+    "reproduce": run_reproduce,
     "demo": run_demo,
 }
 

@@ -45,15 +45,23 @@ def match(h_tpv: torch.Tensor, h_fpv: torch.Tensor) -> torch.Tensor:
     return (h_tpv - h_fpv.detach()).norm(dim=1).mean()
 
 
-def reconstruction(recon: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """``E_x sum (G(F(x)) - x)^2``: (B, C, H, W) x2 -> mean over B of the per-image sum of squared errors."""
-    return (recon - target).pow(2).flatten(1).sum(dim=1).mean()
+def reconstruction(recon: torch.Tensor, target: torch.Tensor, per_pixel: bool = False) -> torch.Tensor:
+    """``E_x sum (G(F(x)) - x)^2``: (B, C, H, W) x2 -> mean over B of the per-image sum of squared errors.
+
+    ``per_pixel=True`` divides by the C*H*W values of an image (the mean squared error).
+    """
+    sse = (recon - target).pow(2).flatten(1).sum(dim=1)  # (B,)
+    return (sse / recon[0].numel() if per_pixel else sse).mean()
 
 
-def permutation(recon: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def permutation(recon: torch.Tensor, target: torch.Tensor, per_pixel: bool = False) -> torch.Tensor:
     """The representation permutation error ``E ||G([h_i, v_k]) - x_i||_2`` (paper: an L2 norm, not
-    squared): (B, C, H, W) reconstructions from swapped codes and their targets -> scalar."""
-    return (recon - target).flatten(1).norm(dim=1).mean()
+    squared): (B, C, H, W) reconstructions from swapped codes and their targets -> scalar.
+
+    ``per_pixel=True`` divides the norm by sqrt(C*H*W) (the root mean squared error).
+    """
+    norm = (recon - target).flatten(1).norm(dim=1)  # (B,)
+    return (norm / recon[0].numel() ** 0.5 if per_pixel else norm).mean()
 
 
 def derangement(groups: int, k: int, generator: torch.Generator | None = None) -> torch.Tensor:

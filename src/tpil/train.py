@@ -63,6 +63,10 @@ class TrainConfig:
     :param alpha: weight of ``L_tc``. :param beta: weight of ``L_permute``.
     :param recon: include ``L_recon`` (Table II: off in "L_tc + L_permute").
     :param permute: ``permute`` (the paper's), ``vmatch`` (Table II ablation) or ``none``.
+    :param pixel_scale: ``pixel`` (default): L_recon and L_permute per pixel value (MSE and RMSE);
+        ``image``: the per-image sum of squared errors and L2 norm as the paper writes them. Measured on
+        Panda 64x64: with ``image`` the recon term is ~500x L_tc and L_tc does not move in 600 steps
+        (alignment 0.35, chance level); with ``pixel`` it learns (BENCHMARKS.md).
     :param seed: seeds the weights, the sampler and the permutations.
     :param eval_every: steps between test-split alignment evaluations (TensorBoard).
     :param ckpt_every: steps between checkpoints.
@@ -91,6 +95,7 @@ class TrainConfig:
     beta: float = 1.0
     recon: bool = True
     permute: str = "permute"
+    pixel_scale: str = "pixel"
     seed: int = 0
     eval_every: int = 250
     ckpt_every: int = 250
@@ -135,6 +140,7 @@ def dual_ae_objective(
     g, k = b.fpv.shape[:2]
     cl = cfg.channels_last
     x_f, x_t = to_images(b.fpv, cl), to_images(b.tpv, cl)  # (G*K, 3, S, S) each
+    per_pixel = cfg.pixel_scale == "pixel"
     need_decoder = cfg.recon or (cfg.permute == "permute" and model.v_dim > 0)
     h_f, v_f = model.encode(x_f, "fpv")
     h_t, v_t = model.encode(x_t, "tpv")
@@ -159,11 +165,11 @@ def dual_ae_objective(
     if model.v_dim > 0 and cfg.permute == "permute":
         perm_v = losses.derangement(g, k, gen)  # same TPV, other timestep
         r_v = model.decode(h_t, v_t[perm_v], "tpv")
-        l_v = losses.permutation(r_v, x_t)
+        l_v = losses.permutation(r_v, x_t, per_pixel)
         g2, mv = b.h_tpv.shape[:2]
         perm_h = losses.derangement(g2, mv, gen)  # same timestep, other TPV
         r_h = model.decode(h_h[perm_h], v_h, "tpv")
-        l_h = losses.permutation(r_h, x_h)
+        l_h = losses.permutation(r_h, x_h, per_pixel)
         l_perm = l_v + l_h
         recons += [r_v, r_h]
         targets += [x_t, x_h]
@@ -175,7 +181,7 @@ def dual_ae_objective(
     if use_h and need_decoder:
         recons.append(model.decode(h_h, v_h, "tpv"))
         targets.append(x_h)
-    l_recon = losses.reconstruction(torch.cat(recons), torch.cat(targets)) if cfg.recon else zero
+    l_recon = losses.reconstruction(torch.cat(recons), torch.cat(targets), per_pixel) if cfg.recon else zero
     total = cfg.alpha * l_tc + cfg.beta * l_perm + l_recon
     m |= {"loss/tc": l_tc.item(), "loss/permute": l_perm.item(), "loss/recon": l_recon.item()}
     m["loss/total"] = total.item()
@@ -233,6 +239,8 @@ def validate(cfg: TrainConfig) -> None:
         raise TpilError(f"--v-dim applies to --model dual-ae only (got {cfg.model} with --v-dim {cfg.v_dim})")
     if cfg.permute not in PERMUTE_MODES:
         raise TpilError(f"--permute must be one of {', '.join(PERMUTE_MODES)}, got {cfg.permute!r}")
+    if cfg.pixel_scale not in ("image", "pixel"):
+        raise TpilError(f"--pixel-scale must be image or pixel, got {cfg.pixel_scale!r}")
     if cfg.precision not in ("fp32", "bf16"):
         raise TpilError(f"--precision must be fp32 or bf16, got {cfg.precision!r}")
     for name in ("steps", "groups", "k", "xi", "h_views"):

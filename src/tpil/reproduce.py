@@ -1,0 +1,156 @@
+"""``tpil reproduce``: the paper's representation tables, every row trained and evaluated with the same
+data, budget and seeds, ours next to the paper's numbers (Tables I and II, Panda column).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tpil.errors import TpilError
+
+PAPER_TABLE1 = {  # alignment error, (Minecraft, Panda)
+    "multi-view TCN": (0.2725, 0.2861),
+    "ours 0-d v": (0.2606, 0.2036),
+    "ours 4-d v": (0.2398, 0.1892),
+    "ours 8-d v": (0.2329, 0.1550),
+    "ours 12-d v": (0.2571, 0.1999),
+}
+PAPER_TABLE2 = {  # Panda, 8-d v
+    "L_tc + L_permute + L_recon": 0.1550,
+    "L_tc + L_vmatch + L_recon": 0.2518,
+    "L_tc + L_recon": 0.1922,
+    "L_tc + L_permute": 0.1748,
+    "L_tc": 0.1844,
+    "5 L_tc + L_permute + L_recon": 0.1695,
+    "L_tc + 5 L_permute + L_recon": 0.1616,
+}
+
+TABLE1_ROWS: dict[str, dict[str, Any]] = {
+    "multi-view TCN": {"model": "tcn-multi", "v_dim": 0},
+    "ours 0-d v": {"model": "dual-ae", "v_dim": 0},
+    "ours 4-d v": {"model": "dual-ae", "v_dim": 4},
+    "ours 8-d v": {"model": "dual-ae", "v_dim": 8},
+    "ours 12-d v": {"model": "dual-ae", "v_dim": 12},
+}
+TABLE2_ROWS: dict[str, dict[str, Any]] = {
+    "L_tc + L_permute + L_recon": {},
+    "L_tc + L_vmatch + L_recon": {"permute": "vmatch"},
+    "L_tc + L_recon": {"permute": "none"},
+    "L_tc + L_permute": {"recon": False},
+    "L_tc": {"permute": "none", "recon": False},
+    "5 L_tc + L_permute + L_recon": {"alpha": 5.0},
+    "L_tc + 5 L_permute + L_recon": {"beta": 5.0},
+}
+BUDGETS = {"quick": 300, "paper": 1500}
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """:param table: "1" or "2". :param data: dataset (Panda, 30 trajectories, 9 TPV). :param out: where
+    runs and ``table<N>.json`` go. :param steps: optimizer steps per row (``budget`` picks a default).
+    :param seeds: seeds per row. :param jobs: rows trained at once (each with ``cores / jobs`` threads).
+    :param overrides: TrainConfig fields applied to every row."""
+
+    table: str
+    data: str
+    out: str = "results"
+    steps: int = 1500
+    seeds: tuple[int, ...] = (0, 1, 2)
+    jobs: int = 2
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+
+def _run_one(job: tuple[str, int, dict[str, Any]]) -> tuple[str, int, dict[str, Any]]:
+    from tpil.train import TrainConfig, train
+
+    row, seed, kw = job
+    cfg = TrainConfig(**kw)
+    res = train(cfg, overwrite=True, progress=False)
+    return row, seed, {k: res[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}
+
+
+def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
+    rows = {"1": TABLE1_ROWS, "2": {k: {"model": "dual-ae", "v_dim": 8, **v} for k, v in TABLE2_ROWS.items()}}
+    if cfg.table not in rows:
+        raise TpilError(f"--table must be 1 or 2 for representation tables, got {cfg.table!r}")
+    if not Path(cfg.data).exists():
+        raise TpilError(
+            f"--data: {cfg.data} does not exist; collect it with `tpil collect panda --out {cfg.data}`"
+        )
+    threads = max(1, (os.cpu_count() or 1) // max(1, cfg.jobs))
+    base = {
+        "data": cfg.data,
+        "steps": cfg.steps,
+        "threads": threads,
+        "eval_every": cfg.steps,
+        **dict(cfg.overrides),
+    }
+    jobs = []
+    for row, kw in rows[cfg.table].items():
+        slug = row.replace(" ", "_").replace("+", "p").replace("-", "")
+        for seed in cfg.seeds:
+            out = str(Path(cfg.out) / f"table{cfg.table}" / f"{slug}-s{seed}")
+            jobs.append((row, seed, {**base, **kw, "seed": seed, "out": out}))
+    t0 = time.perf_counter()
+    results: dict[str, dict[int, dict[str, Any]]] = {}
+    with ProcessPoolExecutor(max_workers=cfg.jobs) as pool:
+        for row, seed, res in pool.map(_run_one, jobs):
+            results.setdefault(row, {})[seed] = res
+            print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}", flush=True)
+    paper = PAPER_TABLE1 if cfg.table == "1" else PAPER_TABLE2
+    table = []
+    for row in rows[cfg.table]:
+        errs = [results[row][s]["alignment_error"] for s in cfg.seeds]
+        ref = paper[row]
+        table.append(
+            {
+                "row": row,
+                "alignment_error_mean": float(np.mean(errs)),
+                "alignment_error_std": float(np.std(errs)),
+                "per_seed": errs,
+                "paper": ref[1] if isinstance(ref, tuple) else ref,
+            }
+        )
+    summary = {
+        "table": cfg.table,
+        "data": cfg.data,
+        "steps": cfg.steps,
+        "seeds": list(cfg.seeds),
+        "overrides": dict(cfg.overrides),
+        "wall_seconds": time.perf_counter() - t0,
+        "rows": table,
+    }
+    path = Path(cfg.out) / f"table{cfg.table}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def format_markdown(summary: dict[str, Any]) -> str:
+    n = len(summary["seeds"])
+    lines = [f"| row | ours (mean +- std over {n} seeds) | per seed | paper |", "|---|---|---|---|"]
+    for r in summary["rows"]:
+        seeds = ", ".join(f"{e:.4f}" for e in r["per_seed"])
+        lines.append(
+            f"| {r['row']} | {r['alignment_error_mean']:.4f} +- {r['alignment_error_std']:.4f} | {seeds} "
+            f"| {r['paper']:.4f} |"
+        )
+    return "\n".join(lines)
+
+
+def with_steps(cfg: ReproduceConfig, budget: str | None, steps: int | None) -> ReproduceConfig:
+    if steps is not None:
+        return replace(cfg, steps=steps)
+    if budget is not None:
+        if budget not in BUDGETS:
+            raise TpilError(f"--budget must be one of {', '.join(BUDGETS)}, got {budget!r}")
+        return replace(cfg, steps=BUDGETS[budget])
+    return cfg

@@ -1,0 +1,36 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tpil.errors import TpilError
+from tpil.reproduce import PAPER_TABLE1, ReproduceConfig, format_markdown, reproduce
+
+TINY = (("k", 4), ("xi", 2), ("groups", 2), ("h_groups", 2), ("h_views", 2), ("width", 4))
+
+
+def test_table1_runs_every_row_with_the_same_budget(tiny_dataset: Path, tmp_path: Path) -> None:
+    cfg = ReproduceConfig(
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+    )
+    summary = reproduce(cfg)
+    rows = {r["row"]: r for r in summary["rows"]}
+    assert set(rows) == set(PAPER_TABLE1)
+    assert rows["ours 8-d v"]["paper"] == 0.1550 and rows["multi-view TCN"]["paper"] == 0.2861
+    for r in rows.values():
+        assert 0.0 <= r["alignment_error_mean"] <= 1.0 and len(r["per_seed"]) == 1
+    saved = json.loads((tmp_path / "table1.json").read_text())
+    assert saved["steps"] == 2 and len(saved["rows"]) == 5
+    md = format_markdown(summary)
+    assert md.count("\n") == 6 and "0.1550" in md
+    for slug in ("multiview_TCN-s0", "ours_8d_v-s0"):
+        assert (tmp_path / "table1" / slug / "config.json").exists()
+
+
+def test_bad_table(tiny_dataset: Path, tmp_path: Path) -> None:
+    with pytest.raises(TpilError, match="--table"):
+        reproduce(ReproduceConfig(table="9", data=str(tiny_dataset), out=str(tmp_path)))
+    with pytest.raises(TpilError, match="--data"):
+        reproduce(ReproduceConfig(table="1", data=str(tmp_path / "none.h5"), out=str(tmp_path)))
