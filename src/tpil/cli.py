@@ -151,6 +151,18 @@ def run_evaluate(a: argparse.Namespace) -> None:
     print("test split: alignment = mean |i - nn(i)| / L over trajectories and TPV views (lower is better)")
 
 
+# --- imitate -----------------------------------------------------------------------------------------
+def run_imitate(a: argparse.Namespace) -> None:
+    from tpil.rl.imitate import ImitateConfig, format_result, imitate
+
+    kw = {f: getattr(a, f) for f in ImitateConfig.__dataclass_fields__ if getattr(a, f, None) is not None}
+    cfg = ImitateConfig(**kw)
+    result = imitate(cfg, overwrite=a.overwrite, progress=not a.quiet)
+    label = f"{cfg.demo} demo, {cfg.reward} reward (xi_r {result['xi_r']:.3f})"
+    print(format_result(label, result))
+    print(f"best model at step {result['best_step']}; {result['env_steps_per_s']:.0f} env steps/s")
+
+
 # --- reproduce ---------------------------------------------------------------------------------------
 def run_reproduce(a: argparse.Namespace) -> None:
     from tpil.reproduce import ReproduceConfig, format_markdown, reproduce, with_steps
@@ -253,6 +265,25 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--data", default=None, help="dataset (default: the one the run was trained on)")
     e.add_argument("--metric", default="euclidean", choices=["euclidean", "cosine"])
 
+    m = sub.add_parser("imitate", help="PPO from one demonstration with the embedding reward")
+    m.add_argument("run", help="trained representation run directory")
+    m.add_argument("--demo", default="tpv", help="tpv (third-person, default) | fpv (first-person)")
+    m.add_argument("--steps", type=int, help="PPO env steps (default 100000)")
+    m.add_argument("--out", help="output directory (default RUN/imitate-DEMO)")
+    m.add_argument("--demo-traj", dest="demo_traj", help="test trajectory used as demonstration")
+    m.add_argument("--demo-view", dest="demo_view", type=int, help="TPV view of the demonstration (0)")
+    m.add_argument("--xi-r", dest="xi_r", type=float, help="reward threshold (default: calibrated)")
+    m.add_argument("--xi-quantile", dest="xi_quantile", type=float, help="calibration quantile (0.2)")
+    m.add_argument("--reward", help="learned (default) | env (the dense-reward ceiling)")
+    m.add_argument("--n-envs", dest="n_envs", type=int, help="parallel envs (default 8)")
+    m.add_argument("--vec", help="subproc (default) | dummy")
+    m.add_argument("--eval-every", dest="eval_every", type=int, help="steps between evaluations")
+    m.add_argument("--eval-episodes", dest="eval_episodes", type=int, help="episodes per evaluation (20)")
+    m.add_argument("--final-episodes", dest="final_episodes", type=int, help="final evaluation (100)")
+    m.add_argument("--seed", type=int, help="seed (default 0)")
+    m.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
+
     r = sub.add_parser("reproduce", help="train and evaluate every row of a paper table")
     r.add_argument("--env", default="panda", help="panda (default)")
     r.add_argument("--table", required=True, help="1 (alignment vs v_dim and TCN) or 2 (loss ablations)")
@@ -277,6 +308,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     ),
     "train": run_train,
     "evaluate": run_evaluate,
+    "imitate": run_imitate,
     "reproduce": run_reproduce,
     "demo": run_demo,
 }

@@ -1,0 +1,1 @@
+"""Imitation from one demonstration: the embedding reward (a VecEnvWrapper) and PPO training."""
