@@ -165,7 +165,30 @@ def run_imitate(a: argparse.Namespace) -> None:
 
 # --- reproduce ---------------------------------------------------------------------------------------
 def run_reproduce(a: argparse.Namespace) -> None:
-    from tpil.reproduce import ReproduceConfig, format_markdown, reproduce, with_steps
+    from tpil.reproduce import (
+        ReproduceConfig,
+        Table3Config,
+        format_markdown,
+        format_table3,
+        reproduce,
+        reproduce_table3,
+        with_steps,
+    )
+
+    if a.env != "panda":
+        raise TpilError(f"--env: only panda has a dataset for these tables so far, got {a.env!r}")
+    if a.table == "3":
+        t3 = Table3Config(
+            data=a.data,
+            out=a.out,
+            rep_steps=a.steps or 1000,
+            ppo_steps=a.ppo_steps,
+            seed=int(a.seeds.split(",")[0]),
+        )
+        s3 = reproduce_table3(t3)
+        print(format_table3(s3))
+        print(f"{a.out}/table3.json written ({s3['wall_seconds']:.0f} s)")
+        return
 
     overrides = []
     for item in a.set or []:
@@ -181,8 +204,6 @@ def run_reproduce(a: argparse.Namespace) -> None:
         table=a.table, data=a.data, out=a.out, seeds=seeds, jobs=a.jobs, overrides=tuple(overrides)
     )
     cfg = with_steps(cfg, a.budget, a.steps)
-    if a.env != "panda":
-        raise TpilError(f"--env: only panda has a dataset for these tables so far, got {a.env!r}")
     summary = reproduce(cfg)
     print(format_markdown(summary))
     print(f"{cfg.out}/table{cfg.table}.json written ({summary['wall_seconds']:.0f} s)")
@@ -286,13 +307,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("reproduce", help="train and evaluate every row of a paper table")
     r.add_argument("--env", default="panda", help="panda (default)")
-    r.add_argument("--table", required=True, help="1 (alignment vs v_dim and TCN) or 2 (loss ablations)")
+    r.add_argument(
+        "--table", required=True, help="1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation)"
+    )
     r.add_argument("--data", default="data/panda.h5", help="dataset (default data/panda.h5)")
     r.add_argument("--out", default="results", help="runs and JSON go here (default results/)")
     r.add_argument("--budget", default=None, help="quick (300 steps) | paper (1500 steps, default)")
     r.add_argument("--steps", type=int, default=None, help="steps per row (overrides --budget)")
     r.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
     r.add_argument("--jobs", type=int, default=2, help="rows trained at once (default 2)")
+    r.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=100_000, help="Table 3 PPO steps")
     r.add_argument("--set", action="append", help="KEY=VALUE applied to every row (a tpil train field)")
 
     d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")

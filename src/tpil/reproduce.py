@@ -154,3 +154,123 @@ def with_steps(cfg: ReproduceConfig, budget: str | None, steps: int | None) -> R
             raise TpilError(f"--budget must be one of {', '.join(BUDGETS)}, got {budget!r}")
         return replace(cfg, steps=BUDGETS[budget])
     return cfg
+
+
+PAPER_TABLE3 = {  # (success, reward mean, reward std): Minecraft, Panda
+    "random policy": ((0.0, 10.3, 9.47), (0.0, 48.4, 11.0)),
+    "single-view TCN (first-person)": ((0.12, 12.6, 8.33), (0.16, 64.0, 8.42)),
+    "ours (first-person)": ((0.46, 19.8, 9.34), (0.36, 69.3, 8.45)),
+    "multi-view TCN (third-person)": ((0.31, 18.9, 12.4), (0.32, 66.4, 9.00)),
+    "ours (third-person)": ((0.52, 21.9, 10.5), (0.44, 71.2, 7.01)),
+}
+
+
+@dataclass(frozen=True)
+class Table3Config:
+    """:param data: dataset. :param out: results folder (reuses ``out/table1`` representations).
+    :param rep_steps: steps for representations that must be trained. :param ppo_steps: PPO steps per row.
+    :param seed: one seed for representations, demonstrations and PPO. :param ceiling: also run PPO on
+    the env's dense reward with the same observation."""
+
+    data: str
+    out: str = "results"
+    rep_steps: int = 1000
+    ppo_steps: int = 100_000
+    seed: int = 0
+    ceiling: bool = True
+    n_envs: int = 8
+
+
+def _representation(cfg: Table3Config, name: str, model: str, v_dim: int) -> str:
+    from tpil.train import TrainConfig, train
+
+    path = Path(cfg.out) / "table1" / f"{name}-s{cfg.seed}"
+    if not (path / "model.safetensors").exists():
+        path = Path(cfg.out) / "table3" / f"{name}-s{cfg.seed}"
+        if not (path / "model.safetensors").exists():
+            tc = TrainConfig(
+                data=cfg.data,
+                out=str(path),
+                model=model,
+                v_dim=v_dim,
+                steps=cfg.rep_steps,
+                seed=cfg.seed,
+                eval_every=cfg.rep_steps,
+            )
+            train(tc, overwrite=True, progress=False)
+    return str(path)
+
+
+def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
+    from tpil.data.dataset import open_dataset
+    from tpil.rl.imitate import ImitateConfig, evaluate_random, imitate
+
+    if not Path(cfg.data).exists():
+        raise TpilError(
+            f"--data: {cfg.data} does not exist; collect it with `tpil collect panda --out {cfg.data}`"
+        )
+    with open_dataset(cfg.data) as ds:
+        env_id, size = ds.env_id, ds.image_size
+        length = ds[ds.split_names("test")[0]].length
+    t0 = time.perf_counter()
+    reps = {
+        "tcn-single": _representation(cfg, "tcn_single", "tcn-single", 0),
+        "tcn-multi": _representation(cfg, "multiview_TCN", "tcn-multi", 0),
+        "ours": _representation(cfg, "ours_8d_v", "dual-ae", 8),
+    }
+    rows: list[tuple[str, str | None, str, str]] = [
+        ("single-view TCN (first-person)", reps["tcn-single"], "fpv", "learned"),
+        ("ours (first-person)", reps["ours"], "fpv", "learned"),
+        ("multi-view TCN (third-person)", reps["tcn-multi"], "tpv", "learned"),
+        ("ours (third-person)", reps["ours"], "tpv", "learned"),
+    ]
+    if cfg.ceiling:
+        rows.append(
+            ("ceiling: PPO on the env's dense reward, ours' h as observation", reps["ours"], "tpv", "env")
+        )
+    results = []
+    r = evaluate_random(env_id, size, length, 100, cfg.seed)
+    results.append({"row": "random policy", **r})
+    print(f"  random policy: success {r['success_rate']:.2f}", flush=True)
+    for row, run, demo, reward in rows:
+        assert run is not None
+        out = (
+            Path(cfg.out) / "table3" / (row.split(":")[0].replace(" ", "_").replace("(", "").replace(")", ""))
+        )
+        ic = ImitateConfig(
+            run=run,
+            demo=demo,
+            steps=cfg.ppo_steps,
+            reward=reward,
+            seed=cfg.seed,
+            out=str(out),
+            n_envs=cfg.n_envs,
+            eval_every=max(cfg.ppo_steps // 10, 1000),
+        )
+        res = imitate(ic, overwrite=True, progress=False)
+        results.append({"row": row, "run": run, **{k: v for k, v in res.items() if k != "history"}})
+        print(f"  {row}: success {res['success_rate']:.2f}", flush=True)
+    summary = {
+        "table": "3",
+        "data": cfg.data,
+        "ppo_steps": cfg.ppo_steps,
+        "seed": cfg.seed,
+        "wall_seconds": time.perf_counter() - t0,
+        "rows": results,
+    }
+    path = Path(cfg.out) / "table3.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def format_table3(summary: dict[str, Any]) -> str:
+    lines = ["| row | ours: success / reward | paper (Panda) |", "|---|---|---|"]
+    for r in summary["rows"]:
+        paper = PAPER_TABLE3.get(r["row"])
+        ref = f"{paper[1][0]:.2f} / {paper[1][1]:.1f} +- {paper[1][2]:.2f}" if paper else "-"
+        ours = (
+            f"{r['success_rate']:.2f} / {r['continuous_reward_mean']:.1f} +- {r['continuous_reward_std']:.1f}"
+        )
+        lines.append(f"| {r['row']} | {ours} | {ref} |")
+    return "\n".join(lines)

@@ -66,11 +66,14 @@ def make_env(env_id: str, size: int, env_kwargs: dict[str, Any]) -> Any:
 
 
 def make_expert(env: Any) -> Any:
+    from tpil.envs.blockworld import BlockWorldExpert, BlockWorldReachEnv
     from tpil.envs.experts import PandaPickExpert
     from tpil.envs.panda import PandaPickEnv
 
     if isinstance(env, PandaPickEnv):
         return PandaPickExpert(env)
+    if isinstance(env, BlockWorldReachEnv):
+        return BlockWorldExpert(env)
     raise TpilError(f"no oracle expert for {type(env).__name__}")
 
 
@@ -108,6 +111,7 @@ def rollout(env: Any, expert: Any, seed: int, views: int) -> dict[str, Any]:
         "states": {k: np.asarray(v) for k, v in states.items()},
         "success": success,
         "final_continuous_reward": float(info["continuous_reward"]),
+        "tpv_cameras": rig_to_json(env.tpv_cameras[:views]),  # drawn per episode in some envs
         "tpv_view_matrices": env.tpv_view_matrices()[:views],
         "tpv_projection_matrices": env.tpv_projection_matrices()[:views],
     }
@@ -168,9 +172,12 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     probe = make_env(env_id, cfg.size, cfg.env_kwargs)
     rig = rig_to_json(probe.tpv_cameras[: cfg.views])
     fps = float(probe.metadata.get("render_fps", 0))
+    rig_kind = getattr(probe, "tpv_rig", "fixed")
     probe.close()
     config = {**asdict(cfg), "env_id": env_id}
-    attrs = {"tpv_cameras": rig, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction}
+    attrs = {"tpv_rig": rig_kind, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction}
+    if rig_kind == "fixed":
+        attrs["tpv_cameras"] = rig
     with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs) as writer:
         bar = tqdm(total=cfg.trajectories, desc=f"collect {cfg.env}", unit="traj", disable=not progress)
         n_frames = 0
@@ -188,7 +195,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
                     "final_continuous_reward": r["final_continuous_reward"],
                     "tpv_view_matrices": r["tpv_view_matrices"],
                     "tpv_projection_matrices": r["tpv_projection_matrices"],
-                    "tpv_cameras": rig,
+                    "tpv_cameras": r["tpv_cameras"],
                 },
             )
             n_frames += r["fpv"].shape[0] * (1 + r["tpv"].shape[0])

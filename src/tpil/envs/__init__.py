@@ -14,6 +14,7 @@ with c_stdout_silenced():
 
 ENV_IDS: dict[str, str] = {
     "panda": "tpil/PandaPick-v0",
+    "blockworld": "tpil/BlockWorldReach-v0",
 }
 
 
@@ -23,6 +24,13 @@ def register_envs() -> None:
         gym.register(
             id="tpil/PandaPick-v0",
             entry_point="tpil.envs.panda:PandaPickEnv",
+            max_episode_steps=None,
+            disable_env_checker=True,
+        )
+    if "tpil/BlockWorldReach-v0" not in gym.registry:
+        gym.register(
+            id="tpil/BlockWorldReach-v0",
+            entry_point="tpil.envs.blockworld:BlockWorldReachEnv",
             max_episode_steps=None,
             disable_env_checker=True,
         )

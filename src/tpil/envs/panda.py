@@ -273,6 +273,7 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
+    tpv_rig = "fixed"  # the same 9 cameras for every trajectory
 
     def __init__(
         self,

@@ -149,8 +149,8 @@ def calibrate_xi(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[np.ndarra
 def run_episodes(venv: VecEnv, episodes: int, policy: Any | None, seed: int) -> dict[str, Any]:
     """Roll out ``episodes`` episodes; success if the object was lifted at any step; the continuous
     reward of the final step (it is a running best). ``policy=None`` acts uniformly at random."""
-    rng = np.random.default_rng(seed)
     venv.seed(seed)
+    venv.action_space.seed(seed)
     obs = venv.reset()
     n = venv.num_envs
     succ_now = np.zeros(n, dtype=bool)
@@ -160,8 +160,7 @@ def run_episodes(venv: VecEnv, episodes: int, policy: Any | None, seed: int) -> 
     learned: list[float] = []
     while len(successes) < episodes:
         if policy is None:
-            low, high = venv.action_space.low, venv.action_space.high  # type: ignore[attr-defined]
-            actions = rng.uniform(low, high, size=(n,) + tuple(venv.action_space.shape or ()))
+            actions = np.stack([venv.action_space.sample() for _ in range(n)])
         else:
             actions, _ = policy.predict(obs, deterministic=True)
         obs, rewards, dones, infos = venv.step(actions)

@@ -1,0 +1,70 @@
+"""PPO environment steps/s with the learned reward on this machine: FPV rendering, batched encoding,
+physics and PPO updates all counted. Compares SubprocVecEnv and DummyVecEnv in the same run.
+
+    python bench/imitate.py RUN_DIR [--steps 8192] [--out bench/imitate.json]
+
+RUN_DIR is a trained representation (``tpil train``); without one, a 1-step model is trained on a small
+collected dataset first (the speed does not depend on the weights).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+from pathlib import Path
+
+from tpil.rl.imitate import ImitateConfig, imitate
+
+
+def ensure_run(run: str | None, tmp: str) -> str:
+    if run:
+        return run
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.train import TrainConfig, train
+
+    data = f"{tmp}/bench.h5"
+    collect(CollectConfig(trajectories=5, views=2, size=64, out=data), progress=False)
+    train(TrainConfig(data=data, out=f"{tmp}/rep", steps=1, h_views=2), progress=False)
+    return f"{tmp}/rep"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", nargs="?", default=None)
+    ap.add_argument("--steps", type=int, default=8192)
+    ap.add_argument("--out", default="bench/imitate.json")
+    a = ap.parse_args()
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        run = ensure_run(a.run, tmp)
+        for name, vec, n in (
+            ("subproc x8", "subproc", 8),
+            ("subproc x4", "subproc", 4),
+            ("dummy x8", "dummy", 8),
+        ):
+            cfg = ImitateConfig(
+                run=run,
+                steps=a.steps,
+                n_envs=n,
+                vec=vec,
+                eval_every=10**9,
+                eval_episodes=1,
+                final_episodes=1,
+                out=f"{tmp}/imit-{vec}-{n}",
+            )
+            r = imitate(cfg, progress=False)
+            rows[name] = r["env_steps_per_s"]
+    base = rows["dummy x8"]
+    print(f"{'vec env':<14}{'steps/s':>9}{'vs dummy x8':>13}")
+    for name, sps in rows.items():
+        print(f"{name:<14}{sps:>9.0f}{sps / base:>12.2f}x")
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+    Path(a.out).write_text(json.dumps({"machine": machine, "steps": a.steps, "steps_per_s": rows}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

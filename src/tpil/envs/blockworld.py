@@ -1,0 +1,403 @@
+"""``tpil/BlockWorldReach-v0``: a Minecraft-like voxel world, the stand-in for the paper's Minecraft task.
+
+Minecraft itself (Project Malmo / MineRL) needs JDK 8 and downloads at build time, which these machines
+cannot do; this world is drawn with the same PyBullet TinyRenderer as the Panda env. It keeps what the
+paper's task needs: a first-person view from the player's eyes without UI, egomotion from 6 discrete
+actions (forward, backward, strafe left, strafe right, turn left, turn right; |A| = 6), a blocky player
+avatar that third-person cameras see, a pillar of blue "diamond" blocks at a random place, and 8
+third-person cameras whose poses are drawn anew for every episode.
+
+Blocks are 1 m. The arena is ``ARENA`` x ``ARENA`` blocks of grass with a stone wall around it and a few
+trees; the player moves kinematically (``MOVE`` m per step, ``TURN`` degrees per turn) and collides with
+walls, trees and the pillar (a move into a block is cancelled). Success: the player within one block of the
+pillar's nearest face.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pybullet as p
+from gymnasium import spaces
+
+from tpil.envs.cameras import CameraSpec
+from tpil.envs.sim import Sim
+
+ARENA = 12  # blocks per side; cells (i, j) with 0 <= i, j < ARENA, centre at (i + 0.5, j + 0.5)
+MOVE = 0.35
+TURN = 15.0
+EYE = 1.6
+RADIUS = 0.3  # player's footprint
+ACTIONS = ("forward", "backward", "strafe_left", "strafe_right", "turn_left", "turn_right")
+N_TREES = 5
+N_TPV = 8
+
+
+def _texture(kind: str, cells: int, px: int = 8, seed: int = 0) -> np.ndarray:
+    """A blocky texture: ``cells`` x ``cells`` blocks of ``px`` pixels with per-pixel noise and edges."""
+    rng = np.random.default_rng(seed)
+    base = {
+        "grass": (86, 150, 60),
+        "stone": (120, 120, 125),
+        "dirt": (125, 90, 55),
+        "diamond": (60, 200, 235),
+        "leaves": (50, 120, 40),
+        "wood": (100, 70, 40),
+    }[kind]
+    n = cells * px
+    img = np.clip(np.asarray(base)[None, None, :] + rng.normal(0, 12, (n, n, 1)), 0, 255)
+    img[::px, :, :] *= 0.6
+    img[:, ::px, :] *= 0.6
+    return img.astype(np.uint8)
+
+
+def _load_texture(sim: Sim, kind: str, cells: int) -> int:
+    import imageio.v2 as imageio
+
+    path = os.path.join(tempfile.gettempdir(), f"tpil-block-{kind}-{cells}-{os.getuid()}.png")
+    if not os.path.exists(path):
+        tmp = f"{path}.{os.getpid()}.tmp.png"
+        imageio.imwrite(tmp, _texture(kind, cells))
+        os.replace(tmp, path)
+    return int(sim.client.loadTexture(path))
+
+
+@dataclass(frozen=True)
+class BlockState:
+    """Privileged per-step state."""
+
+    player_position: np.ndarray  # (3,) x, y of the feet, z = 0
+    player_yaw: float  # degrees, 0 looks along +x
+    pillar_position: np.ndarray  # (3,) centre of the pillar's base block
+    distance: float  # from the player to the pillar's nearest face (m)
+    is_success: bool
+    continuous_reward: float
+
+
+class BlockWorldReachEnv(gym.Env[np.ndarray, np.int64]):
+    """Reach the diamond pillar. Observation: FPV RGB (S, S, 3) uint8; actions ``Discrete(6)``.
+
+    :param image_size: image side (>= 16). :param max_steps: episode length.
+    :param terminate_on_success: end the episode when the pillar is reached.
+    :param render_mode: ``"rgb_array"``: :meth:`render` returns a fixed overview camera.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    tpv_rig = "per-trajectory"  # camera poses drawn anew at every reset
+
+    def __init__(
+        self,
+        image_size: int = 64,
+        max_steps: int = 60,
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+        render_size: int = 256,
+    ) -> None:
+        if image_size < 16:
+            raise ValueError(f"image_size must be at least 16, got {image_size}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.image_size, self.max_steps = int(image_size), int(max_steps)
+        self.terminate_on_success, self.render_mode, self.render_size = (
+            terminate_on_success,
+            render_mode,
+            render_size,
+        )
+        self.observation_space = spaces.Box(0, 255, (self.image_size, self.image_size, 3), dtype=np.uint8)
+        self.action_space = spaces.Discrete(len(ACTIONS))
+        self.sim = Sim(timestep=1.0 / 240.0, substeps=1)
+        self._fpv_projection = tuple(p.computeProjectionMatrixFOV(70.0, 1.0, 0.05, 40.0))
+        self.tpv_cameras: tuple[CameraSpec, ...] = ()
+        self._tpv_views: list[tuple[float, ...]] = []
+        self._tpv_projections: list[tuple[float, ...]] = []
+        self._textures: dict[str, int] = {}
+        self._built = False
+        self.pos = np.zeros(2)
+        self.yaw = 0.0
+        self.pillar = np.zeros(2, dtype=np.int64)
+        self.blocked: set[tuple[int, int]] = set()
+        self._steps = 0
+        self._d0 = 1.0
+        self._best = 1.0
+        self.reset(seed=0)
+
+    # --- world -------------------------------------------------------------------------------------
+    def _build(self, trees: list[tuple[int, int]], pillar: tuple[int, int]) -> None:
+        sim = self.sim
+        sim.reset()
+        c = sim.client
+        with sim.no_rendering():
+            # resetSimulation drops textures too: load them again (from the cached PNGs) for every world
+            self._textures = {
+                k: _load_texture(sim, k, n)
+                for k, n in (("grass", ARENA), ("stone", 4), ("diamond", 1), ("leaves", 1), ("wood", 1))
+            }
+            half = ARENA / 2
+            ground = sim.create_box((half, half, 0.5), (half, half, -0.5), (1, 1, 1, 1))
+            c.changeVisualShape(ground, -1, textureUniqueId=self._textures["grass"])
+            for cx, cy, hx, hy in (
+                (half, -0.5, half + 1, 0.5),
+                (half, ARENA + 0.5, half + 1, 0.5),
+                (-0.5, half, 0.5, half),
+                (ARENA + 0.5, half, 0.5, half),
+            ):
+                wall = sim.create_box((hx, hy, 1.0), (cx, cy, 1.0), (1, 1, 1, 1))
+                c.changeVisualShape(wall, -1, textureUniqueId=self._textures["stone"])
+            for i, j in trees:
+                trunk = sim.create_box((0.5, 0.5, 1.0), (i + 0.5, j + 0.5, 1.0), (1, 1, 1, 1))
+                c.changeVisualShape(trunk, -1, textureUniqueId=self._textures["wood"])
+                leaves = sim.create_box((1.0, 1.0, 0.75), (i + 0.5, j + 0.5, 2.75), (1, 1, 1, 1))
+                c.changeVisualShape(leaves, -1, textureUniqueId=self._textures["leaves"])
+            pi, pj = pillar
+            for k in range(3):
+                block = sim.create_box((0.5, 0.5, 0.5), (pi + 0.5, pj + 0.5, k + 0.5), (1, 1, 1, 1))
+                c.changeVisualShape(block, -1, textureUniqueId=self._textures["diamond"])
+            self.avatar = self._make_avatar()
+        self._built = True
+
+    def _make_avatar(self) -> int:
+        """Head, body, two arms, two legs: one body with six box visuals (the player's skin colours)."""
+        c = self.sim.client
+        parts = [  # half extents, offset from the feet, colour
+            ((0.22, 0.22, 0.22), (0.0, 0.0, 1.53), (0.85, 0.65, 0.5, 1)),  # head
+            ((0.12, 0.25, 0.36), (0.0, 0.0, 0.95), (0.2, 0.6, 0.75, 1)),  # body
+            ((0.1, 0.1, 0.36), (0.0, 0.35, 0.95), (0.85, 0.65, 0.5, 1)),  # left arm
+            ((0.1, 0.1, 0.36), (0.0, -0.35, 0.95), (0.85, 0.65, 0.5, 1)),  # right arm
+            ((0.11, 0.11, 0.3), (0.0, 0.13, 0.3), (0.25, 0.25, 0.6, 1)),  # left leg
+            ((0.11, 0.11, 0.3), (0.0, -0.13, 0.3), (0.25, 0.25, 0.6, 1)),  # right leg
+        ]
+        vis = c.createVisualShapeArray(
+            shapeTypes=[p.GEOM_BOX] * len(parts),
+            halfExtents=[h for h, _, _ in parts],
+            visualFramePositions=[o for _, o, _ in parts],
+            rgbaColors=[col for _, _, col in parts],
+        )
+        return int(c.createMultiBody(baseMass=0, baseVisualShapeIndex=vis, basePosition=(0, 0, 0)))
+
+    def _draw_tpv_rig(self) -> tuple[CameraSpec, ...]:
+        """8 cameras around the arena at random yaw, distance and height, all aimed at the play area."""
+        r = self.np_random
+        base = r.uniform(0, 360)
+        cams = []
+        for k in range(N_TPV):
+            yaw = base + k * 360.0 / N_TPV + r.uniform(-15, 15)
+            target = (ARENA / 2 + r.uniform(-1.5, 1.5), ARENA / 2 + r.uniform(-1.5, 1.5), 0.5)
+            cams.append(
+                CameraSpec(
+                    target=target,
+                    distance=float(r.uniform(9.0, 13.0)),
+                    yaw=float(yaw),
+                    pitch=float(r.uniform(-55, -30)),
+                    fov=65.0,
+                    near=0.1,
+                    far=60.0,
+                )
+            )
+        return tuple(cams)
+
+    # --- gymnasium API -----------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        r = self.np_random
+        # player in the first quarter, pillar in the last half, trees in between but not on either
+        start = np.array([r.uniform(1.5, 3.5), r.uniform(1.5, ARENA - 1.5)])
+        pillar = (int(r.integers(ARENA // 2 + 1, ARENA - 1)), int(r.integers(1, ARENA - 1)))
+        trees: list[tuple[int, int]] = []
+        while len(trees) < N_TREES:
+            cell = (int(r.integers(4, ARENA - 1)), int(r.integers(0, ARENA)))
+            if cell == pillar or cell in trees or abs(cell[0] - pillar[0]) + abs(cell[1] - pillar[1]) < 2:
+                continue
+            trees.append(cell)
+        self.pillar = np.asarray(pillar, dtype=np.int64)
+        self.blocked = set(trees) | {pillar}
+        self.trees = trees
+        self.pos = start
+        self.yaw = float(r.uniform(-60, 60))
+        self._build(trees, pillar)
+        self.tpv_cameras = self._draw_tpv_rig()
+        self._tpv_views = [cam.view_matrix() for cam in self.tpv_cameras]
+        self._tpv_projections = [cam.projection_matrix() for cam in self.tpv_cameras]
+        self._place_avatar()
+        self._steps = 0
+        self._d0 = self._distance()
+        self._best = self._d0
+        return self.render_fpv(), self._info(self.state())
+
+    def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = int(action)
+        if not 0 <= a < len(ACTIONS):
+            raise ValueError(f"action must be in [0, {len(ACTIONS) - 1}], got {a}")
+        name = ACTIONS[a]
+        if name.startswith("turn"):
+            self.yaw += TURN if name == "turn_left" else -TURN
+        else:
+            th = math.radians(self.yaw)
+            fwd, left = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+            move = {"forward": fwd, "backward": -fwd, "strafe_left": left, "strafe_right": -left}[name] * MOVE
+            cand = self.pos + move
+            if self._free(cand):
+                self.pos = cand
+        self._place_avatar()
+        self._steps += 1
+        s = self.state()
+        reward = -0.1 * s.distance + 10.0 * float(s.is_success)
+        terminated = bool(self.terminate_on_success and s.is_success)
+        return self.render_fpv(), float(reward), terminated, self._steps >= self.max_steps, self._info(s)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        cam = CameraSpec(
+            target=(ARENA / 2, ARENA / 2, 0.0),
+            distance=16.0,
+            yaw=-90.0,
+            pitch=-60.0,
+            fov=60.0,
+            near=0.1,
+            far=60.0,
+        )
+        return self.sim.render(cam.view_matrix(), cam.projection_matrix(), self.render_size)
+
+    def close(self) -> None:
+        self.sim.close()
+
+    # --- geometry ----------------------------------------------------------------------------------
+    def _free(self, xy: np.ndarray) -> bool:
+        """No overlap of the player's footprint (a disc) with walls, trees or the pillar."""
+        if not (RADIUS <= xy[0] <= ARENA - RADIUS and RADIUS <= xy[1] <= ARENA - RADIUS):
+            return False
+        for i, j in self.blocked:
+            nx, ny = min(max(xy[0], i), i + 1), min(max(xy[1], j), j + 1)
+            if (xy[0] - nx) ** 2 + (xy[1] - ny) ** 2 < RADIUS**2:
+                return False
+        return True
+
+    def _distance(self) -> float:
+        i, j = self.pillar
+        nx, ny = min(max(self.pos[0], i), i + 1), min(max(self.pos[1], j), j + 1)
+        return float(math.hypot(self.pos[0] - nx, self.pos[1] - ny))
+
+    def _place_avatar(self) -> None:
+        orn = p.getQuaternionFromEuler((0, 0, math.radians(self.yaw)))
+        self.sim.client.resetBasePositionAndOrientation(self.avatar, (self.pos[0], self.pos[1], 0.0), orn)
+
+    # --- cameras -----------------------------------------------------------------------------------
+    def render_fpv(self, size: int | None = None) -> np.ndarray:
+        th = math.radians(self.yaw)
+        eye = (self.pos[0] + 0.25 * math.cos(th), self.pos[1] + 0.25 * math.sin(th), EYE)
+        target = (eye[0] + math.cos(th), eye[1] + math.sin(th), EYE - 0.25)
+        view = tuple(p.computeViewMatrix(eye, target, (0, 0, 1)))
+        return self.sim.render(view, self._fpv_projection, size or self.image_size)
+
+    def render_tpv(self, views: list[int] | None = None, size: int | None = None) -> np.ndarray:
+        idx = range(len(self.tpv_cameras)) if views is None else views
+        s = size or self.image_size
+        return np.stack([self.sim.render(self._tpv_views[i], self._tpv_projections[i], s) for i in idx])
+
+    def tpv_view_matrices(self) -> np.ndarray:
+        return np.asarray(self._tpv_views, dtype=np.float32)
+
+    def tpv_projection_matrices(self) -> np.ndarray:
+        return np.asarray(self._tpv_projections, dtype=np.float32)
+
+    # --- state -------------------------------------------------------------------------------------
+    def state(self) -> BlockState:
+        d = self._distance()
+        self._best = min(self._best, d)
+        closed = max(0.0, (self._d0 - self._best) / self._d0) if self._d0 > 0 else 0.0
+        i, j = self.pillar
+        return BlockState(
+            player_position=np.array([self.pos[0], self.pos[1], 0.0]),
+            player_yaw=float(self.yaw),
+            pillar_position=np.array([i + 0.5, j + 0.5, 0.5]),
+            distance=d,
+            is_success=d <= 1.0,
+            continuous_reward=100.0 * min(1.0, closed),
+        )
+
+    @staticmethod
+    def _info(s: BlockState) -> dict[str, Any]:
+        return {"is_success": s.is_success, "distance": s.distance, "continuous_reward": s.continuous_reward}
+
+
+class BlockWorldExpert:
+    """Privileged oracle: A* over free cells to a cell next to the pillar, then turn-and-walk along the path
+    (turn while the heading is off by more than ``TURN``/2 degrees, else forward)."""
+
+    def __init__(self, env: BlockWorldReachEnv) -> None:
+        self.env = env
+        self.reset()
+
+    def reset(self) -> None:
+        self.path: list[tuple[float, float]] = []
+
+    def _plan(self) -> list[tuple[float, float]]:
+        env = self.env
+        start = (int(env.pos[0]), int(env.pos[1]))
+        pi, pj = (int(v) for v in env.pillar)
+        goals = {(pi + di, pj + dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))}
+        goals = {g for g in goals if 0 <= g[0] < ARENA and 0 <= g[1] < ARENA and g not in env.blocked}
+        frontier: list[tuple[float, tuple[int, int]]] = [(0.0, start)]
+        came: dict[tuple[int, int], tuple[int, int] | None] = {start: None}
+        cost = {start: 0.0}
+        end = None
+        while frontier:
+            _, cur = heapq.heappop(frontier)
+            if cur in goals:
+                end = cur
+                break
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+                nxt = (cur[0] + di, cur[1] + dj)
+                if not (0 <= nxt[0] < ARENA and 0 <= nxt[1] < ARENA) or nxt in env.blocked:
+                    continue
+                if (
+                    di
+                    and dj
+                    and ((cur[0] + di, cur[1]) in env.blocked or (cur[0], cur[1] + dj) in env.blocked)
+                ):
+                    continue  # no corner cutting
+                c = cost[cur] + math.hypot(di, dj)
+                if c < cost.get(nxt, math.inf):
+                    cost[nxt], came[nxt] = c, cur
+                    h = min(math.hypot(nxt[0] - g[0], nxt[1] - g[1]) for g in goals)
+                    heapq.heappush(frontier, (c + h, nxt))
+        if end is None:
+            return []
+        cells = []
+        node: tuple[int, int] | None = end
+        while node is not None:
+            cells.append(node)
+            node = came[node]
+        return [(i + 0.5, j + 0.5) for i, j in reversed(cells[:-1])] or [(end[0] + 0.5, end[1] + 0.5)]
+
+    def act(self) -> int:
+        env = self.env
+        if env.state().is_success:
+            target = env.pillar + 0.5
+            return self._steer(np.asarray(target, dtype=np.float64), allow_move=False)
+        if not self.path:
+            self.path = self._plan()
+        while self.path and np.linalg.norm(np.asarray(self.path[0]) - env.pos) < 0.3:
+            self.path.pop(0)
+        target = np.asarray(self.path[0]) if self.path else env.pillar + 0.5
+        return self._steer(np.asarray(target, dtype=np.float64), allow_move=True)
+
+    def _steer(self, target: np.ndarray, allow_move: bool) -> int:
+        env = self.env
+        d = target - env.pos
+        want = math.degrees(math.atan2(d[1], d[0]))
+        err = (want - env.yaw + 180.0) % 360.0 - 180.0
+        if abs(err) > TURN / 2 + 1e-6:
+            return ACTIONS.index("turn_left" if err > 0 else "turn_right")
+        if not allow_move:
+            return ACTIONS.index("turn_left") if err > 0 else ACTIONS.index("turn_right")
+        return ACTIONS.index("forward")

@@ -1,0 +1,115 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+from tpil.data.collect import CollectConfig, collect
+from tpil.data.dataset import open_dataset
+from tpil.envs.blockworld import ACTIONS, ARENA, BlockWorldExpert, BlockWorldReachEnv
+
+
+def test_checkers_and_spaces() -> None:
+    env = gym.make("tpil/BlockWorldReach-v0", image_size=32, max_steps=10).unwrapped
+    gym_check_env(env, skip_render_check=True)
+    sb3_check_env(env, warn=False)
+    assert isinstance(env.action_space, gym.spaces.Discrete) and env.action_space.n == 6 == len(ACTIONS)
+    env.close()
+
+
+def test_determinism_and_render_shapes() -> None:
+    def run(env: BlockWorldReachEnv, seed: int) -> tuple[np.ndarray, np.ndarray]:
+        ex = BlockWorldExpert(env)
+        obs, _ = env.reset(seed=seed)
+        frames = [obs]
+        for _ in range(6):
+            obs, *_ = env.step(ex.act())
+            frames.append(obs)
+        return np.stack(frames), env.render_tpv()
+
+    a, b = BlockWorldReachEnv(image_size=24), BlockWorldReachEnv(image_size=24)
+    fa, ta = run(a, 5)
+    run(b, 9)
+    fb, tb = run(b, 5)
+    np.testing.assert_array_equal(fa, fb)
+    np.testing.assert_array_equal(ta, tb)
+    assert fa.shape == (7, 24, 24, 3) and ta.shape == (8, 24, 24, 3) and fa.dtype == np.uint8
+    a.close()
+    b.close()
+
+
+def test_tpv_poses_change_between_trajectories() -> None:
+    env = BlockWorldReachEnv(image_size=16)
+    env.reset(seed=1)
+    m1 = env.tpv_view_matrices()
+    env.reset(seed=2)
+    m2 = env.tpv_view_matrices()
+    assert m1.shape == (8, 16) and not np.allclose(m1, m2)
+    env.close()
+
+
+def test_moves_turns_and_collisions() -> None:
+    env = BlockWorldReachEnv(image_size=16)
+    env.reset(seed=0)
+    env.yaw = 0.0
+    x0 = env.pos.copy()
+    env.step(ACTIONS.index("forward"))
+    np.testing.assert_allclose(env.pos, x0 + [0.35, 0.0])
+    env.step(ACTIONS.index("strafe_left"))
+    np.testing.assert_allclose(env.pos, x0 + [0.35, 0.35])
+    env.step(ACTIONS.index("turn_left"))
+    assert env.yaw == pytest.approx(15.0)
+    # walk into the west wall: the position stops at the wall and never leaves the arena
+    env.yaw = 180.0
+    for _ in range(30):
+        env.step(ACTIONS.index("forward"))
+    assert 0.3 - 1e-9 <= env.pos[0] < 0.7 and 0 < env.pos[1] < ARENA
+    # a blocked cell cannot be entered
+    i, j = env.pillar
+    env.pos = np.array([i - 0.31, j + 0.5])
+    env.yaw = 0.0
+    env.step(ACTIONS.index("forward"))
+    assert env.pos[0] < i
+    env.close()
+
+
+def test_expert_succeeds_on_95_percent() -> None:
+    env = BlockWorldReachEnv(image_size=16)
+    ex = BlockWorldExpert(env)
+    wins = 0
+    for seed in range(200, 220):
+        env.reset(seed=seed)
+        ex.reset()
+        reached = False
+        for _ in range(env.max_steps):
+            _, _, _, _, info = env.step(ex.act())
+            reached |= info["is_success"]
+        wins += reached
+    assert wins >= 19, f"expert reached the pillar in {wins}/20 episodes"
+    env.close()
+
+
+def test_collect_blockworld(tmp_path: Path) -> None:
+    out = tmp_path / "bw.h5"
+    collect(
+        CollectConfig(
+            env="blockworld",
+            trajectories=2,
+            views=3,
+            size=16,
+            out=str(out),
+            workers=1,
+            env_kwargs={"max_steps": 8},
+        ),
+        progress=False,
+    )
+    with open_dataset(out) as ds:
+        assert ds.attrs["tpv_rig"] == "per-trajectory" and "tpv_cameras" not in ds.attrs
+        t0, t1 = ds["traj_0000"], ds["traj_0001"]
+        assert t0.actions.dtype == np.int64 and t0.actions.shape == (8,)
+        assert t0.tpv.shape == (3, 8, 16, 16, 3)
+        assert not np.allclose(t0.attrs["tpv_view_matrices"], t1.attrs["tpv_view_matrices"])
