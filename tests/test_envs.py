@@ -11,19 +11,26 @@ from tpil.envs.experts import PandaPickExpert
 from tpil.envs.panda import LIFT_SUCCESS, PandaPickEnv
 
 ALL_IDS = sorted(tpil.ENV_IDS.values())
-CONTROLS = ["ee", "joint"]
+PANDA = ["tpil/PandaPick-v0"]
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
-@pytest.mark.parametrize("control", CONTROLS)
-def test_checkers_pass(env_id: str, control: str) -> None:
-    env = gym.make(env_id, image_size=32, control=control, max_steps=10)
+def test_every_registered_id_passes_both_checkers(env_id: str) -> None:
+    env = gym.make(env_id, image_size=32, max_steps=10)
     gym_check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped, warn=False)
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ALL_IDS)
+@pytest.mark.parametrize("control", ["ee", "joint"])
+def test_panda_checkers_pass_in_both_control_modes(control: str) -> None:
+    env = gym.make("tpil/PandaPick-v0", image_size=32, control=control, max_steps=10)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=False)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", PANDA)
 def test_same_seed_same_frames_and_expert_actions(env_id: str) -> None:
     def run(env: PandaPickEnv, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         expert = PandaPickExpert(env)

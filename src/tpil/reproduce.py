@@ -5,8 +5,10 @@ data, budget and seeds, ours next to the paper's numbers (Tables I and II, Panda
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -101,10 +103,17 @@ def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
             jobs.append((row, seed, {**base, **kw, "seed": seed, "out": out}))
     t0 = time.perf_counter()
     results: dict[str, dict[int, dict[str, Any]]] = {}
-    with ProcessPoolExecutor(max_workers=cfg.jobs) as pool:
-        for row, seed, res in pool.map(_run_one, jobs):
-            results.setdefault(row, {})[seed] = res
-            print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}", flush=True)
+    done: Iterator[tuple[str, int, dict[str, Any]]]
+    if cfg.jobs <= 1:
+        done = map(_run_one, jobs)
+    else:  # spawn, not fork: forking a process that has run torch's thread pools can deadlock
+        pool = ProcessPoolExecutor(max_workers=cfg.jobs, mp_context=multiprocessing.get_context("spawn"))
+        done = pool.map(_run_one, jobs)
+    for row, seed, res in done:
+        results.setdefault(row, {})[seed] = res
+        print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}", flush=True)
+    if cfg.jobs > 1:
+        pool.shutdown()
     paper = PAPER_TABLE1 if cfg.table == "1" else PAPER_TABLE2
     table = []
     for row in rows[cfg.table]:
