@@ -63,3 +63,21 @@ def test_export_video_unknown_trajectory(tiny_dataset: Path, tmp_path: Path) -> 
     r = tpil("export-video", str(tiny_dataset), "--traj", "traj_0000", "--out", str(tmp_path / "v.avi"))
     assert r.returncode == 2 and "--out" in r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
+    r = tpil(
+        "demo",
+        "--out",
+        str(tmp_path / "demo.h5"),
+        "--runs",
+        str(tmp_path / "runs"),
+        "--steps",
+        "2",
+        "--ppo-steps",
+        "64",
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    for needle in ("[demo 1/4]", "expert success", "dual-ae-v8", "tcn-multi", "ours (third-person)"):
+        assert needle in r.stdout
+    assert (tmp_path / "runs" / "dual-ae-v8" / "imitate-tpv" / "imitate.json").exists()
