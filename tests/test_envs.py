@@ -160,3 +160,19 @@ def test_bad_constructor_arguments() -> None:
         PandaPickEnv(control="torque")
     with pytest.raises(ValueError, match="image_size"):
         PandaPickEnv(image_size=8)
+
+
+@pytest.mark.parametrize("auto_grasp", [True, False])
+def test_auto_grasp_closes_the_gripper_near_the_object(auto_grasp: bool) -> None:
+    """The expert's motion with the gripper command forced open lifts the cube only with auto_grasp."""
+    env = PandaPickEnv(image_size=16, auto_grasp=auto_grasp)
+    expert = PandaPickExpert(env)
+    env.reset(seed=4)
+    lifted = False
+    for _ in range(env.max_steps):
+        a = expert.act()
+        a[3] = -1.0
+        _, _, _, _, info = env.step(a)
+        lifted |= info["is_success"]
+    assert lifted == auto_grasp
+    env.close()

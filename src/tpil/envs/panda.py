@@ -268,6 +268,9 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
     :param object_range: half-width in metres of the square, centred in the tray, where the object starts.
     :param ee_step: metres per step of end-effector motion at |action| = 1 (``"ee"`` mode).
     :param terminate_on_success: end the episode as soon as the object is lifted.
+    :param auto_grasp: (``"ee"`` mode) the gripper closes by itself, and stays closed, once the grasp point
+        is within 2 cm of the object: a task-design lever that makes the pick learnable by PPO in 1e5 steps
+        (DESIGN.md); off by default and in the datasets.
     :param low_poly: render the arm with its collision meshes (about 18x faster than the stock visuals).
     :param render_mode: ``"rgb_array"`` makes :meth:`render` return the first TPV camera at ``render_size``.
     """
@@ -284,6 +287,7 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
         object_range: float = 0.05,
         ee_step: float = 0.05,
         terminate_on_success: bool = False,
+        auto_grasp: bool = False,
         low_poly: bool = True,
         render_mode: str | None = None,
         render_size: int = 256,
@@ -301,6 +305,8 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
         self.object_range = float(object_range)
         self.ee_step = float(ee_step)
         self.terminate_on_success = terminate_on_success
+        self.auto_grasp = auto_grasp
+        self._latched = False
         self.render_mode = render_mode
         self.render_size = int(render_size)
         self.fpv_camera = FPV_CAMERA
@@ -357,6 +363,7 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self.robot.apply_ee(self.robot.ee_pose()[0], close=False)
         self._steps = 0
+        self._latched = False
         ee, _ = self.robot.ee_pose()
         self._d0 = float(np.linalg.norm(ee - np.asarray(pos)))
         self._best_d = self._d0
@@ -367,10 +374,15 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
         a = np.clip(a, self._act_low, self._act_high)
         if self.control == "ee":
             ee, _ = self.robot.ee_pose()
+            close = bool(a[3] > 0.0)
+            if self.auto_grasp:
+                obj = np.asarray(self.sim.client.getBasePositionAndOrientation(self.scene.object)[0])
+                self._latched = self._latched or float(np.linalg.norm(ee - obj)) < 0.02
+                close = close or self._latched
             target = ee + self.ee_step * a[:3]
             lo = np.array([TRAY_CENTER[0] - 0.2, TRAY_CENTER[1] - 0.2, TRAY_FLOOR_TOP + 0.005])
             hi = np.array([TRAY_CENTER[0] + 0.2, TRAY_CENTER[1] + 0.2, 0.4])
-            self.robot.apply_ee(np.clip(target, lo, hi), close=bool(a[3] > 0.0))
+            self.robot.apply_ee(np.clip(target, lo, hi), close=close)
             self.sim.step()
         else:
             for _ in range(self.sim.substeps):

@@ -45,6 +45,8 @@ class ImitateConfig:
     :param eval_every: env steps between evaluations of true success (keeps the best model).
     :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.
     :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
+    :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
+        ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
     """
 
     run: str
@@ -68,23 +70,26 @@ class ImitateConfig:
     learning_rate: float = 3e-4
     gamma: float = 0.95
     ent_coef: float = 0.0
+    auto_grasp: bool = True
 
 
-def _env_fn(env_id: str, size: int, max_steps: int, seed: int) -> Any:
+def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any]) -> Any:
     def make() -> Any:
         import gymnasium as gym
 
         import tpil  # noqa: F401
 
-        env = gym.make(env_id, image_size=size, max_steps=max_steps)
+        env = gym.make(env_id, image_size=size, max_steps=max_steps, **kwargs)
         env.reset(seed=seed)
         return env
 
     return make
 
 
-def make_vec_env(env_id: str, size: int, max_steps: int, n: int, seed: int, vec: str) -> VecEnv:
-    fns = [_env_fn(env_id, size, max_steps, seed + i) for i in range(n)]
+def make_vec_env(
+    env_id: str, size: int, max_steps: int, n: int, seed: int, vec: str, kwargs: dict[str, Any] | None = None
+) -> VecEnv:
+    fns = [_env_fn(env_id, size, max_steps, seed + i, kwargs or {}) for i in range(n)]
     venv: VecEnv = (
         SubprocVecEnv(fns, start_method="spawn") if vec == "subproc" and n > 1 else DummyVecEnv(fns)
     )
@@ -271,8 +276,11 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         wrapped = EmbeddingReward(venv, enc.fpv, demo["h"], xi_r)
         return _EnvRewardSwap(wrapped) if cfg.reward == "env" else wrapped
 
-    train_env = wrap(make_vec_env(demo["env_id"], enc.size, T, cfg.n_envs, cfg.seed, cfg.vec))
-    eval_env = wrap(make_vec_env(demo["env_id"], enc.size, T, min(cfg.n_envs, 4), cfg.seed + 5000, "dummy"))
+    kw = env_kwargs(demo["env_id"], cfg.auto_grasp)
+    train_env = wrap(make_vec_env(demo["env_id"], enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw))
+    eval_env = wrap(
+        make_vec_env(demo["env_id"], enc.size, T, min(cfg.n_envs, 4), cfg.seed + 5000, "dummy", kw)
+    )
     policy_kwargs = {"net_arch": {"pi": [enc.h_dim, enc.h_dim], "vf": [enc.h_dim, enc.h_dim]}}
     model = PPO(
         "MlpPolicy",
@@ -319,9 +327,15 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     return result
 
 
-def evaluate_random(env_id: str, size: int, max_steps: int, episodes: int, seed: int) -> dict[str, Any]:
-    """The random-policy row: uniform actions, same episodes and success definition."""
-    venv = make_vec_env(env_id, size, max_steps, 4, seed, "dummy")
+def env_kwargs(env_id: str, auto_grasp: bool) -> dict[str, Any]:
+    return {"auto_grasp": auto_grasp} if env_id == "tpil/PandaPick-v0" else {}
+
+
+def evaluate_random(
+    env_id: str, size: int, max_steps: int, episodes: int, seed: int, auto_grasp: bool = True
+) -> dict[str, Any]:
+    """The random-policy row: uniform actions, same episodes, env settings and success definition."""
+    venv = make_vec_env(env_id, size, max_steps, 4, seed, "dummy", env_kwargs(env_id, auto_grasp))
     try:
         return run_episodes(venv, episodes, None, seed)
     finally:
