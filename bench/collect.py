@@ -19,8 +19,10 @@ from pathlib import Path
 from tpil.data.collect import CollectConfig, collect, make_env, make_expert, rollout
 
 
-def rollout_fps(env_id: str, low_poly: bool, trajectories: int, views: int, size: int) -> dict[str, float]:
-    env = make_env(env_id, size, {"low_poly": low_poly})
+def rollout_fps(
+    env_id: str, low_poly: bool | None, trajectories: int, views: int, size: int
+) -> dict[str, float]:
+    env = make_env(env_id, size, {} if low_poly is None else {"low_poly": low_poly})
     expert = make_expert(env)
     rollout(env, expert, 10_000, views)  # warm-up
     frames = 0
@@ -45,6 +47,7 @@ def main() -> None:
 
     low = rollout_fps(a.env, True, a.trajectories, a.views, a.size)
     stock = rollout_fps(a.env, False, a.stock_trajectories, a.views, a.size)
+    block = rollout_fps("tpil/BlockWorldReach-v0", None, a.trajectories, 8, a.size)
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         summary = collect(
@@ -68,12 +71,14 @@ def main() -> None:
         "rollout_stock": stock,
         "ratio_low_poly_over_stock": low["frames_per_s"] / stock["frames_per_s"],
         "collect_end_to_end_low_poly": e2e,
+        "rollout_blockworld": block,
     }
     print(f"{'rig':<34}{'frames':>8}{'seconds':>9}{'frames/s':>10}")
     for label, r in (
         ("low-poly, 1 process", low),
         ("stock meshes, 1 process", stock),
         ("low-poly, collect(), all cores", e2e),
+        ("block world (8 TPV), 1 process", block),
     ):
         print(f"{label:<34}{r['frames']:>8}{r['seconds']:>9.2f}{r['frames_per_s']:>10.0f}")
     print(f"ratio low-poly / stock (1 process each): {result['ratio_low_poly_over_stock']:.1f}x")

@@ -175,8 +175,12 @@ def run_reproduce(a: argparse.Namespace) -> None:
         with_steps,
     )
 
-    if a.env != "panda":
-        raise TpilError(f"--env: only panda has a dataset for these tables so far, got {a.env!r}")
+    if a.env not in ("panda", "blockworld"):
+        raise TpilError(f"--env must be panda or blockworld, got {a.env!r}")
+    if a.data is None:
+        a.data = f"data/{a.env}.h5"
+    if a.out is None:
+        a.out = "results" if a.env == "panda" else f"results/{a.env}"
     if a.table == "3":
         t3 = Table3Config(
             data=a.data,
@@ -335,12 +339,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--quiet", action="store_true", help="no progress bar")
 
     r = sub.add_parser("reproduce", help="train and evaluate every row of a paper table")
-    r.add_argument("--env", default="panda", help="panda (default)")
+    r.add_argument("--env", default="panda", help="panda (default) | blockworld")
     r.add_argument(
         "--table", required=True, help="1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation)"
     )
-    r.add_argument("--data", default="data/panda.h5", help="dataset (default data/panda.h5)")
-    r.add_argument("--out", default="results", help="runs and JSON go here (default results/)")
+    r.add_argument("--data", default=None, help="dataset (default data/ENV.h5)")
+    r.add_argument("--out", default=None, help="runs and JSON (default results/, results/blockworld/)")
     r.add_argument("--budget", default=None, help="quick (300 steps) | paper (1500 steps, default)")
     r.add_argument("--steps", type=int, default=None, help="steps per row (overrides --budget)")
     r.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
