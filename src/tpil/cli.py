@@ -146,7 +146,7 @@ def run_evaluate(a: argparse.Namespace) -> None:
 
     rows = []
     for run in a.runs:
-        rows.append((run, evaluate_run(run, a.data, a.metric)))
+        rows.append((run, evaluate_run(run, a.data, a.metric, a.frames)))
     print(format_table(rows))
     print("test split: alignment = mean |i - nn(i)| / L over trajectories and TPV views (lower is better)")
 
@@ -318,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("runs", nargs="+", help="run directories")
     e.add_argument("--data", default=None, help="dataset (default: the one the run was trained on)")
     e.add_argument("--metric", default="euclidean", choices=["euclidean", "cosine"])
+    e.add_argument("--frames", type=int, default=None, help="only the first N steps of each trajectory")
 
     m = sub.add_parser("imitate", help="PPO from one demonstration with the embedding reward")
     m.add_argument("run", help="trained representation run directory")

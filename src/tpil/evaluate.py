@@ -30,17 +30,21 @@ def embed_frames(model: nn.Module, frames: np.ndarray, view: str, batch: int = 2
     return np.concatenate(out)
 
 
-def evaluate_model(model: nn.Module, store: FrameStore, metric: str = "euclidean") -> dict[str, Any]:
+def evaluate_model(
+    model: nn.Module, store: FrameStore, metric: str = "euclidean", frames: int | None = None
+) -> dict[str, Any]:
     """For every trajectory and TPV view: FPV frames as queries, that view's frames as references.
 
+    :param frames: use only the first ``frames`` steps of every trajectory (L = frames); None: all.
     :return: means of alignment error, cycle error and Kendall's tau, plus per-view alignment errors.
     """
     per_view: dict[int, list[float]] = {}
     al, cy, kt = [], [], []
     for fpv, tpv in zip(store.fpv, store.tpv, strict=True):
-        h_f = embed_frames(model, fpv, "fpv")
+        n = len(fpv) if frames is None else min(frames, len(fpv))
+        h_f = embed_frames(model, fpv[:n], "fpv")
         for v in range(tpv.shape[0]):
-            h_t = embed_frames(model, tpv[v], "tpv")
+            h_t = embed_frames(model, tpv[v, :n], "tpv")
             e = alignment_error(h_f, h_t, metric)
             al.append(e)
             cy.append(cycle_error(h_f, h_t, metric))
@@ -54,6 +58,7 @@ def evaluate_model(model: nn.Module, store: FrameStore, metric: str = "euclidean
         "per_view_alignment_error": {str(v): float(np.mean(x)) for v, x in per_view.items()},
         "trajectories": store.names,
         "metric": metric,
+        "frames": frames,
     }
 
 
@@ -75,8 +80,11 @@ def load_run(run: str | Path) -> tuple[nn.Module, dict[str, Any]]:
     return model, config
 
 
-def evaluate_run(run: str | Path, data: str | None = None, metric: str = "euclidean") -> dict[str, Any]:
-    """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run."""
+def evaluate_run(
+    run: str | Path, data: str | None = None, metric: str = "euclidean", frames: int | None = None
+) -> dict[str, Any]:
+    """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run
+    (``eval-first<frames>.json`` when restricted to the first ``frames`` steps)."""
     model, config = load_run(run)
     path = data or config["data"]["path"]
     with open_dataset(path) as ds:
@@ -88,9 +96,11 @@ def evaluate_run(run: str | Path, data: str | None = None, metric: str = "euclid
         if not ds.split_names("test"):
             raise TpilError(f"{path}: has no test split")
         store = FrameStore.load(ds, "test")
-    result = evaluate_model(model, store, metric)
+    if frames is not None and frames < 2:
+        raise TpilError(f"--frames must be at least 2, got {frames}")
+    result = evaluate_model(model, store, metric, frames)
     result |= {"run": str(run), "data": str(path), "model": config["model"]}
-    ckpt.write_json(Path(run) / "eval.json", result)
+    ckpt.write_json(Path(run) / ("eval.json" if frames is None else f"eval-first{frames}.json"), result)
     return result
 
 
