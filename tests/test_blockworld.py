@@ -113,3 +113,52 @@ def test_collect_blockworld(tmp_path: Path) -> None:
         assert t0.actions.dtype == np.int64 and t0.actions.shape == (8,)
         assert t0.tpv.shape == (3, 8, 16, 16, 3)
         assert not np.allclose(t0.attrs["tpv_view_matrices"], t1.attrs["tpv_view_matrices"])
+
+
+def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
+    """The representation and imitation steps take the block world as they are; Discrete -> categorical."""
+    from stable_baselines3.common.distributions import CategoricalDistribution
+
+    from tpil.evaluate import evaluate_run
+    from tpil.rl.imitate import ImitateConfig, imitate
+    from tpil.train import TrainConfig, train
+
+    data = tmp_path / "bw.h5"
+    collect(
+        CollectConfig(
+            env="blockworld",
+            trajectories=5,
+            views=3,
+            size=32,
+            out=str(data),
+            workers=1,
+            env_kwargs={"max_steps": 10},
+        ),
+        progress=False,
+    )
+    run = tmp_path / "rep"
+    train(
+        TrainConfig(
+            data=str(data), out=str(run), steps=2, k=4, xi=2, groups=2, h_groups=2, h_views=2, width=4
+        ),
+        progress=False,
+    )
+    assert 0.0 <= evaluate_run(run)["alignment_error"] <= 1.0
+    cfg = ImitateConfig(
+        run=str(run),
+        demo="tpv",
+        steps=128,
+        n_envs=2,
+        vec="dummy",
+        eval_every=64,
+        eval_episodes=2,
+        final_episodes=2,
+        n_steps=64,
+        batch_size=64,
+    )
+    r = imitate(cfg, progress=False)
+    assert 0.0 <= r["success_rate"] <= 1.0
+    from stable_baselines3 import PPO
+
+    model = PPO.load(run / "imitate-tpv" / "best_model.zip", device="cpu")
+    assert isinstance(model.policy.action_dist, CategoricalDistribution)
