@@ -27,7 +27,7 @@ import numpy as np
 import pybullet as p
 from gymnasium import spaces
 
-from tpil.envs.cameras import CameraSpec
+from tpil.envs.cameras import CameraSpec, TPVRig
 from tpil.envs.sim import Sim
 
 ARENA = 12  # blocks per side; cells (i, j) with 0 <= i, j < ARENA, centre at (i + 0.5, j + 0.5)
@@ -115,8 +115,7 @@ class BlockWorldReachEnv(gym.Env[np.ndarray, np.int64]):
         self.sim = Sim(timestep=1.0 / 240.0, substeps=1)
         self._fpv_projection = tuple(p.computeProjectionMatrixFOV(70.0, 1.0, 0.05, 40.0))
         self.tpv_cameras: tuple[CameraSpec, ...] = ()
-        self._tpv_views: list[tuple[float, ...]] = []
-        self._tpv_projections: list[tuple[float, ...]] = []
+        self.rig = TPVRig(())
         self._textures: dict[str, int] = {}
         self._built = False
         self.pos = np.zeros(2)
@@ -224,8 +223,7 @@ class BlockWorldReachEnv(gym.Env[np.ndarray, np.int64]):
         self.yaw = float(r.uniform(-60, 60))
         self._build(trees, pillar)
         self.tpv_cameras = self._draw_tpv_rig()
-        self._tpv_views = [cam.view_matrix() for cam in self.tpv_cameras]
-        self._tpv_projections = [cam.projection_matrix() for cam in self.tpv_cameras]
+        self.rig = TPVRig(self.tpv_cameras)
         self._place_avatar()
         self._steps = 0
         self._d0 = self._distance()
@@ -299,15 +297,14 @@ class BlockWorldReachEnv(gym.Env[np.ndarray, np.int64]):
         return self.sim.render(view, self._fpv_projection, size or self.image_size)
 
     def render_tpv(self, views: list[int] | None = None, size: int | None = None) -> np.ndarray:
-        idx = range(len(self.tpv_cameras)) if views is None else views
-        s = size or self.image_size
-        return np.stack([self.sim.render(self._tpv_views[i], self._tpv_projections[i], s) for i in idx])
+        """Images of this episode's cameras (all, or the listed ones), (V, S, S, 3) uint8."""
+        return self.rig.render(self.sim, size or self.image_size, views)
 
     def tpv_view_matrices(self) -> np.ndarray:
-        return np.asarray(self._tpv_views, dtype=np.float32)
+        return self.rig.view_matrices()
 
     def tpv_projection_matrices(self) -> np.ndarray:
-        return np.asarray(self._tpv_projections, dtype=np.float32)
+        return self.rig.projection_matrices()
 
     # --- state -------------------------------------------------------------------------------------
     def state(self) -> BlockState:

@@ -9,6 +9,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pybullet as p
 
+from tpil.envs.sim import Sim
+
 Vec3 = tuple[float, float, float]
 
 
@@ -106,3 +108,27 @@ class EgoCamera:
 def look_down_pitch(height: float, horizontal: float) -> float:
     """Pitch in degrees (negative: down) of a camera ``height`` above, ``horizontal`` away from a target."""
     return -math.degrees(math.atan2(height, horizontal))
+
+
+class TPVRig:
+    """Third-person cameras with their view and projection matrices computed once."""
+
+    def __init__(self, cameras: tuple[CameraSpec, ...]) -> None:
+        self.cameras = tuple(cameras)
+        self.views = [cam.view_matrix() for cam in self.cameras]
+        self.projections = [cam.projection_matrix() for cam in self.cameras]
+
+    def __len__(self) -> int:
+        return len(self.cameras)
+
+    def render(self, sim: Sim, size: int, views: list[int] | None = None) -> np.ndarray:
+        """(V, S, S, 3) uint8 images of all cameras, or of the listed ones."""
+        idx = range(len(self.cameras)) if views is None else views
+        return np.stack([sim.render(self.views[i], self.projections[i], size) for i in idx])
+
+    def view_matrices(self) -> np.ndarray:
+        """(V, 16) column-major OpenGL view matrices."""
+        return np.asarray(self.views, dtype=np.float32)
+
+    def projection_matrices(self) -> np.ndarray:
+        return np.asarray(self.projections, dtype=np.float32)

@@ -34,7 +34,7 @@ import pybullet as p
 import pybullet_data
 from gymnasium import spaces
 
-from tpil.envs.cameras import CameraSpec, EgoCamera, ring_rig
+from tpil.envs.cameras import CameraSpec, EgoCamera, TPVRig, ring_rig
 from tpil.envs.sim import Sim
 
 ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
@@ -322,8 +322,7 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
         self.low_poly = low_poly
         self.sim = Sim(timestep=1.0 / 240.0, substeps=10)
         self._build()
-        self._tpv_views = [cam.view_matrix() for cam in self.tpv_cameras]
-        self._tpv_projections = [cam.projection_matrix() for cam in self.tpv_cameras]
+        self.rig = TPVRig(self.tpv_cameras)
         self._fpv_projection = self.fpv_camera.projection_matrix()
         self._rest_z = TRAY_FLOOR_TOP + OBJECT_HALF
         self._steps = 0
@@ -398,7 +397,7 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        return self.sim.render(self._tpv_views[0], self._tpv_projections[0], self.render_size)
+        return self.rig.render(self.sim, self.render_size, [0])[0]
 
     def close(self) -> None:
         self.sim.close()
@@ -412,16 +411,13 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def render_tpv(self, views: list[int] | None = None, size: int | None = None) -> np.ndarray:
         """Images of the fixed cameras (all, or the listed ones), (V, S, S, 3) uint8."""
-        idx = range(len(self.tpv_cameras)) if views is None else views
-        s = size or self.image_size
-        return np.stack([self.sim.render(self._tpv_views[i], self._tpv_projections[i], s) for i in idx])
+        return self.rig.render(self.sim, size or self.image_size, views)
 
     def tpv_view_matrices(self) -> np.ndarray:
-        """(V, 16) column-major view matrices of the TPV rig."""
-        return np.asarray(self._tpv_views, dtype=np.float32)
+        return self.rig.view_matrices()
 
     def tpv_projection_matrices(self) -> np.ndarray:
-        return np.asarray(self._tpv_projections, dtype=np.float32)
+        return self.rig.projection_matrices()
 
     # --- state --------------------------------------------------------------------------------------
     def state(self) -> PandaState:
