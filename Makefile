@@ -24,7 +24,7 @@ test: lint
 	$(BIN)/pytest -q -n 2
 
 test-slow: $(STAMP)
-	$(BIN)/pytest -q -n 2 -m slow
+	$(BIN)/pytest -q -n 2 -m slow || test $$? -eq 5  # 5: no slow tests collected
 
 bench: $(STAMP)
 	$(BIN)/python bench/collect.py
