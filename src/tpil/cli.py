@@ -205,7 +205,13 @@ def run_reproduce(a: argparse.Namespace) -> None:
             overrides.append((key, val))
     seeds = tuple(int(s) for s in a.seeds.split(","))
     cfg = ReproduceConfig(
-        table=a.table, data=a.data, out=a.out, seeds=seeds, jobs=a.jobs, overrides=tuple(overrides)
+        table=a.table,
+        data=a.data,
+        out=a.out,
+        seeds=seeds,
+        jobs=a.jobs,
+        overrides=tuple(overrides),
+        env=a.env,
     )
     cfg = with_steps(cfg, a.budget, a.steps)
     summary = reproduce(cfg)

@@ -68,6 +68,7 @@ class ReproduceConfig:
     seeds: tuple[int, ...] = (0, 1, 2)
     jobs: int = 2
     overrides: tuple[tuple[str, Any], ...] = ()
+    env: str = "panda"
 
 
 def _run_one(job: tuple[str, int, dict[str, Any]]) -> tuple[str, int, dict[str, Any]]:
@@ -125,11 +126,13 @@ def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
                 "alignment_error_mean": float(np.mean(errs)),
                 "alignment_error_std": float(np.std(errs)),
                 "per_seed": errs,
-                "paper": ref[1] if isinstance(ref, tuple) else ref,
+                "paper": (ref[0] if cfg.env == "blockworld" else ref[1]) if isinstance(ref, tuple) else ref,
             }
         )
     summary = {
         "table": cfg.table,
+        "env": cfg.env,
+        "paper_column": "Minecraft" if cfg.env == "blockworld" and cfg.table == "1" else "Panda",
         "data": cfg.data,
         "steps": cfg.steps,
         "seeds": list(cfg.seeds),
