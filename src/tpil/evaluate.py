@@ -14,13 +14,12 @@ from tpil.data.dataset import open_dataset
 from tpil.data.samplers import FrameStore
 from tpil.errors import TpilError
 from tpil.metrics import alignment_error, cycle_error, kendall_tau
+from tpil.models import to_images
 
 
 @torch.no_grad()
 def embed_frames(model: nn.Module, frames: np.ndarray, view: str, batch: int = 256) -> np.ndarray:
     """uint8 (T, H, W, 3) -> h (T, h_dim) with the encoder of ``view`` ("fpv" / "tpv"), eval mode."""
-    from tpil.train import to_images
-
     was_training = model.training
     model.eval()
     out = []

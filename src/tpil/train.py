@@ -6,7 +6,6 @@ config is saved as ``config.json`` in the run directory.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import shutil
@@ -27,7 +26,7 @@ from tpil import losses
 from tpil.data.dataset import open_dataset
 from tpil.data.samplers import Batch, FrameStore, MultiViewSampler
 from tpil.errors import DatasetError, TpilError
-from tpil.models import TCN, DualAutoEncoder, check_image_size
+from tpil.models import TCN, DualAutoEncoder, check_image_size, to_images
 from tpil.models.dual_ae import V_DIMS
 
 MODELS = ("dual-ae", "tcn-multi", "tcn-single")
@@ -114,13 +113,6 @@ def build_model(cfg: TrainConfig, size: int) -> nn.Module:
     if cfg.model == "dual-ae":
         return DualAutoEncoder(size, cfg.h_dim, cfg.v_dim, cfg.width)
     return TCN(size, cfg.h_dim, cfg.width)
-
-
-def to_images(frames: np.ndarray, channels_last: bool = False) -> torch.Tensor:
-    """uint8 (..., H, W, 3) -> float (N, 3, H, W) in [0, 1]."""
-    x = torch.from_numpy(np.ascontiguousarray(frames)).reshape(-1, *frames.shape[-3:])
-    x = x.permute(0, 3, 1, 2).float().div_(255.0)  # (N, H, W, 3) -> (N, 3, H, W)
-    return x.contiguous(memory_format=torch.channels_last) if channels_last else x.contiguous()
 
 
 Objective = Callable[[nn.Module, Batch, TrainConfig, torch.Generator], tuple[torch.Tensor, dict[str, float]]]
@@ -416,13 +408,3 @@ def train(
     final["train_seconds"] = time.perf_counter() - t0
     ckpt.write_json(run / "train_summary.json", {**final, "history": history})
     return final
-
-
-def summary_line(cfg: TrainConfig, result: dict[str, Any]) -> str:
-    return json.dumps(
-        {
-            "model": cfg.model,
-            "v_dim": cfg.v_dim,
-            **{k: result[k] for k in ("alignment_error", "cycle_error", "kendall_tau")},
-        }
-    )

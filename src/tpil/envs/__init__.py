@@ -18,19 +18,14 @@ ENV_IDS: dict[str, str] = {
 }
 
 
+ENTRY_POINTS: dict[str, str] = {
+    "tpil/PandaPick-v0": "tpil.envs.panda:PandaPickEnv",
+    "tpil/BlockWorldReach-v0": "tpil.envs.blockworld:BlockWorldReachEnv",
+}
+
+
 def register_envs() -> None:
     """Register the tpil environments with Gymnasium (idempotent)."""
-    if "tpil/PandaPick-v0" not in gym.registry:
-        gym.register(
-            id="tpil/PandaPick-v0",
-            entry_point="tpil.envs.panda:PandaPickEnv",
-            max_episode_steps=None,
-            disable_env_checker=True,
-        )
-    if "tpil/BlockWorldReach-v0" not in gym.registry:
-        gym.register(
-            id="tpil/BlockWorldReach-v0",
-            entry_point="tpil.envs.blockworld:BlockWorldReachEnv",
-            max_episode_steps=None,
-            disable_env_checker=True,
-        )
+    for env_id, entry_point in ENTRY_POINTS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=None, disable_env_checker=True)

@@ -27,7 +27,7 @@ import numpy as np
 import pybullet as p
 from gymnasium import spaces
 
-from tpil.envs.cameras import CameraSpec, TPVRig
+from tpil.envs.cameras import CameraSpec, TPVRig, TPVRigViews
 from tpil.envs.sim import Sim
 
 ARENA = 12  # blocks per side; cells (i, j) with 0 <= i, j < ARENA, centre at (i + 0.5, j + 0.5)
@@ -81,7 +81,7 @@ class BlockState:
     continuous_reward: float
 
 
-class BlockWorldReachEnv(gym.Env[np.ndarray, np.int64]):
+class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
     """Reach the diamond pillar. Observation: FPV RGB (S, S, 3) uint8; actions ``Discrete(6)``.
 
     :param image_size: image side (>= 16). :param max_steps: episode length.
@@ -295,16 +295,6 @@ class BlockWorldReachEnv(gym.Env[np.ndarray, np.int64]):
         target = (eye[0] + math.cos(th), eye[1] + math.sin(th), EYE - 0.25)
         view = tuple(p.computeViewMatrix(eye, target, (0, 0, 1)))
         return self.sim.render(view, self._fpv_projection, size or self.image_size)
-
-    def render_tpv(self, views: list[int] | None = None, size: int | None = None) -> np.ndarray:
-        """Images of this episode's cameras (all, or the listed ones), (V, S, S, 3) uint8."""
-        return self.rig.render(self.sim, size or self.image_size, views)
-
-    def tpv_view_matrices(self) -> np.ndarray:
-        return self.rig.view_matrices()
-
-    def tpv_projection_matrices(self) -> np.ndarray:
-        return self.rig.projection_matrices()
 
     # --- state -------------------------------------------------------------------------------------
     def state(self) -> BlockState:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -105,11 +104,6 @@ class EgoCamera:
         return projection_matrix(self.fov, self.near, self.far)
 
 
-def look_down_pitch(height: float, horizontal: float) -> float:
-    """Pitch in degrees (negative: down) of a camera ``height`` above, ``horizontal`` away from a target."""
-    return -math.degrees(math.atan2(height, horizontal))
-
-
 class TPVRig:
     """Third-person cameras with their view and projection matrices computed once."""
 
@@ -132,3 +126,22 @@ class TPVRig:
 
     def projection_matrices(self) -> np.ndarray:
         return np.asarray(self.projections, dtype=np.float32)
+
+
+class TPVRigViews:
+    """The third-person part of an env's API, for envs that hold ``self.rig``, ``self.sim`` and
+    ``self.image_size``."""
+
+    rig: TPVRig
+    sim: Sim
+    image_size: int
+
+    def render_tpv(self, views: list[int] | None = None, size: int | None = None) -> np.ndarray:
+        """Images of the env's TPV cameras (all, or the listed ones), (V, S, S, 3) uint8."""
+        return self.rig.render(self.sim, size or self.image_size, views)
+
+    def tpv_view_matrices(self) -> np.ndarray:
+        return self.rig.view_matrices()
+
+    def tpv_projection_matrices(self) -> np.ndarray:
+        return self.rig.projection_matrices()

@@ -34,7 +34,7 @@ import pybullet as p
 import pybullet_data
 from gymnasium import spaces
 
-from tpil.envs.cameras import CameraSpec, EgoCamera, TPVRig, ring_rig
+from tpil.envs.cameras import CameraSpec, EgoCamera, TPVRig, TPVRigViews, ring_rig
 from tpil.envs.sim import Sim
 
 ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
@@ -257,7 +257,7 @@ class PandaState:
     continuous_reward: float
 
 
-class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
+class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
     """Pick the object out of the tray and lift it 5 cm; observation is the FPV RGB image (H, W, 3) uint8.
 
     :param control: ``"ee"`` (end-effector displacement + gripper, default) or ``"joint"`` (the paper's
@@ -408,16 +408,6 @@ class PandaPickEnv(gym.Env[np.ndarray, np.ndarray]):
         pos, orn = self.robot.hand_pose()
         view = self.fpv_camera.view_matrix(pos, orn)
         return self.sim.render(view, self._fpv_projection, size or self.image_size)
-
-    def render_tpv(self, views: list[int] | None = None, size: int | None = None) -> np.ndarray:
-        """Images of the fixed cameras (all, or the listed ones), (V, S, S, 3) uint8."""
-        return self.rig.render(self.sim, size or self.image_size, views)
-
-    def tpv_view_matrices(self) -> np.ndarray:
-        return self.rig.view_matrices()
-
-    def tpv_projection_matrices(self) -> np.ndarray:
-        return self.rig.projection_matrices()
 
     # --- state --------------------------------------------------------------------------------------
     def state(self) -> PandaState:

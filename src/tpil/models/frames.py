@@ -8,6 +8,7 @@ The decoder mirrors it.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -94,3 +95,10 @@ class FrameDecoder(nn.Module):
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.net(z[:, :, None, None]))  # (B, z_dim) -> (B, z_dim, 1, 1) -> (B, 3, S, S)
+
+
+def to_images(frames: np.ndarray, channels_last: bool = False) -> torch.Tensor:
+    """uint8 (..., H, W, 3) -> float (N, 3, H, W) in [0, 1]."""
+    x = torch.from_numpy(np.ascontiguousarray(frames)).reshape(-1, *frames.shape[-3:])
+    x = x.permute(0, 3, 1, 2).float().div_(255.0)  # (N, H, W, 3) -> (N, 3, H, W)
+    return x.contiguous(memory_format=torch.channels_last) if channels_last else x.contiguous()

@@ -7,7 +7,6 @@ uses its single encoder for both).
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from dataclasses import asdict, dataclass
@@ -359,7 +358,3 @@ def format_result(name: str, r: dict[str, Any]) -> str:
         f"{name:<34} success {r['success_rate']:.2f}   continuous reward "
         f"{r['continuous_reward_mean']:.1f} +- {r['continuous_reward_std']:.1f}   ({r['episodes']} episodes)"
     )
-
-
-def dumps(obj: Any) -> str:
-    return json.dumps(obj, indent=2)
