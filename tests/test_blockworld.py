@@ -10,6 +10,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from tpil.data.collect import CollectConfig, collect
 from tpil.data.dataset import open_dataset
+from tpil.envs import default_max_steps
 from tpil.envs.blockworld import ACTIONS, ARENA, BlockWorldExpert, BlockWorldReachEnv
 
 
@@ -162,3 +163,60 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
 
     model = PPO.load(run / "imitate-tpv" / "best_model.zip", device="cpu")
     assert isinstance(model.policy.action_dist, CategoricalDistribution)
+
+
+def _ndc(view: np.ndarray, proj: np.ndarray, point: tuple[float, float, float]) -> np.ndarray:
+    """Normalised device coordinates of a world point (PyBullet matrices are column-major, flattened)."""
+    v, p = np.asarray(view).reshape(4, 4).T, np.asarray(proj).reshape(4, 4).T
+    clip = p @ v @ np.array([*point, 1.0])
+    assert clip[3] > 0, "point behind the camera"
+    return np.asarray(clip[:3] / clip[3])
+
+
+def test_every_tpv_camera_frames_the_player_and_the_pillar() -> None:
+    env = BlockWorldReachEnv(image_size=16)
+    for seed in range(10):
+        env.reset(seed=seed)
+        pillar = (float(env.pillar[0] + 0.5), float(env.pillar[1] + 0.5), 1.5)
+        player = (float(env.pos[0]), float(env.pos[1]), 0.9)
+        for view, proj in zip(env.tpv_view_matrices(), env.tpv_projection_matrices(), strict=True):
+            for point in (player, pillar):
+                xy = _ndc(view, proj, point)[:2]
+                assert np.all(np.abs(xy) < 1.0), f"seed {seed}: {point} outside a TPV frame ({xy})"
+    env.close()
+
+
+def test_trajectories_end_at_the_first_success(tmp_path: Path) -> None:
+    """The block world's default: a demonstration ends on its first frame at the pillar (past it the
+    expert only turns on the spot); ``after_success`` keeps more frames, -1 the whole episode."""
+    lengths = {}
+    for after in (None, 3, -1):
+        out = tmp_path / f"bw{after}.h5"
+        collect(
+            CollectConfig(
+                env="blockworld",
+                trajectories=2,
+                views=1,
+                size=16,
+                out=str(out),
+                workers=1,
+                after_success=after,
+            ),
+            progress=False,
+        )
+        with open_dataset(out) as ds:
+            lengths[after] = []
+            for name in ds.names:
+                t = ds[name]
+                success = t.state("is_success")
+                first = int(np.argmax(success))
+                assert success.any() and not success[:first].any()
+                assert len(t.actions) == len(success) == t.fpv.shape[0] == t.tpv.shape[1]
+                lengths[after].append(t.length)
+                if after is None:
+                    assert first == t.length - 1
+                elif after == 3:
+                    assert first == t.length - 4 and success[first:].all()
+                else:
+                    assert t.length == default_max_steps("tpil/BlockWorldReach-v0") == 60
+    assert [n + 3 for n in lengths[None]] == lengths[3]

@@ -34,3 +34,31 @@ def test_bad_table(tiny_dataset: Path, tmp_path: Path) -> None:
         reproduce(ReproduceConfig(table="9", data=str(tiny_dataset), out=str(tmp_path)))
     with pytest.raises(TpilError, match="--data"):
         reproduce(ReproduceConfig(table="1", data=str(tmp_path / "none.h5"), out=str(tmp_path)))
+
+
+def test_table3_prints_the_paper_column_of_its_env() -> None:
+    from tpil.reproduce import PAPER_TABLE3, format_table3
+
+    row = {
+        "row": "random policy",
+        "success_rate": 0.0,
+        "continuous_reward_mean": 9.0,
+        "continuous_reward_std": 1.0,
+    }
+    mine = format_table3({"paper_column": "Minecraft", "rows": [row]})
+    panda = format_table3({"paper_column": "Panda", "rows": [row]})
+    assert "paper (Minecraft)" in mine and "0.00 / 10.3 +- 9.47" in mine  # the paper's Minecraft random row
+    assert "paper (Panda)" in panda and "0.00 / 48.4 +- 11.00" in panda
+    assert PAPER_TABLE3["ours (third-person)"][0] == (0.52, 21.9, 10.5)
+
+
+def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
+    from tpil.envs import default_max_steps
+    from tpil.rl.imitate import episode_length
+
+    assert default_max_steps("tpil/PandaPick-v0") == 50 and default_max_steps("tpil/BlockWorldReach-v0") == 60
+    assert episode_length("tpil/BlockWorldReach-v0", 31) == 60  # a demo that ends at success
+    assert episode_length("tpil/PandaPick-v0", 80) == 80
+    assert episode_length("tpil/PandaPick-v0", 50, 20) == 20
+    with pytest.raises(TpilError, match="--episode-length"):
+        episode_length("tpil/PandaPick-v0", 50, 0)

@@ -99,6 +99,13 @@ def test_train_evaluate_smoke(tiny_dataset: Path, tmp_path: Path, model: str, v_
     ev = evaluate_run(out)
     assert ev["alignment_error"] == pytest.approx(res["alignment_error"])
     assert json.loads((out / "eval.json").read_text())["alignment_error"] == ev["alignment_error"]
+    # the train split, for telling overfitting from not learning: its own trajectories and file
+    tr = evaluate_run(out, split="train")
+    with open_dataset(tiny_dataset) as ds:
+        assert tr["trajectories"] == ds.split_names("train") != ev["trajectories"]
+    assert json.loads((out / "eval-train.json").read_text())["split"] == "train"
+    with pytest.raises(TpilError, match="--split"):
+        evaluate_run(out, split="val")
 
 
 def test_same_seed_same_weights_and_resume_is_exact(tiny_dataset: Path, tmp_path: Path) -> None:

@@ -76,6 +76,7 @@ def run_collect(args: argparse.Namespace) -> None:
         test_fraction=args.test_fraction,
         workers=args.workers,
         overwrite=args.overwrite,
+        after_success=args.after_success,
     )
     summary = collect(cfg, progress=not args.quiet)
     print(format_summary(summary))
@@ -146,9 +147,11 @@ def run_evaluate(a: argparse.Namespace) -> None:
 
     rows = []
     for run in a.runs:
-        rows.append((run, evaluate_run(run, a.data, a.metric, a.frames)))
+        rows.append((run, evaluate_run(run, a.data, a.metric, a.frames, a.split)))
     print(format_table(rows))
-    print("test split: alignment = mean |i - nn(i)| / L over trajectories and TPV views (lower is better)")
+    print(
+        f"{a.split} split: alignment = mean |i - nn(i)| / L over trajectories and TPV views (lower is better)"
+    )
 
 
 # --- imitate -----------------------------------------------------------------------------------------
@@ -186,7 +189,7 @@ def run_reproduce(a: argparse.Namespace) -> None:
             data=a.data,
             out=a.out,
             rep_steps=a.steps or 1000,
-            ppo_steps=a.ppo_steps,
+            ppo_steps=a.ppo_steps or (50_000 if a.env == "blockworld" else 100_000),
             seed=int(a.seeds.split(",")[0]),
         )
         s3 = reproduce_table3(t3)
@@ -277,6 +280,14 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--test-fraction", type=float, default=0.2, help="trajectories kept for test (0.2)")
     c.add_argument("--workers", type=int, default=0, help="worker processes (default: all cores)")
     c.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    c.add_argument(
+        "--after-success",
+        type=int,
+        default=None,
+        metavar="N",
+        help="end each trajectory N frames after the expert's first success; -1 keeps the full episode "
+        "(default: the env's choice: blockworld 0, panda -1)",
+    )
     c.add_argument("--quiet", action="store_true", help="no progress bar")
 
     i = sub.add_parser("info", help="summarise a dataset")
@@ -325,6 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--data", default=None, help="dataset (default: the one the run was trained on)")
     e.add_argument("--metric", default="euclidean", choices=["euclidean", "cosine"])
     e.add_argument("--frames", type=int, default=None, help="only the first N steps of each trajectory")
+    e.add_argument("--split", default="test", help="test (default) | train (to tell overfitting)")
 
     m = sub.add_parser("imitate", help="PPO from one demonstration with the embedding reward")
     m.add_argument("run", help="trained representation run directory")
@@ -341,6 +353,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--eval-every", dest="eval_every", type=int, help="steps between evaluations")
     m.add_argument("--eval-episodes", dest="eval_episodes", type=int, help="episodes per evaluation (20)")
     m.add_argument("--final-episodes", dest="final_episodes", type=int, help="final evaluation (100)")
+    m.add_argument(
+        "--episode-length",
+        dest="episode_length",
+        type=int,
+        help="PPO episode steps (default: the env's, or the demonstration's if longer)",
+    )
     m.add_argument("--seed", type=int, help="seed (default 0)")
     m.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -356,7 +374,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--steps", type=int, default=None, help="steps per row (overrides --budget)")
     r.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
     r.add_argument("--jobs", type=int, default=2, help="rows trained at once (default 2)")
-    r.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=100_000, help="Table 3 PPO steps")
+    r.add_argument(
+        "--ppo-steps",
+        dest="ppo_steps",
+        type=int,
+        default=None,
+        help="Table 3 PPO steps (default: the paper's, 100000 on panda, 50000 on blockworld)",
+    )
     r.add_argument("--set", action="append", help="KEY=VALUE applied to every row (a tpil train field)")
 
     d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")

@@ -80,10 +80,17 @@ def load_run(run: str | Path) -> tuple[nn.Module, dict[str, Any]]:
 
 
 def evaluate_run(
-    run: str | Path, data: str | None = None, metric: str = "euclidean", frames: int | None = None
+    run: str | Path,
+    data: str | None = None,
+    metric: str = "euclidean",
+    frames: int | None = None,
+    split: str = "test",
 ) -> dict[str, Any]:
     """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run
-    (``eval-first<frames>.json`` when restricted to the first ``frames`` steps)."""
+    (``eval-first<frames>.json`` when restricted to the first ``frames`` steps; ``eval-train.json`` for the
+    train split, which tells overfitting from not learning at all)."""
+    if split not in ("train", "test"):
+        raise TpilError(f"--split must be train or test, got {split!r}")
     model, config = load_run(run)
     path = data or config["data"]["path"]
     with open_dataset(path) as ds:
@@ -92,14 +99,15 @@ def evaluate_run(
                 f"{path}: images are {ds.image_size}x{ds.image_size} but {run} was trained on "
                 f"{config['model']['image_size']}x{config['model']['image_size']}"
             )
-        if not ds.split_names("test"):
-            raise TpilError(f"{path}: has no test split")
-        store = FrameStore.load(ds, "test")
+        if not ds.split_names(split):
+            raise TpilError(f"{path}: has no {split} split")
+        store = FrameStore.load(ds, split)
     if frames is not None and frames < 2:
         raise TpilError(f"--frames must be at least 2, got {frames}")
     result = evaluate_model(model, store, metric, frames)
-    result |= {"run": str(run), "data": str(path), "model": config["model"]}
-    ckpt.write_json(Path(run) / ("eval.json" if frames is None else f"eval-first{frames}.json"), result)
+    result |= {"run": str(run), "data": str(path), "split": split, "model": config["model"]}
+    name = "eval" + ("" if split == "test" else f"-{split}") + ("" if frames is None else f"-first{frames}")
+    ckpt.write_json(Path(run) / f"{name}.json", result)
     return result
 
 

@@ -215,7 +215,7 @@ def _representation(cfg: Table3Config, name: str, model: str, v_dim: int) -> str
 
 def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
     from tpil.data.dataset import open_dataset
-    from tpil.rl.imitate import ImitateConfig, evaluate_random, imitate
+    from tpil.rl.imitate import ImitateConfig, episode_length, evaluate_random, imitate
 
     if not Path(cfg.data).exists():
         raise TpilError(
@@ -223,7 +223,7 @@ def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
         )
     with open_dataset(cfg.data) as ds:
         env_id, size = ds.env_id, ds.image_size
-        length = ds[ds.split_names("test")[0]].length
+        length = episode_length(env_id, ds[ds.split_names("test")[0]].length)
     t0 = time.perf_counter()
     reps = {
         "tcn-single": _representation(cfg, "tcn_single", "tcn-single", 0),
@@ -264,6 +264,8 @@ def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
         print(f"  {row}: success {res['success_rate']:.2f}", flush=True)
     summary = {
         "table": "3",
+        "env": "blockworld" if "BlockWorld" in env_id else "panda",
+        "paper_column": "Minecraft" if "BlockWorld" in env_id else "Panda",
         "data": cfg.data,
         "ppo_steps": cfg.ppo_steps,
         "seed": cfg.seed,
@@ -277,10 +279,12 @@ def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
 
 
 def format_table3(summary: dict[str, Any]) -> str:
-    lines = ["| row | ours: success / reward | paper (Panda) |", "|---|---|---|"]
+    column = summary.get("paper_column", "Panda")
+    col = 0 if column == "Minecraft" else 1
+    lines = [f"| row | ours: success / reward | paper ({column}) |", "|---|---|---|"]
     for r in summary["rows"]:
         paper = PAPER_TABLE3.get(r["row"])
-        ref = f"{paper[1][0]:.2f} / {paper[1][1]:.1f} +- {paper[1][2]:.2f}" if paper else "-"
+        ref = f"{paper[col][0]:.2f} / {paper[col][1]:.1f} +- {paper[col][2]:.2f}" if paper else "-"
         ours = (
             f"{r['success_rate']:.2f} / {r['continuous_reward_mean']:.1f} +- {r['continuous_reward_std']:.1f}"
         )

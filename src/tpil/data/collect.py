@@ -35,6 +35,8 @@ class CollectConfig:
     :param workers: worker processes (0: all cores, at most one per trajectory).
     :param overwrite: replace an existing ``out``.
     :param env_kwargs: extra keyword arguments for the environment.
+    :param after_success: frames kept after the expert's first successful frame (0: the trajectory ends on
+        it; negative: the full episode; ``None``: the env's ``demo_after_success`` default).
     """
 
     env: str = "panda"
@@ -47,6 +49,7 @@ class CollectConfig:
     workers: int = 0
     overwrite: bool = False
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    after_success: int | None = None
 
 
 def resolve_env_id(name: str) -> str:
@@ -85,14 +88,25 @@ def rig_size(env_id: str) -> int:
         env.close()
 
 
-def rollout(env: Any, expert: Any, seed: int, views: int) -> dict[str, Any]:
-    """One expert episode. Frame ``t`` is the observation the expert acted on with ``actions[t]``."""
+def after_success_frames(env: Any, after_success: int | None) -> int | None:
+    """Resolve ``CollectConfig.after_success`` for ``env``: ``None`` means keep the full episode."""
+    n = getattr(env, "demo_after_success", None) if after_success is None else after_success
+    return None if n is None or n < 0 else int(n)
+
+
+def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | None = None) -> dict[str, Any]:
+    """One expert episode. Frame ``t`` is the observation the expert acted on with ``actions[t]``.
+
+    With ``after_success = n`` the trajectory stops ``n`` frames after the first frame whose state is a
+    success (that frame included), so a demonstration does not end in a long stretch of the expert
+    idling at the goal; ``None`` records the full ``max_steps`` episode."""
     obs, info = env.reset(seed=seed)
     expert.reset()
     view_idx = list(range(views))
     fpv, tpv, actions = [], [], []
     states: dict[str, list[Any]] = {}
-    success = False
+    success = bool(info["is_success"])
+    first_success = 0 if success else None
     for _ in range(env.max_steps):
         fpv.append(obs)
         tpv.append(env.render_tpv(view_idx))
@@ -100,7 +114,15 @@ def rollout(env: Any, expert: Any, seed: int, views: int) -> dict[str, Any]:
             states.setdefault(k, []).append(v)
         action = expert.act()
         actions.append(action)
+        if (
+            after_success is not None
+            and first_success is not None
+            and len(fpv) - 1 - first_success >= after_success
+        ):
+            break
         obs, _, terminated, truncated, info = env.step(action)
+        if info["is_success"] and first_success is None:
+            first_success = len(fpv)
         success = success or bool(info["is_success"])
         if terminated or truncated:
             break
@@ -126,21 +148,21 @@ def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any]) -> None:
     _WORKER["expert"] = make_expert(env)
 
 
-def _worker_rollout(args: tuple[int, int]) -> dict[str, Any]:
-    seed, views = args
-    return rollout(_WORKER["env"], _WORKER["expert"], seed, views)
+def _worker_rollout(args: tuple[int, int, int | None]) -> dict[str, Any]:
+    seed, views, after = args
+    return rollout(_WORKER["env"], _WORKER["expert"], seed, views, after)
 
 
-def _rollouts(cfg: CollectConfig, env_id: str) -> Iterator[dict[str, Any]]:
-    jobs = [(cfg.seed + i, cfg.views) for i in range(cfg.trajectories)]
+def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Iterator[dict[str, Any]]:
+    jobs = [(cfg.seed + i, cfg.views, after) for i in range(cfg.trajectories)]
     workers = cfg.workers or mp.cpu_count() or 1
     workers = max(1, min(workers, cfg.trajectories))
     if workers == 1:
         env = make_env(env_id, cfg.size, cfg.env_kwargs)
         expert = make_expert(env)
         try:
-            for seed, views in jobs:
-                yield rollout(env, expert, seed, views)
+            for seed, views, _ in jobs:
+                yield rollout(env, expert, seed, views, after)
         finally:
             env.close()
         return
@@ -173,15 +195,16 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     rig = rig_to_json(probe.tpv_cameras[: cfg.views])
     fps = float(probe.metadata.get("render_fps", 0))
     rig_kind = getattr(probe, "tpv_rig", "fixed")
+    after = after_success_frames(probe, cfg.after_success)
     probe.close()
-    config = {**asdict(cfg), "env_id": env_id}
+    config = {**asdict(cfg), "env_id": env_id, "after_success": -1 if after is None else after}
     attrs = {"tpv_rig": rig_kind, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction}
     if rig_kind == "fixed":
         attrs["tpv_cameras"] = rig
     with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs) as writer:
         bar = tqdm(total=cfg.trajectories, desc=f"collect {cfg.env}", unit="traj", disable=not progress)
         n_frames = 0
-        for i, r in enumerate(_rollouts(cfg, env_id)):
+        for i, r in enumerate(_rollouts(cfg, env_id, after)):
             writer.write_trajectory(
                 names[i],
                 r["fpv"],

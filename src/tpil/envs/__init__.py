@@ -24,6 +24,22 @@ ENTRY_POINTS: dict[str, str] = {
 }
 
 
+def default_max_steps(env_id: str) -> int:
+    """The episode length an env id uses when ``max_steps`` is not given."""
+    import inspect
+
+    from gymnasium.envs.registration import load_env_creator
+
+    spec = gym.spec(env_id)
+    if "max_steps" in spec.kwargs:
+        return int(spec.kwargs["max_steps"])
+    ep = spec.entry_point
+    creator = load_env_creator(ep) if isinstance(ep, str) else ep
+    if creator is None:
+        raise ValueError(f"{env_id} has no entry point")
+    return int(inspect.signature(creator).parameters["max_steps"].default)
+
+
 def register_envs() -> None:
     """Register the tpil environments with Gymnasium (idempotent)."""
     for env_id, entry_point in ENTRY_POINTS.items():

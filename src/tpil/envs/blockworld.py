@@ -38,6 +38,7 @@ RADIUS = 0.3  # player's footprint
 ACTIONS = ("forward", "backward", "strafe_left", "strafe_right", "turn_left", "turn_right")
 N_TREES = 5
 N_TPV = 8
+TPV_FOV = 60.0  # degrees, vertical
 
 
 def _texture(kind: str, cells: int, px: int = 8, seed: int = 0) -> np.ndarray:
@@ -91,6 +92,9 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
     tpv_rig = "per-trajectory"  # camera poses drawn anew at every reset
+    # demonstrations end on the first frame at the pillar: past it the expert can only turn on the spot,
+    # which changes the FPV completely while the TPVs stay still (no state to align)
+    demo_after_success: int | None = 0
 
     def __init__(
         self,
@@ -181,20 +185,25 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
         return int(c.createMultiBody(baseMass=0, baseVisualShapeIndex=vis, basePosition=(0, 0, 0)))
 
     def _draw_tpv_rig(self) -> tuple[CameraSpec, ...]:
-        """8 cameras around the arena at random yaw, distance and height, all aimed at the play area."""
+        """8 cameras at random yaw (spread around), pitch and distance, framing the episode's play area:
+        aimed near the midpoint of the player's start and the pillar, at a distance at which both stay in
+        view. Framing the arena as a whole instead leaves the player a 3-pixel figure at 64x64."""
         r = self.np_random
         base = r.uniform(0, 360)
+        mid = (self.pos + (self.pillar + 0.5)) / 2.0
+        half_span = float(np.linalg.norm((self.pillar + 0.5) - self.pos)) / 2.0 + 1.5
+        fit = half_span / math.tan(math.radians(TPV_FOV / 2.0))
         cams = []
         for k in range(N_TPV):
             yaw = base + k * 360.0 / N_TPV + r.uniform(-15, 15)
-            target = (ARENA / 2 + r.uniform(-1.5, 1.5), ARENA / 2 + r.uniform(-1.5, 1.5), 0.5)
+            target = (float(mid[0] + r.uniform(-0.75, 0.75)), float(mid[1] + r.uniform(-0.75, 0.75)), 0.5)
             cams.append(
                 CameraSpec(
                     target=target,
-                    distance=float(r.uniform(9.0, 13.0)),
+                    distance=float(np.clip(fit * r.uniform(1.1, 1.3), 5.0, 14.0)),
                     yaw=float(yaw),
-                    pitch=float(r.uniform(-55, -30)),
-                    fov=65.0,
+                    pitch=float(r.uniform(-60, -35)),
+                    fov=TPV_FOV,
                     near=0.1,
                     far=60.0,
                 )

@@ -277,6 +277,7 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
     tpv_rig = "fixed"  # the same 9 cameras for every trajectory
+    demo_after_success: int | None = None  # full 50-step episodes (lift, then hold), as collected so far
 
     def __init__(
         self,

@@ -44,6 +44,8 @@ class ImitateConfig:
     :param eval_every: env steps between evaluations of true success (keeps the best model).
     :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.
     :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
+    :param episode_length: PPO episode length (default: the env's own, or the demonstration's if longer;
+        past the demonstration's end the reward compares with its last frame).
     :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
         ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
     """
@@ -70,6 +72,19 @@ class ImitateConfig:
     gamma: float = 0.95
     ent_coef: float = 0.0
     auto_grasp: bool = True
+    episode_length: int | None = None
+
+
+def episode_length(env_id: str, demo_length: int, requested: int | None = None) -> int:
+    """PPO episodes last the env's default episode, or the demonstration if it is longer. A demonstration
+    may end at the expert's success (block world), long before the agent, starting elsewhere, can."""
+    from tpil.envs import default_max_steps
+
+    if requested is not None:
+        if requested < 1:
+            raise TpilError(f"--episode-length must be at least 1, got {requested}")
+        return int(requested)
+    return max(int(demo_length), default_max_steps(env_id))
 
 
 def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any]) -> Any:
@@ -257,7 +272,7 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         if cfg.xi_r is not None
         else calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     )
-    T = len(demo["h"])
+    T = episode_length(demo["env_id"], len(demo["h"]), cfg.episode_length)
     reward_cfg = {
         "run": str(cfg.run),
         "demo": cfg.demo,
@@ -267,6 +282,7 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         "xi_quantile": cfg.xi_quantile if cfg.xi_r is None else None,
         "reward": cfg.reward,
         "episode_length": T,
+        "demo_length": len(demo["h"]),
         "env_id": demo["env_id"],
     }
     ckpt.write_json(out / "reward_config.json", reward_cfg)
