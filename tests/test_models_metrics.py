@@ -45,6 +45,31 @@ def test_two_autoencoders_are_separate_and_tcn_shares_one_encoder() -> None:
     assert _count(t, nn.ConvTranspose2d) == 0
 
 
+def test_init_keeps_the_signal_and_embeddings_apart() -> None:
+    """He init: every layer's activations keep an RMS near 1 for unit-variance input, and the unit-norm
+    TCN embeddings of different frames are not collapsed at step 0 (PyTorch's default init gave cos >= 0.997
+    between all frames)."""
+    torch.manual_seed(0)
+    x = torch.rand(64, 3, 64, 64)
+    enc = FrameEncoder(64, 24, 16)
+    h = (x - x.mean()) / x.std()
+    for m in enc.net:
+        h = m(h)
+        if isinstance(m, nn.Conv2d):
+            assert 0.3 < h.pow(2).mean().sqrt().item() < 3.0
+            assert m.bias is not None and not m.bias.any()
+    dec = FrameDecoder(64, 24, 16)
+    z = torch.randn(64, 24, 1, 1)
+    for m in dec.net:
+        z = m(z)
+        if isinstance(m, nn.ConvTranspose2d):
+            assert 0.3 < z.pow(2).mean().sqrt().item() < 3.0
+    with torch.no_grad():
+        e = TCN(64).embed(x)
+    cos = e @ e.T
+    assert cos[~torch.eye(64, dtype=torch.bool)].mean().item() < 0.95
+
+
 def test_unsupported_image_size() -> None:
     with pytest.raises(TpilError, match="image size 48"):
         FrameEncoder(48, 16)

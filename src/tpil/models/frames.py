@@ -47,6 +47,29 @@ def _plan(size: int, width: int) -> list[tuple[int, int]]:
     return list(zip(strides, chans, strict=True))
 
 
+def init_weights(net: nn.Sequential, first_input_1x1: bool = False) -> None:
+    """He (Kaiming) normal init, fan-in mode, for the conv layers of ``net``: gain sqrt(2 / (1 + 0.2^2))
+    where a LeakyReLU(0.2) follows, 1 for the last layer; zero biases.
+
+    PyTorch's default init shrinks the signal at every layer: after 7 convolutions the embeddings of all
+    frames had cosine similarity >= 0.997, and the triplet / contrastive losses sat at their collapsed
+    value (TCN: exactly its margin) for most of a run. A transposed convolution's fan-in is
+    ``in_channels * kernel_area / stride^2`` (the taps that reach one output pixel), ``in_channels`` for
+    the decoder's first layer, whose input is 1x1 (``first_input_1x1``)."""
+    convs = [m for m in net if isinstance(m, nn.Conv2d | nn.ConvTranspose2d)]
+    for i, m in enumerate(convs):
+        gain = 1.0 if i == len(convs) - 1 else nn.init.calculate_gain("leaky_relu", 0.2)
+        kh, kw = m.kernel_size
+        if isinstance(m, nn.ConvTranspose2d):
+            taps = 1 if (i == 0 and first_input_1x1) else kh * kw / (m.stride[0] * m.stride[1])
+            fan_in = m.in_channels * taps
+        else:
+            fan_in = m.in_channels * kh * kw
+        nn.init.normal_(m.weight, 0.0, gain / fan_in**0.5)
+        assert m.bias is not None
+        nn.init.zeros_(m.bias)
+
+
 class FrameEncoder(nn.Module):
     """x: (B, 3, S, S) float in [0, 1] -> z: (B, z_dim).
 
@@ -64,6 +87,7 @@ class FrameEncoder(nn.Module):
             c_in = c_out
         layers.append(nn.Conv2d(c_in, z_dim, 4))  # 4x4 -> 1x1: the 7th convolution
         self.net = nn.Sequential(*layers)
+        init_weights(self.net)
         self.size = size
         self.z_dim = z_dim
 
@@ -91,6 +115,7 @@ class FrameDecoder(nn.Module):
                 layers.append(nn.LeakyReLU(0.2))
             c_in = c_out
         self.net = nn.Sequential(*layers)
+        init_weights(self.net, first_input_1x1=True)
         self.size = size
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
