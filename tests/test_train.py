@@ -47,6 +47,47 @@ def test_sampler_respects_the_method(tiny_dataset: Path) -> None:
                 assert len(set(b.h_view[j].tolist())) == 3  # different TPVs at one timestep
 
 
+def test_shift_image_by_hand() -> None:
+    from tpil.data.samplers import shift_image
+
+    f = np.arange(16, dtype=np.uint8).reshape(4, 4, 1)
+    down = shift_image(f, 1, 0)[..., 0]  # content moves down one row, the top row repeats
+    np.testing.assert_array_equal(down, [[0, 1, 2, 3], [0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]])
+    left = shift_image(f, 0, -2)[..., 0]  # content moves left two columns, the right column repeats
+    np.testing.assert_array_equal(left[0], [2, 3, 3, 3])
+    np.testing.assert_array_equal(shift_image(f, 0, 0), f)
+
+
+def test_camera_jitter_moves_each_group_as_one_camera(tiny_dataset: Path) -> None:
+    from tpil.data.samplers import shift_image
+
+    with open_dataset(tiny_dataset) as ds:
+        store = FrameStore.load(ds, "train")
+    kw = {"groups": 3, "k": 6, "xi": 3, "h_groups": 2, "h_views": 3, "seed": 4}
+    plain, jit = MultiViewSampler(store, **kw), MultiViewSampler(store, **kw, shift=3)
+    a, b = plain.sample(), jit.sample()
+    np.testing.assert_array_equal(a.t, b.t)  # same draws: the offsets come after everything else
+
+    def offset_of(moved: np.ndarray, orig: np.ndarray) -> tuple[int, int]:
+        hits = [
+            (dy, dx)
+            for dy in range(-3, 4)
+            for dx in range(-3, 4)
+            if np.array_equal(shift_image(orig, dy, dx), moved)
+        ]
+        assert hits, "not a translation of the original frames"
+        return hits[0]
+
+    for g in range(3):  # a group's K frames, stacked, are ONE translation of the plain ones
+        offset_of(b.fpv[g], a.fpv[g])
+        offset_of(b.tpv[g], a.tpv[g])
+    for j in range(2):
+        for v in range(3):
+            offset_of(b.h_tpv[j, v], a.h_tpv[j, v])
+    assert not np.array_equal(a.tpv, b.tpv)
+    np.testing.assert_array_equal(MultiViewSampler(store, **kw, shift=0).sample().fpv, a.fpv)
+
+
 def test_permutation_never_touches_the_fpv_branch(tiny_dataset: Path) -> None:
     """beta * L_permute alone (alpha = 0, no recon) trains only the TPV auto-encoder."""
     cfg = tiny_cfg(tiny_dataset, Path("unused"), alpha=0.0, recon=False)

@@ -319,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--beta", type=float, help="weight of L_permute (default 1)")
     t.add_argument("--permute", help="permute (default) | vmatch | none  (Table II)")
     t.add_argument("--pixel-scale", dest="pixel_scale", help="image (paper's sums) | pixel (means)")
+    t.add_argument("--shift", type=int, help="camera-jitter augmentation, max pixels (default 0: off)")
     t.add_argument("--no-recon", action="store_true", help="drop L_recon (Table II)")
     t.add_argument("--tc-only", action="store_true", help="L_tc alone (Table II)")
     t.add_argument("--seed", type=int, help="seed (default 0)")

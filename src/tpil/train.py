@@ -66,6 +66,8 @@ class TrainConfig:
         ``image``: the per-image sum of squared errors and L2 norm as the paper writes them. Measured on
         Panda 64x64: with ``image`` the recon term is ~500x L_tc and L_tc does not move in 600 steps
         (alignment 0.35, chance level); with ``pixel`` it learns (BENCHMARKS.md).
+    :param shift: camera-jitter augmentation in pixels (0: off, the paper has none); see
+        :class:`~tpil.data.samplers.MultiViewSampler`. Against overfitting few trajectories.
     :param seed: seeds the weights, the sampler and the permutations.
     :param eval_every: steps between test-split alignment evaluations (TensorBoard).
     :param ckpt_every: steps between checkpoints.
@@ -95,6 +97,7 @@ class TrainConfig:
     recon: bool = True
     permute: str = "permute"
     pixel_scale: str = "pixel"
+    shift: int = 0
     seed: int = 0
     eval_every: int = 250
     ckpt_every: int = 250
@@ -242,6 +245,8 @@ def validate(cfg: TrainConfig) -> None:
         raise TpilError(f"--k must be even and at least 2, got {cfg.k}")
     if cfg.lr <= 0:
         raise TpilError(f"--lr must be positive, got {cfg.lr}")
+    if cfg.shift < 0:
+        raise TpilError(f"--shift must be 0 (off) or a positive number of pixels, got {cfg.shift}")
 
 
 def uses_h_groups(cfg: TrainConfig) -> bool:
@@ -326,6 +331,7 @@ def train(
         h_groups=cfg.h_groups if uses_h_groups(cfg) else 0,
         h_views=max(2, h_views),
         seed=cfg.seed,
+        shift=cfg.shift,
     )
     start = 0
     history: list[dict[str, Any]] = []

@@ -68,12 +68,28 @@ class Batch:
     h_view: np.ndarray
 
 
+def shift_image(frames: np.ndarray, dy: int, dx: int) -> np.ndarray:
+    """Translate (..., H, W, C) frames by (dy, dx) pixels, repeating the edge pixels into the gap."""
+    h, w = frames.shape[-3:-1]
+    pad = max(abs(int(dy)), abs(int(dx)))
+    if pad == 0:
+        return frames
+    widths = [(0, 0)] * (frames.ndim - 3) + [(pad, pad), (pad, pad), (0, 0)]
+    padded = np.pad(frames, widths, mode="edge")
+    y0, x0 = pad - int(dy), pad - int(dx)
+    return padded[..., y0 : y0 + h, x0 : x0 + w, :]
+
+
 class MultiViewSampler:
     """Draws :class:`Batch` es from a :class:`FrameStore` with its own seeded generator.
 
     :param groups: contrastive groups per batch. :param k: timesteps per group (even, >= 2).
     :param xi: minimum distance in steps of a negative. :param pos_window: max distance of a near positive.
     :param h_groups: view groups per batch (0 to skip). :param h_views: TPVs per view group (>= 2).
+    :param shift: camera-jitter augmentation, 0 (off) or the largest offset in pixels: every group's K
+        frames move by one random (dy, dx) in [-shift, shift] (edge pixels repeated), as if its camera
+        had been moved a little; each view of a view group moves on its own (a different viewpoint).
+        Drawn after everything else, so ``shift=0`` draws exactly the batches it always did.
     """
 
     def __init__(
@@ -86,7 +102,10 @@ class MultiViewSampler:
         h_groups: int = 0,
         h_views: int = 2,
         seed: int = 0,
+        shift: int = 0,
     ) -> None:
+        if shift < 0:
+            raise ValueError("shift must be >= 0")
         if k < 2 or k % 2:
             raise ValueError("k must be even and at least 2")
         if store.min_length < k:
@@ -98,6 +117,7 @@ class MultiViewSampler:
             )
         self.store, self.groups, self.k, self.xi = store, groups, k, xi
         self.pos_window, self.h_groups, self.h_views = pos_window, h_groups, h_views
+        self.shift = int(shift)
         self.rng = np.random.default_rng(seed)
 
     def _timesteps(self, length: int) -> np.ndarray:
@@ -138,7 +158,15 @@ class MultiViewSampler:
             vs = self.rng.choice(s.tpv[i].shape[0], size=m, replace=False)
             h_tpv[j] = s.tpv[i][vs, tt]
             h_view[j] = vs
+        if self.shift:
+            fpv, tpv = self._jitter(fpv), self._jitter(tpv)  # one offset per group
+            h_tpv = self._jitter(h_tpv.reshape(g2 * m, 1, *h_tpv.shape[2:])).reshape(h_tpv.shape)  # per view
         return Batch(fpv, tpv, t, view, traj, neg_mask, pos_mask, h_tpv, h_view)
+
+    def _jitter(self, frames: np.ndarray) -> np.ndarray:
+        """(N, K, H, W, 3): the K frames of row n all moved by row n's random offset."""
+        offsets = self.rng.integers(-self.shift, self.shift + 1, size=(len(frames), 2))
+        return np.stack([shift_image(f, dy, dx) for f, (dy, dx) in zip(frames, offsets, strict=True)])
 
     def state(self) -> dict[str, Any]:
         return dict(self.rng.bit_generator.state)
