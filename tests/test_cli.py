@@ -43,6 +43,9 @@ def test_collect_info_export(tmp_path: Path) -> None:
         (["info", "{tmp}/exists.h5"], "not an HDF5 file"),
         (["info", "{tmp}/missing.h5"], "no such file"),
         (["export-video", "{tmp}/exists.h5", "--traj", "traj_0000"], "not an HDF5 file"),
+        (["collect", "blockworld", "--after-success", "x", "--out", "{tmp}/x.h5"], "--after-success"),
+        (["reproduce", "--table", "1", "--set", "bogus=1", "--data", "{tmp}/exists.h5"], "'bogus'"),
+        (["reproduce", "--table", "3", "--set", "shift", "--data", "{tmp}/exists.h5"], "KEY=VALUE"),
     ],
 )
 def test_bad_input_one_line_exit_2(tmp_path: Path, args: list[str], needle: str) -> None:

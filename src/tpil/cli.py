@@ -177,6 +177,7 @@ def run_reproduce(a: argparse.Namespace) -> None:
         reproduce_table3,
         with_steps,
     )
+    from tpil.train import TrainConfig
 
     if a.env not in ("panda", "blockworld"):
         raise TpilError(f"--env must be panda or blockworld, got {a.env!r}")
@@ -184,6 +185,17 @@ def run_reproduce(a: argparse.Namespace) -> None:
         a.data = f"data/{a.env}.h5"
     if a.out is None:
         a.out = "results" if a.env == "panda" else f"results/{a.env}"
+    overrides = []
+    for item in a.set or []:
+        key, _, val = item.partition("=")
+        if not key or not _:
+            raise TpilError(f"--set: expected KEY=VALUE (a tpil train field), got {item!r}")
+        if key not in TrainConfig.__dataclass_fields__:
+            raise TpilError(f"--set: {key!r} is not a tpil train field; see `tpil train --help`")
+        try:
+            overrides.append((key, json.loads(val)))
+        except json.JSONDecodeError:
+            overrides.append((key, val))
     if a.table == "3":
         t3 = Table3Config(
             data=a.data,
@@ -191,21 +203,13 @@ def run_reproduce(a: argparse.Namespace) -> None:
             rep_steps=a.steps or 1000,
             ppo_steps=a.ppo_steps or (50_000 if a.env == "blockworld" else 100_000),
             seed=int(a.seeds.split(",")[0]),
+            overrides=tuple(overrides),
         )
         s3 = reproduce_table3(t3)
         print(format_table3(s3))
         print(f"{a.out}/table3.json written ({s3['wall_seconds']:.0f} s)")
         return
 
-    overrides = []
-    for item in a.set or []:
-        key, _, val = item.partition("=")
-        if not key or not _:
-            raise TpilError(f"--set: expected KEY=VALUE (a tpil train field), got {item!r}")
-        try:
-            overrides.append((key, json.loads(val)))
-        except json.JSONDecodeError:
-            overrides.append((key, val))
     seeds = tuple(int(s) for s in a.seeds.split(","))
     cfg = ReproduceConfig(
         table=a.table,

@@ -182,7 +182,8 @@ class Table3Config:
     """:param data: dataset. :param out: results folder (reuses ``out/table1`` representations).
     :param rep_steps: steps for representations that must be trained. :param ppo_steps: PPO steps per row.
     :param seed: one seed for representations, demonstrations and PPO. :param ceiling: also run PPO on
-    the env's dense reward with the same observation."""
+    the env's dense reward with the same observation. :param overrides: TrainConfig fields for the
+    representations this table trains itself (use the same as the Table I runs it reuses)."""
 
     data: str
     out: str = "results"
@@ -191,6 +192,7 @@ class Table3Config:
     seed: int = 0
     ceiling: bool = True
     n_envs: int = 8
+    overrides: tuple[tuple[str, Any], ...] = ()
 
 
 def _representation(cfg: Table3Config, name: str, model: str, v_dim: int) -> str:
@@ -208,6 +210,7 @@ def _representation(cfg: Table3Config, name: str, model: str, v_dim: int) -> str
                 steps=cfg.rep_steps,
                 seed=cfg.seed,
                 eval_every=cfg.rep_steps,
+                **dict(cfg.overrides),
             )
             train(tc, overwrite=True, progress=False)
     return str(path)
@@ -269,6 +272,7 @@ def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
         "data": cfg.data,
         "ppo_steps": cfg.ppo_steps,
         "seed": cfg.seed,
+        "overrides": dict(cfg.overrides),
         "wall_seconds": time.perf_counter() - t0,
         "rows": results,
     }
