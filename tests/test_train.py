@@ -86,6 +86,8 @@ def test_camera_jitter_moves_each_group_as_one_camera(tiny_dataset: Path) -> Non
             offset_of(b.h_tpv[j, v], a.h_tpv[j, v])
     assert not np.array_equal(a.tpv, b.tpv)
     np.testing.assert_array_equal(MultiViewSampler(store, **kw, shift=0).sample().fpv, a.fpv)
+    no_views = MultiViewSampler(store, groups=3, k=6, xi=3, h_groups=0, seed=4, shift=3).sample()  # TCN
+    assert no_views.h_tpv.shape[0] == 0 and no_views.fpv.shape == a.fpv.shape
 
 
 def test_permutation_never_touches_the_fpv_branch(tiny_dataset: Path) -> None:

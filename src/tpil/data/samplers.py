@@ -166,6 +166,8 @@ class MultiViewSampler:
     def _jitter(self, frames: np.ndarray) -> np.ndarray:
         """(N, K, H, W, 3): the K frames of row n all moved by row n's random offset."""
         offsets = self.rng.integers(-self.shift, self.shift + 1, size=(len(frames), 2))
+        if len(frames) == 0:  # no view groups (TCN)
+            return frames
         return np.stack([shift_image(f, dy, dx) for f, (dy, dx) in zip(frames, offsets, strict=True)])
 
     def state(self) -> dict[str, Any]:
