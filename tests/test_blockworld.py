@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +13,17 @@ from tpil.data.collect import CollectConfig, collect
 from tpil.data.dataset import open_dataset
 from tpil.envs import default_max_steps
 from tpil.envs.blockworld import ACTIONS, ARENA, BlockWorldExpert, BlockWorldReachEnv
+
+
+def collect_blockworld(out: Path, trajectories: int, views: int, size: int, **kw: Any) -> Path:
+    """A small block-world dataset, one worker (the tests' common setup)."""
+    collect(
+        CollectConfig(
+            env="blockworld", trajectories=trajectories, views=views, size=size, out=str(out), workers=1, **kw
+        ),
+        progress=False,
+    )
+    return out
 
 
 def test_checkers_and_spaces() -> None:
@@ -95,19 +107,7 @@ def test_expert_succeeds_on_95_percent() -> None:
 
 
 def test_collect_blockworld(tmp_path: Path) -> None:
-    out = tmp_path / "bw.h5"
-    collect(
-        CollectConfig(
-            env="blockworld",
-            trajectories=2,
-            views=3,
-            size=16,
-            out=str(out),
-            workers=1,
-            env_kwargs={"max_steps": 8},
-        ),
-        progress=False,
-    )
+    out = collect_blockworld(tmp_path / "bw.h5", 2, 3, 16, env_kwargs={"max_steps": 8})
     with open_dataset(out) as ds:
         assert ds.attrs["tpv_rig"] == "per-trajectory" and "tpv_cameras" not in ds.attrs
         t0, t1 = ds["traj_0000"], ds["traj_0001"]
@@ -124,19 +124,7 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     from tpil.rl.imitate import ImitateConfig, imitate
     from tpil.train import TrainConfig, train
 
-    data = tmp_path / "bw.h5"
-    collect(
-        CollectConfig(
-            env="blockworld",
-            trajectories=5,
-            views=3,
-            size=32,
-            out=str(data),
-            workers=1,
-            env_kwargs={"max_steps": 10},
-        ),
-        progress=False,
-    )
+    data = collect_blockworld(tmp_path / "bw.h5", 5, 3, 32, env_kwargs={"max_steps": 10})
     run = tmp_path / "rep"
     train(
         TrainConfig(
@@ -191,19 +179,7 @@ def test_trajectories_end_at_the_first_success(tmp_path: Path) -> None:
     expert only turns on the spot); ``after_success`` keeps more frames, -1 the whole episode."""
     lengths = {}
     for after in (None, 3, -1):
-        out = tmp_path / f"bw{after}.h5"
-        collect(
-            CollectConfig(
-                env="blockworld",
-                trajectories=2,
-                views=1,
-                size=16,
-                out=str(out),
-                workers=1,
-                after_success=after,
-            ),
-            progress=False,
-        )
+        out = collect_blockworld(tmp_path / f"bw{after}.h5", 2, 1, 16, after_success=after)
         with open_dataset(out) as ds:
             lengths[after] = []
             for name in ds.names:

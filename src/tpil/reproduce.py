@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from tpil.envs import ENV_IDS
 from tpil.errors import TpilError
 
 PAPER_TABLE1 = {  # alignment error, (Minecraft, Panda)
@@ -265,10 +266,11 @@ def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
         res = imitate(ic, overwrite=True, progress=False)
         results.append({"row": row, "run": run, **{k: v for k, v in res.items() if k != "history"}})
         print(f"  {row}: success {res['success_rate']:.2f}", flush=True)
+    env = next((name for name, eid in ENV_IDS.items() if eid == env_id), env_id)
     summary = {
         "table": "3",
-        "env": "blockworld" if "BlockWorld" in env_id else "panda",
-        "paper_column": "Minecraft" if "BlockWorld" in env_id else "Panda",
+        "env": env,
+        "paper_column": "Minecraft" if env == "blockworld" else "Panda",
         "data": cfg.data,
         "ppo_steps": cfg.ppo_steps,
         "seed": cfg.seed,
