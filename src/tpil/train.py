@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
@@ -28,6 +27,7 @@ from tpil.data.samplers import Batch, FrameStore, MultiViewSampler
 from tpil.errors import DatasetError, TpilError
 from tpil.models import TCN, DualAutoEncoder, check_image_size, to_images
 from tpil.models.dual_ae import V_DIMS
+from tpil.outputs import prepare_output_dir
 
 MODELS = ("dual-ae", "tcn-multi", "tcn-single")
 PERMUTE_MODES = ("permute", "vmatch", "none")
@@ -243,8 +243,18 @@ def validate(cfg: TrainConfig) -> None:
             raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(cfg, name)}")
     if cfg.k % 2 or cfg.k < 2:
         raise TpilError(f"--k must be even and at least 2, got {cfg.k}")
-    if cfg.lr <= 0:
-        raise TpilError(f"--lr must be positive, got {cfg.lr}")
+    for name in ("width", "eval_every", "ckpt_every", "h_groups", "pos_window"):
+        if getattr(cfg, name) < 1:
+            raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(cfg, name)}")
+    for name in ("seed", "threads"):
+        if getattr(cfg, name) < 0:
+            raise TpilError(f"--{name} must be 0 or more, got {getattr(cfg, name)}")
+    for name in ("lr", "tau"):
+        if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) > 0):
+            raise TpilError(f"--{name} must be a positive number, got {getattr(cfg, name)}")
+    for name in ("margin", "alpha", "beta"):
+        if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) >= 0):
+            raise TpilError(f"--{name} must be a number >= 0, got {getattr(cfg, name)}")
     if cfg.shift < 0:
         raise TpilError(f"--shift must be 0 (off) or a positive number of pixels, got {cfg.shift}")
 
@@ -282,14 +292,9 @@ def prepare_run(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
                 "drop them or use a new --out"
             )
         return run
-    if run.exists() and any(run.iterdir()):
-        if not overwrite:
-            raise TpilError(
-                f"--out: {run} is not empty; pass --overwrite to replace it or --resume to continue"
-            )
-        shutil.rmtree(run)
-    run.mkdir(parents=True, exist_ok=True)
-    return run
+    if run.is_dir() and any(run.iterdir()) and not overwrite:
+        raise TpilError(f"--out: {run} is not empty; pass --overwrite to replace it or --resume to continue")
+    return prepare_output_dir(run, "train", inputs=[cfg.data], overwrite=overwrite)
 
 
 def train(

@@ -45,6 +45,14 @@ def _attr_value(value: Any) -> Any:
     return value
 
 
+def _is_tpil_dataset(path: Path) -> bool:
+    try:
+        with h5py.File(path, "r") as f:
+            return bool(f.attrs.get("format") == FORMAT)
+    except OSError:
+        return False
+
+
 class DatasetWriter:
     """Writes trajectories into ``path`` via ``path + '.tmp-<pid>'``; renamed on a clean ``close``.
 
@@ -71,6 +79,11 @@ class DatasetWriter:
             raise TpilError(f"--out: {self.path} already exists; pass --overwrite to replace it")
         if self.path.is_dir():
             raise TpilError(f"--out: {self.path} is a directory; give a file name such as data/x.h5")
+        if self.path.exists() and not _is_tpil_dataset(self.path):
+            raise TpilError(
+                f"--out: {self.path} is not a tpil dataset; --overwrite only replaces tpil's own files: "
+                "remove it yourself or pick another name"
+            )
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
         self.file = h5py.File(self.tmp, "w")

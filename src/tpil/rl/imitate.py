@@ -7,7 +7,7 @@ uses its single encoder for both).
 
 from __future__ import annotations
 
-import shutil
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,6 +25,7 @@ from tpil import checkpoint as ckpt
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, load_run
+from tpil.outputs import check_output_dir, prepare_output_dir
 from tpil.rl.reward import EmbeddingReward, cosine
 
 
@@ -249,23 +250,42 @@ class ImitationCallback(BaseCallback):
         self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best[0]:.2f}")
 
 
+def validate(cfg: ImitateConfig) -> None:
+    """Every field's range, checked before anything is read or written."""
+    for name in ("steps", "n_envs", "eval_every", "eval_episodes", "final_episodes", "n_steps", "batch_size"):
+        if getattr(cfg, name) < 1:
+            raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(cfg, name)}")
+    for name in ("seed", "threads", "demo_view"):
+        if getattr(cfg, name) < 0:
+            raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(cfg, name)}")
+    if not 0.0 <= cfg.xi_quantile <= 1.0:
+        raise TpilError(f"--xi-quantile must be in [0, 1], got {cfg.xi_quantile}")
+    if cfg.xi_r is not None and not (math.isfinite(cfg.xi_r) and -1.0 <= cfg.xi_r <= 1.0):
+        raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {cfg.xi_r}")
+    if cfg.vec not in ("subproc", "dummy"):
+        raise TpilError(f"--vec must be subproc or dummy, got {cfg.vec!r}")
+    for name in ("learning_rate", "gamma"):
+        if not (
+            math.isfinite(getattr(cfg, name)) and 0 < getattr(cfg, name) <= (1 if name == "gamma" else 10)
+        ):
+            raise TpilError(f"--{name.replace('_', '-')} is out of range: {getattr(cfg, name)}")
+    if cfg.episode_length is not None and cfg.episode_length < 1:
+        raise TpilError(f"--episode-length must be at least 1, got {cfg.episode_length}")
+
+
 def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
     if cfg.demo not in ("tpv", "fpv"):
         raise TpilError(f"--demo must be tpv or fpv, got {cfg.demo!r}")
     if cfg.reward not in ("learned", "env"):
         raise TpilError(f"--reward must be learned or env, got {cfg.reward!r}")
-    if cfg.steps < 1 or cfg.n_envs < 1:
-        raise TpilError("--steps and --n-envs must be at least 1")
+    validate(cfg)
     enc = Encoders(cfg.run)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
     demo = load_demo(enc, cfg)
-    out = Path(cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}")
-    if out.exists() and any(out.iterdir()):
-        if not overwrite:
-            raise TpilError(f"--out: {out} is not empty; pass --overwrite to replace it")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
+    inputs = [cfg.run, enc.config["data"]["path"]]
+    check_output_dir(out_arg, "imitate", inputs, overwrite)
     torch.set_num_threads(cfg.threads)
     xi_r = (
         cfg.xi_r
@@ -273,6 +293,7 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         else calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     )
     T = episode_length(demo["env_id"], len(demo["h"]), cfg.episode_length)
+    out = prepare_output_dir(out_arg, "imitate", inputs, overwrite)
     reward_cfg = {
         "run": str(cfg.run),
         "demo": cfg.demo,
