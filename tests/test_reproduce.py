@@ -56,7 +56,7 @@ def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
     from tpil.envs import default_max_steps
     from tpil.rl.imitate import episode_length
 
-    assert default_max_steps("tpil/PandaPick-v0") == 50 and default_max_steps("tpil/BlockWorldReach-v0") == 60
+    assert default_max_steps("tpil/PandaPick-v0") == 40 and default_max_steps("tpil/BlockWorldReach-v0") == 60
     assert episode_length("tpil/BlockWorldReach-v0", 31) == 60  # a demo that ends at success
     assert episode_length("tpil/PandaPick-v0", 80) == 80
     assert episode_length("tpil/PandaPick-v0", 50, 20) == 20

@@ -12,7 +12,7 @@ import pytest
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from tpil.rl.reward import EmbeddingReward, cosine
+from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
 
 
 class CountingEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -47,7 +47,7 @@ def test_reward_hand_computed_and_batched() -> None:
     venv = DummyVecEnv([lambda: CountingEnv(0), lambda: CountingEnv(5)])
     demo = np.array([[0.0, 10.0], [10.0, 10.0]], dtype=np.float32)  # 2 frames: past the end -> last frame
     xi = float(np.cos(np.pi / 8))  # 22.5 degrees
-    env = EmbeddingReward(venv, encoder, demo, xi)
+    env = EmbeddingReward(venv, encoder, DemoReward("paper", demo, xi), demo)
     obs = env.reset()
     np.testing.assert_allclose(obs, [[0, 10], [5, 10]])
     act = np.zeros((2, 1), dtype=np.float32)
@@ -105,12 +105,19 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
     r = imitate(cfg, progress=False)
     out = run / f"imitate-{demo}"
     saved = json.loads((out / "imitate.json").read_text())
-    assert saved["episodes"] == 4 and 0.0 <= saved["success_rate"] <= 1.0
-    assert r["demo_traj"] in ("traj_0000", "traj_0001", "traj_0002", "traj_0003", "traj_0004")
+    assert saved["episodes"] == 4 and saved["success_rate"] in (0.0, 0.25, 0.5, 0.75, 1.0)
+    assert [h["step"] for h in saved["history"]] == [128, 256, 256]  # every 128 steps, then the final one
+    assert r["demo_traj"] == "traj_0002"  # the tiny set's only test trajectory (seeded split)
     rc = json.loads((out / "reward_config.json").read_text())
-    assert rc["demo"] == demo and rc["xi_r"] == r["xi_r"]
-    for f in ("best_model.zip", "policy.safetensors"):
-        assert (out / f).exists()
+    assert (
+        rc["demo"] == demo and rc["xi_r"] == r["xi_r"] and rc["episode_length"] == 40
+    )  # the env's, not the demo's
+    from safetensors.numpy import load_file
+
+    assert load_file(str(out / "demo.safetensors"))["demo_h"].shape == (12, 16)
+    policy = load_file(str(out / "policy.safetensors"))
+    assert policy["obs_rms.mean"].shape == (16,) and "policy.action_net.weight" in policy
+    assert not list(out.glob("*.zip"))  # nothing pickled
 
 
 def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
@@ -134,3 +141,126 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
     assert r.returncode == 2 and "no trajectory named 'nope'" in r.stderr and len(r.stderr.splitlines()) == 1
     r = cli("imitate", str(run), "--demo", "side")
     assert r.returncode == 2 and "--demo" in r.stderr
+
+
+def test_cosine_and_progress_rewards_by_hand() -> None:
+    demo = np.array([[0.0, 10.0], [10.0, 10.0], [30.0, 10.0]], dtype=np.float32)
+    h = np.array([[5.0, 10.0], [40.0, 10.0], [0.0, 10.0], [15.0, 10.0]], dtype=np.float32)
+    t = np.array([1, 1, 5, 0])
+    r, cos = DemoReward("cosine", demo)(h, t)
+    # [5,10].[10,10] = 150 / (sqrt(125) sqrt(200)); [40,10].[10,10] = 500 / (sqrt(1700) sqrt(200));
+    # t=5 is past the end: [0,10] vs the last frame [30,10] = 100 / (10 sqrt(1000)); [15,10] vs [0,10]
+    want = [
+        150 / np.sqrt(125 * 200),
+        500 / np.sqrt(1700 * 200),
+        100 / (10 * np.sqrt(1000)),
+        100 / np.sqrt(325 * 100),
+    ]
+    np.testing.assert_allclose(r, want, rtol=1e-6)
+    np.testing.assert_allclose(cos, want, rtol=1e-6)
+    # progress ignores t: nearest demo frames by cosine are 1 (0.949 vs 0.894, 0.707), 2, 0 and 1
+    r, _ = DemoReward("progress", demo)(h, t)
+    np.testing.assert_allclose(r, [0.5, 1.0, 0.0, 0.5])
+    # the paper's threshold on the same cosines
+    r, _ = DemoReward("paper", demo, xi_r=0.9)(h, t)
+    np.testing.assert_allclose(r, [1.0, 0.0, 0.0, 0.0])
+    # an episode's codes (reset frame first): T' frames after the reset are judged at t = 1..T'
+    ep = np.array([[0.0, 10.0], [10.0, 10.0], [30.0, 10.0]], dtype=np.float32)
+    np.testing.assert_allclose(DemoReward("cosine", demo).episode(ep), [1.0, 1.0], rtol=1e-6)
+    np.testing.assert_allclose(DemoReward("progress", demo).episode(ep), [0.5, 1.0])
+    with pytest.raises(Exception, match="--reward"):
+        DemoReward("bogus", demo)
+
+
+class ProprioEnv(CountingEnv):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        obs, _ = super().reset(seed=seed)
+        return obs, {"proprio": np.array([self.t, -1.0], dtype=np.float32)}
+
+    def step(self, action: np.ndarray) -> Any:
+        obs, r, term, trunc, info = super().step(action)
+        return obs, r, term, trunc, {**info, "proprio": np.array([self.t, -1.0], dtype=np.float32)}
+
+
+def test_env_reward_and_proprio_observation() -> None:
+    venv = DummyVecEnv([lambda: ProprioEnv(0)])
+    demo = np.array([[0.0, 10.0]], dtype=np.float32)
+    env = EmbeddingReward(venv, encoder, None, demo, proprio=True)  # None: the env's own reward
+    assert env.observation_space.shape == (4,)
+    np.testing.assert_allclose(env.reset(), [[0, 10, 0, -1]])
+    obs, r, d, infos = env.step(np.zeros((1, 1), dtype=np.float32))
+    np.testing.assert_allclose(obs, [[10, 10, 1, -1]])
+    np.testing.assert_allclose(r, [-1.0])
+    env.step(np.zeros((1, 1), dtype=np.float32))
+    obs, r, d, infos = env.step(np.zeros((1, 1), dtype=np.float32))
+    assert d[0]
+    np.testing.assert_allclose(infos[0]["terminal_observation"], [30, 10, 3, -1])
+    np.testing.assert_allclose(obs, [[0, 10, 0, -1]])  # the reset frame, with the reset proprioception
+
+
+def test_reward_check_summary_by_hand() -> None:
+    from tpil.rl.config import RewardCheckConfig
+    from tpil.rl.reward_check import BEHAVIOURS, summarise
+
+    cfg = RewardCheckConfig(run="r", reward="cosine", episodes=2)
+    rets = {"expert": (9.0, 8.0), "expert, 30% random actions": (7.0, 3.0)}
+    rets |= {"expert, 60% random actions": (5.0, 2.0), "random": (1.0, 4.0)}
+    succ = {"expert": (1, 1), "expert, 30% random actions": (1, 0)}
+    succ |= {"expert, 60% random actions": (0, 0), "random": (0, 0)}
+    episodes = [
+        {"behaviour": b, "success": bool(succ[b][i]), "env_return": -float(k * 2 + i),
+         "learned_return": {"cosine": rets[b][i]}}
+        for k, (b, _) in enumerate(BEHAVIOURS)
+        for i in range(2)
+    ]  # fmt: skip
+    s = summarise(cfg, episodes, {}, None, "traj_0001", "tpil/PandaPick-v0")["rewards"]["cosine"]
+    assert s["ordered"]  # means 8.5 > 5 > 3.5 > 2.5
+    assert s["behaviours"]["expert, 30% random actions"]["success_rate"] == 0.5
+    # successes score 9, 8, 7; failures 3, 5, 2, 1, 4: every success beats every failure
+    assert s["auc_success"] == 1.0
+    # env returns 0, -1, ..., -7 against 9, 8, 7, 3, 5, 2, 1, 4: ranks by hand
+    from scipy.stats import spearmanr
+
+    want = spearmanr([9, 8, 7, 3, 5, 2, 1, 4], [0, -1, -2, -3, -4, -5, -6, -7]).statistic
+    assert abs(s["spearman_env_return"] - want) < 1e-12 and want > 0.7
+    episodes[0]["learned_return"]["cosine"] = 0.0  # the expert's mean drops below the noisy one's
+    s = summarise(cfg, episodes, {}, None, "t", "e")["rewards"]["cosine"]
+    assert not s["ordered"] and s["auc_success"] < 1.0
+
+
+def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> None:
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path / "rep"
+    train(
+        TrainConfig(
+            data=str(tiny_dataset), out=str(run), steps=1, k=4, xi=2, groups=1, h_groups=1, h_views=2, width=4
+        ),
+        progress=False,
+    )
+    r = subprocess.run(
+        [sys.executable, "-m", "tpil.cli", "reward-check", str(run), "--episodes", "2",
+         "--episode-length", "30"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    # every reward kind, the behaviours in their order, each with its learned return
+    heads = [i for i, line in enumerate(lines) if line.startswith("reward ")]
+    assert [lines[i].split()[1] for i in heads] == ["paper", "cosine", "progress"]
+    order = [line.split()[0] for line in lines[heads[0] + 2 : heads[0] + 6]]
+    assert order == ["expert", "expert,", "expert,", "random"]
+    saved = json.loads((run / "reward-check-tpv" / "reward_check.json").read_text())
+    beh = saved["rewards"]["paper"]["behaviours"]
+    # the oracle expert lifts in 30 steps, a random policy does not: the check's own ground truth
+    assert beh["expert"]["success_rate"] == 1.0 and beh["random"]["success_rate"] == 0.0
+    assert beh["expert"]["env_return_mean"] > beh["random"]["env_return_mean"]
+    assert len(saved["traces"]["expert"]["progress"]) == 30
+    assert (run / "reward-check-tpv" / "reward_trace.png").stat().st_size > 5000
+    for bad, needle in ((["--reward", "bogus"], "--reward"), (["--demo-traj", "traj_0000"], "train split")):
+        r = subprocess.run(
+            [sys.executable, "-m", "tpil.cli", "reward-check", str(run), "--out", str(tmp_path / "x"), *bad],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr
+        assert not (tmp_path / "x").exists()

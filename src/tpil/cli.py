@@ -156,14 +156,40 @@ def run_evaluate(a: argparse.Namespace) -> None:
 
 # --- imitate -----------------------------------------------------------------------------------------
 def run_imitate(a: argparse.Namespace) -> None:
-    from tpil.rl.imitate import ImitateConfig, format_result, imitate
+    from tpil.cliconfig import config_from_args
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import format_result, imitate
 
-    kw = {f: getattr(a, f) for f in ImitateConfig.__dataclass_fields__ if getattr(a, f, None) is not None}
-    cfg = ImitateConfig(**kw)
+    cfg = config_from_args(ImitateConfig, a)
     result = imitate(cfg, overwrite=a.overwrite, progress=not a.quiet)
-    label = f"{cfg.demo} demo, {cfg.reward} reward (xi_r {result['xi_r']:.3f})"
+    xi = f" (xi_r {result['xi_r']:.3f})" if result["xi_r"] is not None else ""
+    label = f"{cfg.demo} demo, {cfg.reward} reward{xi}"
     print(format_result(label, result))
     print(f"best model at step {result['best_step']}; {result['env_steps_per_s']:.0f} env steps/s")
+
+
+# --- reward-check ------------------------------------------------------------------------------------
+def run_reward_check(a: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from tpil import checkpoint as ckpt
+    from tpil.cliconfig import config_from_args
+    from tpil.outputs import check_output_dir, prepare_output_dir
+    from tpil.rl.config import RewardCheckConfig
+    from tpil.rl.reward_check import format_reward_check, reward_check
+    from tpil.viz.reward import plot_reward_traces
+
+    cfg = config_from_args(RewardCheckConfig, a)
+    ckpt.read_config(cfg.run)
+    out_arg = cfg.out or str(Path(cfg.run) / f"reward-check-{cfg.demo}")
+    inputs = [cfg.run] + ([cfg.data] if cfg.data else [])
+    check_output_dir(out_arg, "reward-check", inputs, a.overwrite)
+    summary = reward_check(cfg)
+    out = prepare_output_dir(out_arg, "reward-check", inputs, a.overwrite)
+    ckpt.write_json(out / "reward_check.json", summary)
+    plot_reward_traces(summary, out / "reward_trace.png")
+    print(format_reward_check(summary))
+    print(f"wrote {out}/reward_check.json and reward_trace.png")
 
 
 # --- reproduce ---------------------------------------------------------------------------------------
@@ -343,30 +369,22 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--frames", type=int, default=None, help="only the first N steps of each trajectory")
     e.add_argument("--split", default="test", help="test (default) | train (to tell overfitting)")
 
+    from tpil.cliconfig import add_config_args
+
     m = sub.add_parser("imitate", help="PPO from one demonstration with the embedding reward")
-    m.add_argument("run", help="trained representation run directory")
-    m.add_argument("--demo", default="tpv", help="tpv (third-person, default) | fpv (first-person)")
-    m.add_argument("--steps", type=int, help="PPO env steps (default 100000)")
-    m.add_argument("--out", help="output directory (default RUN/imitate-DEMO)")
-    m.add_argument("--demo-traj", dest="demo_traj", help="test trajectory used as demonstration")
-    m.add_argument("--demo-view", dest="demo_view", type=int, help="TPV view of the demonstration (0)")
-    m.add_argument("--xi-r", dest="xi_r", type=float, help="reward threshold (default: calibrated)")
-    m.add_argument("--xi-quantile", dest="xi_quantile", type=float, help="calibration quantile (0.2)")
-    m.add_argument("--reward", help="learned (default) | env (the dense-reward ceiling)")
-    m.add_argument("--n-envs", dest="n_envs", type=int, help="parallel envs (default 8)")
-    m.add_argument("--vec", help="subproc (default) | dummy")
-    m.add_argument("--eval-every", dest="eval_every", type=int, help="steps between evaluations")
-    m.add_argument("--eval-episodes", dest="eval_episodes", type=int, help="episodes per evaluation (20)")
-    m.add_argument("--final-episodes", dest="final_episodes", type=int, help="final evaluation (100)")
-    m.add_argument(
-        "--episode-length",
-        dest="episode_length",
-        type=int,
-        help="PPO episode steps (default: the env's, or the demonstration's if longer)",
-    )
-    m.add_argument("--seed", type=int, help="seed (default 0)")
-    m.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    from tpil.rl.config import ImitateConfig
+
+    add_config_args(m, ImitateConfig, positional=("run",))
+    m.add_argument("--overwrite", action="store_true", help="replace a non-empty --out written by tpil")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    from tpil.rl.config import RewardCheckConfig
+
+    rc = sub.add_parser(
+        "reward-check", help="score expert, noisy and random rollouts with the learned reward"
+    )
+    add_config_args(rc, RewardCheckConfig, positional=("run",))
+    rc.add_argument("--overwrite", action="store_true", help="replace a non-empty --out written by tpil")
 
     r = sub.add_parser("reproduce", help="train and evaluate every row of a paper table")
     r.add_argument("--env", default="panda", help="panda (default) | blockworld")
@@ -405,6 +423,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "train": run_train,
     "evaluate": run_evaluate,
     "imitate": run_imitate,
+    "reward-check": run_reward_check,
     "reproduce": run_reproduce,
     "demo": run_demo,
 }

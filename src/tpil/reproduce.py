@@ -227,7 +227,7 @@ def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
         )
     with open_dataset(cfg.data) as ds:
         env_id, size = ds.env_id, ds.image_size
-        length = episode_length(env_id, ds[ds.split_names("test")[0]].length)
+        length = episode_length(env_id)
     t0 = time.perf_counter()
     reps = {
         "tcn-single": _representation(cfg, "tcn_single", "tcn-single", 0),
@@ -235,10 +235,10 @@ def reproduce_table3(cfg: Table3Config) -> dict[str, Any]:
         "ours": _representation(cfg, "ours_8d_v", "dual-ae", 8),
     }
     rows: list[tuple[str, str | None, str, str]] = [
-        ("single-view TCN (first-person)", reps["tcn-single"], "fpv", "learned"),
-        ("ours (first-person)", reps["ours"], "fpv", "learned"),
-        ("multi-view TCN (third-person)", reps["tcn-multi"], "tpv", "learned"),
-        ("ours (third-person)", reps["ours"], "tpv", "learned"),
+        ("single-view TCN (first-person)", reps["tcn-single"], "fpv", "paper"),
+        ("ours (first-person)", reps["ours"], "fpv", "paper"),
+        ("multi-view TCN (third-person)", reps["tcn-multi"], "tpv", "paper"),
+        ("ours (third-person)", reps["ours"], "tpv", "paper"),
     ]
     if cfg.ceiling:
         rows.append(

@@ -271,24 +271,29 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
     :param auto_grasp: (``"ee"`` mode) the gripper closes by itself, and stays closed, once the grasp point
         is within 2 cm of the object: a task-design lever that makes the pick learnable by PPO in 1e5 steps
         (DESIGN.md); off by default and in the datasets.
+    :param observation: ``"fpv"`` (the hand camera's image) or ``"state"``: the privileged 7-d vector
+        (hand position, object position, finger width) and no rendering; for the PPO ceiling only.
     :param low_poly: render the arm with its collision meshes (about 18x faster than the stock visuals).
     :param render_mode: ``"rgb_array"`` makes :meth:`render` return the first TPV camera at ``render_size``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
     tpv_rig = "fixed"  # the same 9 cameras for every trajectory
-    demo_after_success: int | None = None  # full 50-step episodes (lift, then hold), as collected so far
+    # demonstrations end 6 frames after the first success (lift >= 5 cm): the expert's lift is complete ~5
+    # frames after it, so at most 2 of ~28 frames show the cube held still (a full 50-step episode had 22)
+    demo_after_success: int | None = 6
 
     def __init__(
         self,
         control: str = "ee",
         image_size: int = 64,
         tpv_cameras: tuple[CameraSpec, ...] | None = None,
-        max_steps: int = 50,
+        max_steps: int = 40,
         object_range: float = 0.05,
         ee_step: float = 0.05,
         terminate_on_success: bool = False,
         auto_grasp: bool = False,
+        observation: str = "fpv",
         low_poly: bool = True,
         render_mode: str | None = None,
         render_size: int = 256,
@@ -299,6 +304,9 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"image_size must be at least 16, got {image_size}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if observation not in ("fpv", "state"):
+            raise ValueError(f"observation must be 'fpv' or 'state', got {observation!r}")
+        self.observation = observation
         self.control = control
         self.image_size = int(image_size)
         self.tpv_cameras = default_tpv_rig() if tpv_cameras is None else tuple(tpv_cameras)
@@ -312,7 +320,11 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
         self.render_size = int(render_size)
         self.fpv_camera = FPV_CAMERA
 
-        self.observation_space = spaces.Box(0, 255, (self.image_size, self.image_size, 3), dtype=np.uint8)
+        self.observation_space: spaces.Box = spaces.Box(
+            0, 255, (self.image_size, self.image_size, 3), dtype=np.uint8
+        )
+        if observation == "state":
+            self.observation_space = spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32)
         if control == "ee":
             self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
         else:
@@ -367,7 +379,8 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
         ee, _ = self.robot.ee_pose()
         self._d0 = float(np.linalg.norm(ee - np.asarray(pos)))
         self._best_d = self._d0
-        return self.render_fpv(), self._info(self.state())
+        state = self.state()
+        return self._obs(state), self._info(state)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64).reshape(self.action_space.shape)
@@ -393,7 +406,7 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
         reward = -10.0 * state.distance + 20.0 * min(state.lift_height, 0.1) + 10.0 * float(state.is_success)
         terminated = bool(self.terminate_on_success and state.is_success)
         truncated = self._steps >= self.max_steps
-        return self.render_fpv(), float(reward), terminated, truncated, self._info(state)
+        return self._obs(state), float(reward), terminated, truncated, self._info(state)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -433,6 +446,11 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
             continuous_reward=100.0 * min(1.0, closed),
         )
 
+    def _obs(self, state: PandaState) -> np.ndarray:
+        if self.observation == "state":
+            return privileged_vector(state)
+        return self.render_fpv()
+
     @staticmethod
     def _info(state: PandaState) -> dict[str, Any]:
         return {
@@ -440,4 +458,10 @@ class PandaPickEnv(TPVRigViews, gym.Env[np.ndarray, np.ndarray]):
             "distance": state.distance,
             "continuous_reward": state.continuous_reward,
             "lift_height": state.lift_height,
+            "proprio": np.append(state.ee_position, state.finger_width).astype(np.float32),
         }
+
+
+def privileged_vector(state: PandaState) -> np.ndarray:
+    """(hand x, y, z, object x, y, z, finger width), float32: what the oracle expert acts on."""
+    return np.concatenate([state.ee_position, state.object_position, [state.finger_width]]).astype(np.float32)

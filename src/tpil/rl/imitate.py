@@ -7,18 +7,25 @@ uses its single encoder for both).
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from safetensors.torch import save_file
 from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    SubprocVecEnv,
+    VecEnv,
+    VecNormalize,
+    sync_envs_normalization,
+)
 from tqdm import tqdm
 
 from tpil import checkpoint as ckpt
@@ -26,66 +33,19 @@ from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, load_run
 from tpil.outputs import check_output_dir, prepare_output_dir
-from tpil.rl.reward import EmbeddingReward, cosine
+from tpil.rl.config import ImitateConfig
+from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
 
 
-@dataclass(frozen=True)
-class ImitateConfig:
-    """:param run: trained representation run directory.
-    :param demo: ``tpv`` (third-person imitation) or ``fpv`` (first-person imitation).
-    :param steps: PPO environment steps (the paper: 1e5 on Panda).
-    :param out: output directory (default ``<run>/imitate-<demo>``).
-    :param demo_traj: test-split trajectory used as the demonstration (default: the first).
-    :param demo_view: TPV view of the demonstration (``tpv``).
-    :param xi_r: reward threshold; default: calibrated, see :func:`calibrate_xi`.
-    :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps).
-    :param reward: ``learned`` (the paper's) or ``env`` (the env's dense reward on the same observation:
-        the ceiling that tells a poor learned reward from a task PPO cannot learn here).
-    :param n_envs: parallel environments. :param vec: ``subproc`` or ``dummy``.
-    :param eval_every: env steps between evaluations of true success (keeps the best model).
-    :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.
-    :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
-    :param episode_length: PPO episode length (default: the env's own, or the demonstration's if longer;
-        past the demonstration's end the reward compares with its last frame).
-    :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
-        ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
-    """
-
-    run: str
-    demo: str = "tpv"
-    steps: int = 100_000
-    out: str | None = None
-    demo_traj: str | None = None
-    demo_view: int = 0
-    xi_r: float | None = None
-    xi_quantile: float = 0.2
-    reward: str = "learned"
-    n_envs: int = 8
-    vec: str = "subproc"
-    eval_every: int = 10_000
-    eval_episodes: int = 20
-    final_episodes: int = 100
-    seed: int = 0
-    threads: int = 1
-    n_steps: int = 128
-    batch_size: int = 256
-    learning_rate: float = 3e-4
-    gamma: float = 0.95
-    ent_coef: float = 0.0
-    auto_grasp: bool = True
-    episode_length: int | None = None
-
-
-def episode_length(env_id: str, demo_length: int, requested: int | None = None) -> int:
-    """PPO episodes last the env's default episode, or the demonstration if it is longer. A demonstration
-    may end at the expert's success (block world), long before the agent, starting elsewhere, can."""
+def episode_length(env_id: str, requested: int | None = None) -> int:
+    """PPO episodes last the env's own episode (its ``max_steps``), whatever the demonstration's length."""
     from tpil.envs import default_max_steps
 
     if requested is not None:
         if requested < 1:
             raise TpilError(f"--episode-length must be at least 1, got {requested}")
         return int(requested)
-    return max(int(demo_length), default_max_steps(env_id))
+    return default_max_steps(env_id)
 
 
 def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any]) -> Any:
@@ -110,6 +70,8 @@ def make_vec_env(
     )
     venv.seed(seed)
     shape = venv.observation_space.shape
+    if (kwargs or {}).get("observation") == "state":
+        return venv
     if shape is None or tuple(shape[:2]) != (size, size):
         venv.close()
         raise TpilError(f"{env_id}: FPV images are {shape} but the encoder takes {size}x{size}")
@@ -131,23 +93,29 @@ class Encoders:
         return embed_frames(self.model, frames, "tpv").astype(np.float32)
 
 
-def load_demo(enc: Encoders, cfg: ImitateConfig) -> dict[str, Any]:
-    """The demonstration's state codes and the held-out expert runs used to calibrate xi_r."""
-    data = enc.config["data"]["path"]
+def load_demo(
+    enc: Encoders, demo: str, demo_traj: str | None, demo_view: int, data: str | None = None
+) -> dict[str, Any]:
+    """The demonstration's state codes and the held-out expert runs used to calibrate xi_r, from the run's
+    dataset (or ``data``, which must come from the same env)."""
+    run_env = enc.config["data"].get("env_id")
+    data = data or enc.config["data"]["path"]
     with open_dataset(data) as ds:
+        if run_env is not None and ds.env_id != run_env:
+            raise TpilError(f"--data: {data} comes from {ds.env_id}, the run was trained on {run_env}")
         test = ds.split_names("test")
         if not test:
             raise TpilError(f"{data}: has no test split to take a demonstration from")
-        name = cfg.demo_traj or test[0]
+        name = demo_traj or test[0]
         traj = ds[name]
         if name not in test:
             raise TpilError(
                 f"--demo-traj: {name} is in the train split of {data}; pick one of {', '.join(test)}"
             )
-        if cfg.demo == "tpv":
-            if not 0 <= cfg.demo_view < traj.num_views:
-                raise TpilError(f"--demo-view must be in [0, {traj.num_views - 1}], got {cfg.demo_view}")
-            demo_h = enc.tpv(np.asarray(traj.tpv[cfg.demo_view]))
+        if demo == "tpv":
+            if not 0 <= demo_view < traj.num_views:
+                raise TpilError(f"--demo-view must be in [0, {traj.num_views - 1}], got {demo_view}")
+            demo_h = enc.tpv(np.asarray(traj.tpv[demo_view]))
         else:
             demo_h = enc.fpv(np.asarray(traj.fpv))
         others = [np.asarray(ds[n].fpv) for n in test if n != name] or [np.asarray(traj.fpv)]
@@ -167,63 +135,99 @@ def calibrate_xi(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[np.ndarra
 
 
 def run_episodes(venv: VecEnv, episodes: int, policy: Any | None, seed: int) -> dict[str, Any]:
-    """Roll out ``episodes`` episodes; success if the object was lifted at any step; the continuous
-    reward of the final step (it is a running best). ``policy=None`` acts uniformly at random."""
+    """Roll out ``episodes`` episodes, a fixed share per env (so short, successful episodes are not
+    over-counted); success if the task was solved at any step; the continuous reward of the final step (a
+    running best). ``policy=None`` acts uniformly at random."""
     venv.seed(seed)
     venv.action_space.seed(seed)
     obs = venv.reset()
     n = venv.num_envs
+    quota = np.full(n, episodes // n) + (np.arange(n) < episodes % n)
+    done_count = np.zeros(n, dtype=np.int64)
     succ_now = np.zeros(n, dtype=bool)
-    learned_sum = np.zeros(n)
+    ret_sum = np.zeros(n)
     successes: list[bool] = []
     cont: list[float] = []
-    learned: list[float] = []
-    while len(successes) < episodes:
+    returns: list[float] = []
+    while (done_count < quota).any():
         if policy is None:
             actions = np.stack([venv.action_space.sample() for _ in range(n)])
         else:
             actions, _ = policy.predict(obs, deterministic=True)
         obs, rewards, dones, infos = venv.step(actions)
-        learned_sum += rewards
+        ret_sum += rewards
         for i, info in enumerate(infos):
             succ_now[i] |= bool(info.get("is_success", False))
             if dones[i]:
-                successes.append(bool(succ_now[i]))
-                cont.append(float(info.get("continuous_reward", 0.0)))
-                learned.append(float(learned_sum[i]))
+                if done_count[i] < quota[i]:
+                    successes.append(bool(succ_now[i]))
+                    cont.append(float(info.get("continuous_reward", 0.0)))
+                    returns.append(float(ret_sum[i]))
+                done_count[i] += 1
                 succ_now[i] = False
-                learned_sum[i] = 0.0
-    s, c = np.asarray(successes[:episodes]), np.asarray(cont[:episodes])
+                ret_sum[i] = 0.0
+    s, c = np.asarray(successes), np.asarray(cont)
     return {
         "episodes": episodes,
         "success_rate": float(s.mean()),
         "continuous_reward_mean": float(c.mean()),
         "continuous_reward_std": float(c.std()),
-        "learned_return_mean": float(np.mean(learned[:episodes])),
+        "return_mean": float(np.mean(returns)),
     }
 
 
-class ImitationCallback(BaseCallback):
-    """Logs learned return and true success of finished episodes; evaluates and keeps the best model."""
+class _Snapshot:
+    """The policy's weights and the observation normaliser's statistics at one moment (kept in memory,
+    saved as safetensors: nothing is pickled or unpickled)."""
 
-    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, out: Path, bar: tqdm) -> None:
+    def __init__(self, model: BaseAlgorithm, venv: VecEnv) -> None:
+        self.policy = {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
+        rms = venv.obs_rms if isinstance(venv, VecNormalize) else None
+        assert not isinstance(rms, dict)  # Box observations only
+        self.obs_rms = None if rms is None else (rms.mean.copy(), rms.var.copy(), float(rms.count))
+
+    def restore(self, model: BaseAlgorithm, eval_env: VecEnv) -> None:
+        model.policy.load_state_dict(self.policy)
+        if self.obs_rms is not None and isinstance(eval_env, VecNormalize):
+            assert not isinstance(eval_env.obs_rms, dict)
+            eval_env.obs_rms.mean, eval_env.obs_rms.var, eval_env.obs_rms.count = (
+                self.obs_rms[0].copy(),
+                self.obs_rms[1].copy(),
+                self.obs_rms[2],
+            )
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        t = {f"policy.{k}": v.contiguous() for k, v in self.policy.items()}
+        if self.obs_rms is not None:
+            t["obs_rms.mean"] = torch.as_tensor(self.obs_rms[0], dtype=torch.float64)
+            t["obs_rms.var"] = torch.as_tensor(self.obs_rms[1], dtype=torch.float64)
+            t["obs_rms.count"] = torch.tensor([self.obs_rms[2]], dtype=torch.float64)
+        return t
+
+
+class ImitationCallback(BaseCallback):
+    """Logs the training reward's return and true success of finished episodes; evaluates true success
+    every ``eval_every`` steps and keeps the best policy (with its normaliser statistics)."""
+
+    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm) -> None:
         super().__init__()
-        self.eval_env, self.cfg, self.out, self.bar = eval_env, cfg, out, bar
+        self.eval_env, self.cfg, self.bar = eval_env, cfg, bar
         self.best: tuple[float, float] = (-1.0, -1.0)
         self.best_step = 0
+        self.snapshot: _Snapshot | None = None
         self.next_eval = cfg.eval_every
         self.history: list[dict[str, Any]] = []
         self._ret: np.ndarray | None = None
         self._succ: np.ndarray | None = None
 
     def _on_step(self) -> bool:
-        infos, dones, rewards = self.locals["infos"], self.locals["dones"], self.locals["rewards"]
+        infos, dones = self.locals["infos"], self.locals["dones"]
         if self._ret is None:
             self._ret = np.zeros(len(infos))
             self._succ = np.zeros(len(infos), dtype=bool)
         assert self._succ is not None
-        self._ret += rewards
         for i, info in enumerate(infos):
+            self._ret[i] += float(info.get("learned_reward", info.get("env_reward", 0.0)))
             self._succ[i] |= bool(info.get("is_success", False))
             if dones[i]:
                 self.logger.record_mean("imitate/learned_return", float(self._ret[i]))
@@ -239,6 +243,9 @@ class ImitationCallback(BaseCallback):
         return True
 
     def evaluate(self) -> None:
+        train_env = self.model.get_env()
+        if isinstance(train_env, VecNormalize) and isinstance(self.eval_env, VecNormalize):
+            sync_envs_normalization(train_env, self.eval_env)
         r = run_episodes(self.eval_env, self.cfg.eval_episodes, self.model, self.cfg.seed + 10_000)
         self.logger.record("eval/success_rate", r["success_rate"])
         self.logger.record("eval/continuous_reward", r["continuous_reward_mean"])
@@ -246,94 +253,115 @@ class ImitationCallback(BaseCallback):
         key = (r["success_rate"], r["continuous_reward_mean"])
         if key > self.best:
             self.best, self.best_step = key, self.num_timesteps
-            self.model.save(self.out / "best_model.zip")
+            assert train_env is not None
+            self.snapshot = _Snapshot(self.model, train_env)
         self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best[0]:.2f}")
 
 
-def validate(cfg: ImitateConfig) -> None:
-    """Every field's range, checked before anything is read or written."""
-    for name in ("steps", "n_envs", "eval_every", "eval_episodes", "final_episodes", "n_steps", "batch_size"):
-        if getattr(cfg, name) < 1:
-            raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(cfg, name)}")
-    for name in ("seed", "threads", "demo_view"):
-        if getattr(cfg, name) < 0:
-            raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(cfg, name)}")
-    if not 0.0 <= cfg.xi_quantile <= 1.0:
-        raise TpilError(f"--xi-quantile must be in [0, 1], got {cfg.xi_quantile}")
-    if cfg.xi_r is not None and not (math.isfinite(cfg.xi_r) and -1.0 <= cfg.xi_r <= 1.0):
-        raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {cfg.xi_r}")
-    if cfg.vec not in ("subproc", "dummy"):
-        raise TpilError(f"--vec must be subproc or dummy, got {cfg.vec!r}")
-    for name in ("learning_rate", "gamma"):
-        if not (
-            math.isfinite(getattr(cfg, name)) and 0 < getattr(cfg, name) <= (1 if name == "gamma" else 10)
-        ):
-            raise TpilError(f"--{name.replace('_', '-')} is out of range: {getattr(cfg, name)}")
-    if cfg.episode_length is not None and cfg.episode_length < 1:
-        raise TpilError(f"--episode-length must be at least 1, got {cfg.episode_length}")
+def env_kwargs(env_id: str, cfg: ImitateConfig | None = None, observation: str = "fpv") -> dict[str, Any]:
+    """The env settings of every imitation row (and of the random baseline): auto-grasp on Panda, the
+    success-termination switch, and the privileged observation for ``--obs state``."""
+    kw: dict[str, Any] = {}
+    auto_grasp = True if cfg is None else cfg.auto_grasp
+    if env_id == "tpil/PandaPick-v0":
+        kw["auto_grasp"] = auto_grasp
+        if observation == "state":
+            kw["observation"] = "state"
+    if cfg is not None and cfg.terminate_on_success:
+        kw["terminate_on_success"] = True
+    return kw
+
+
+def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: DemoReward | None, T: int,
+               ) -> tuple[VecEnv, VecEnv]:  # fmt: skip
+    """The training and evaluation vec envs: observation (``h``, ``h+proprio`` or ``state``), reward and
+    normalisation wrappers, identical but for the evaluation's raw rewards and frozen statistics."""
+    env_id = demo["env_id"]
+    observation = "state" if cfg.obs == "state" else "fpv"
+    kw = env_kwargs(env_id, cfg, observation)
+
+    def wrap(venv: VecEnv, training: bool) -> VecEnv:
+        if cfg.obs != "state":
+            venv = EmbeddingReward(venv, enc.fpv, reward, demo["h"], proprio=cfg.obs == "h+proprio")
+        if cfg.normalize:
+            venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=training, gamma=cfg.gamma)
+        return venv
+
+    train_env = wrap(make_vec_env(env_id, enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw), True)
+    eval_env = wrap(
+        make_vec_env(env_id, enc.size, T, min(cfg.n_envs, 4), cfg.seed + 5000, "dummy", kw), False
+    )
+    return train_env, eval_env
+
+
+def policy_kwargs(cfg: ImitateConfig, obs_dim: int, continuous: bool) -> dict[str, Any]:
+    width = cfg.policy_width or obs_dim
+    kw: dict[str, Any] = {"net_arch": {"pi": [width, width], "vf": [width, width]}}
+    if continuous:
+        kw["log_std_init"] = cfg.log_std_init
+    return kw
 
 
 def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
-    if cfg.demo not in ("tpv", "fpv"):
-        raise TpilError(f"--demo must be tpv or fpv, got {cfg.demo!r}")
-    if cfg.reward not in ("learned", "env"):
-        raise TpilError(f"--reward must be learned or env, got {cfg.reward!r}")
-    validate(cfg)
     enc = Encoders(cfg.run)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
-    demo = load_demo(enc, cfg)
+    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view)
+    if cfg.obs == "state" and demo["env_id"] != "tpil/PandaPick-v0":
+        raise TpilError(
+            f"--obs state: only tpil/PandaPick-v0 has a privileged observation, not {demo['env_id']}"
+        )
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, enc.config["data"]["path"]]
     check_output_dir(out_arg, "imitate", inputs, overwrite)
     torch.set_num_threads(cfg.threads)
-    xi_r = (
-        cfg.xi_r
-        if cfg.xi_r is not None
-        else calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
-    )
-    T = episode_length(demo["env_id"], len(demo["h"]), cfg.episode_length)
+    xi_r = None
+    if cfg.reward == "paper":
+        xi_r = (
+            cfg.xi_r
+            if cfg.xi_r is not None
+            else calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
+        )
+    reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r)
+    T = episode_length(demo["env_id"], cfg.episode_length)
     out = prepare_output_dir(out_arg, "imitate", inputs, overwrite)
     reward_cfg = {
-        "run": str(cfg.run),
+        "run": str(Path(cfg.run).resolve()),
         "demo": cfg.demo,
         "demo_traj": demo["name"],
         "demo_view": cfg.demo_view if cfg.demo == "tpv" else None,
         "xi_r": xi_r,
-        "xi_quantile": cfg.xi_quantile if cfg.xi_r is None else None,
+        "xi_quantile": cfg.xi_quantile if cfg.reward == "paper" and cfg.xi_r is None else None,
         "reward": cfg.reward,
+        "obs": cfg.obs,
         "episode_length": T,
         "demo_length": len(demo["h"]),
         "env_id": demo["env_id"],
     }
     ckpt.write_json(out / "reward_config.json", reward_cfg)
+    save_file({"demo_h": torch.as_tensor(demo["h"])}, str(out / "demo.safetensors"))
 
-    def wrap(venv: VecEnv) -> VecEnv:
-        wrapped = EmbeddingReward(venv, enc.fpv, demo["h"], xi_r)
-        return _EnvRewardSwap(wrapped) if cfg.reward == "env" else wrapped
-
-    kw = env_kwargs(demo["env_id"], cfg.auto_grasp)
-    train_env = wrap(make_vec_env(demo["env_id"], enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw))
-    eval_env = wrap(
-        make_vec_env(demo["env_id"], enc.size, T, min(cfg.n_envs, 4), cfg.seed + 5000, "dummy", kw)
-    )
-    policy_kwargs = {"net_arch": {"pi": [enc.h_dim, enc.h_dim], "vf": [enc.h_dim, enc.h_dim]}}
+    train_env, eval_env = build_envs(cfg, enc, demo, reward, T)
+    obs_shape = train_env.observation_space.shape
+    assert obs_shape is not None
+    continuous = isinstance(train_env.action_space, spaces.Box)
     model = PPO(
         "MlpPolicy",
         train_env,
         n_steps=cfg.n_steps,
         batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate,
         gamma=cfg.gamma,
         ent_coef=cfg.ent_coef,
-        policy_kwargs=policy_kwargs,
+        policy_kwargs=policy_kwargs(cfg, int(obs_shape[0]), continuous),
         tensorboard_log=str(out / "tb"),
         seed=cfg.seed,
         device="cpu",
         verbose=0,
     )
-    bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo}", unit="step", disable=not progress)
-    cb = ImitationCallback(eval_env, cfg, out, bar)
+    bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
+    cb = ImitationCallback(eval_env, cfg, bar)
     t0 = time.perf_counter()
     try:
         model.learn(total_timesteps=cfg.steps, callback=cb, tb_log_name="ppo")
@@ -342,12 +370,11 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     finally:
         bar.close()
         train_env.close()
-    best = PPO.load(out / "best_model.zip", device="cpu")
-    final = run_episodes(eval_env, cfg.final_episodes, best, cfg.seed + 20_000)
+    assert cb.snapshot is not None
+    cb.snapshot.restore(model, eval_env)
+    final = run_episodes(eval_env, cfg.final_episodes, model, cfg.seed + 20_000)
     eval_env.close()
-    save_file(
-        {k: v.contiguous() for k, v in best.policy.state_dict().items()}, str(out / "policy.safetensors")
-    )
+    save_file(cb.snapshot.tensors(), str(out / "policy.safetensors"))
     result = {
         **final,
         "best_step": cb.best_step,
@@ -363,31 +390,14 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     return result
 
 
-def env_kwargs(env_id: str, auto_grasp: bool) -> dict[str, Any]:
-    return {"auto_grasp": auto_grasp} if env_id == "tpil/PandaPick-v0" else {}
-
-
-def evaluate_random(
-    env_id: str, size: int, max_steps: int, episodes: int, seed: int, auto_grasp: bool = True
-) -> dict[str, Any]:
+def evaluate_random(env_id: str, size: int, max_steps: int, episodes: int, seed: int,
+                    cfg: ImitateConfig | None = None) -> dict[str, Any]:  # fmt: skip
     """The random-policy row: uniform actions, same episodes, env settings and success definition."""
-    venv = make_vec_env(env_id, size, max_steps, 4, seed, "dummy", env_kwargs(env_id, auto_grasp))
+    venv = make_vec_env(env_id, size, max_steps, 4, seed, "dummy", env_kwargs(env_id, cfg))
     try:
         return run_episodes(venv, episodes, None, seed)
     finally:
         venv.close()
-
-
-class _EnvRewardSwap(VecEnvWrapper):
-    """The ceiling: keep the state-code observation, train on the env's own dense reward."""
-
-    def reset(self) -> np.ndarray:
-        return np.asarray(self.venv.reset())
-
-    def step_wait(self) -> Any:
-        obs, _, dones, infos = self.venv.step_wait()
-        rewards = np.asarray([info["env_reward"] for info in infos], dtype=np.float32)
-        return obs, rewards, dones, infos
 
 
 def format_result(name: str, r: dict[str, Any]) -> str:

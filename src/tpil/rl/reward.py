@@ -1,9 +1,17 @@
-"""The learned imitation reward (paper section IV-D) as a batched Stable-Baselines3 ``VecEnvWrapper``.
+"""Imitation rewards from one demonstration, and the Stable-Baselines3 ``VecEnvWrapper`` that applies them.
 
 The frozen FPV encoder F_theta turns every agent frame into ``h^F_t``; the observation becomes ``h^F_t``
-and the reward ``R_t = 1 if cos(h^F_t, h^E_t) >= xi_r else 0``, with ``h^E_t`` the demonstration's state
-code at the same timestep (its last frame past its end). The env's own reward stays in
-``info["env_reward"]``; ``is_success`` and ``continuous_reward`` pass through.
+(optionally with the agent's own proprioception appended) and the reward is one of :data:`REWARDS`:
+
+- ``paper``: ``R_t = 1[cos(h^F_t, h^E_t) >= xi_r]`` (paper section IV-D), with ``h^E_t`` the
+  demonstration's code at the same timestep (its last frame past its end);
+- ``cosine``: ``cos(h^F_t, h^E_t)`` itself, the same comparison without the threshold (dense);
+- ``progress``: ``j*(t) / (T_E - 1)`` with ``j*(t) = argmax_j cos(h^F_t, h^E_j)``: how far along the
+  demonstration the agent's current frame is, whatever time it took to get there (in the spirit of XIRL's
+  distance to the goal embedding). It does not assume the agent keeps the demonstration's timing;
+- ``env``: the env's own dense reward (privileged): the ceiling, not imitation.
+
+The env's own reward stays in ``info["env_reward"]``; ``is_success`` and ``continuous_reward`` pass through.
 """
 
 from __future__ import annotations
@@ -16,6 +24,9 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
+from tpil.errors import TpilError
+from tpil.rl.config import LEARNED_REWARDS, REWARDS
+
 Encoder = Callable[[np.ndarray], np.ndarray]  # uint8 (N, H, W, 3) -> float32 (N, D)
 
 
@@ -26,31 +37,97 @@ def cosine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.asarray(num / np.maximum(den, 1e-12), dtype=np.float64)
 
 
+def cosine_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, D) x (M, D) -> (N, M) cosine similarities."""
+    an = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    bn = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+    return np.asarray(an @ bn.T, dtype=np.float64)
+
+
+class DemoReward:
+    """One of the learned rewards of :data:`LEARNED_REWARDS`, computed from the demonstration's codes.
+
+    :param kind: ``paper``, ``cosine`` or ``progress``.
+    :param demo_h: (T, D) the demonstration's state codes.
+    :param xi_r: the threshold of ``paper`` (required for it, ignored otherwise).
+    """
+
+    def __init__(self, kind: str, demo_h: np.ndarray, xi_r: float | None = None) -> None:
+        if kind not in LEARNED_REWARDS:
+            raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {kind!r}")
+        if kind == "paper" and xi_r is None:
+            raise ValueError("the paper reward needs xi_r")
+        self.kind = kind
+        self.demo_h = np.asarray(demo_h, dtype=np.float32)
+        self.xi_r = None if xi_r is None else float(xi_r)
+
+    def reference(self, t: np.ndarray) -> np.ndarray:
+        """The demonstration's code at timestep ``t`` (its last one past its end)."""
+        return self.demo_h[np.minimum(np.asarray(t), len(self.demo_h) - 1)]
+
+    def __call__(self, h: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rewards (N,) float32 of codes ``h`` (N, D) at timesteps ``t`` (N,), and the time-indexed
+        cosines (N,) (logged for every kind)."""
+        cos = cosine(h, self.reference(t))
+        if self.kind == "paper":
+            assert self.xi_r is not None
+            return (cos >= self.xi_r).astype(np.float32), cos
+        if self.kind == "cosine":
+            return cos.astype(np.float32), cos
+        nearest = cosine_matrix(h, self.demo_h).argmax(axis=1)
+        return (nearest / max(len(self.demo_h) - 1, 1)).astype(np.float32), cos
+
+    def episode(self, h: np.ndarray) -> np.ndarray:
+        """Rewards of one episode from its codes (T' + 1, D), the reset frame first: frame ``k`` is the
+        one after step ``k``, so the T' rewards are those the wrapper pays for frames 1..T'."""
+        return self(h[1:], np.arange(1, len(h)))[0]
+
+
 class EmbeddingReward(VecEnvWrapper):
-    """Replace image observations by the state code and the reward by the thresholded cosine.
+    """Replace image observations by the state code and the reward by a :class:`DemoReward` (or keep the
+    env's reward, ``reward=None``: the ceiling on the same observation).
 
     :param venv: vectorized env whose observations are FPV images (N, H, W, 3) uint8.
     :param encoder: the frozen F_theta, batched.
-    :param demo_h: (T, D) the expert's state codes, one per timestep of the demonstration.
-    :param xi_r: cosine threshold.
+    :param reward: the learned reward, or ``None`` for the env's own.
+    :param demo_h: (T, D) the demonstration's codes (kept for logging the time-indexed cosine).
+    :param proprio: append ``info["proprio"]`` (the agent's own hand position and gripper) to ``h``.
     """
 
-    def __init__(self, venv: VecEnv, encoder: Encoder, demo_h: np.ndarray, xi_r: float) -> None:
+    def __init__(
+        self,
+        venv: VecEnv,
+        encoder: Encoder,
+        reward: DemoReward | None,
+        demo_h: np.ndarray,
+        proprio: bool = False,
+    ) -> None:
         self.encoder = encoder
-        self.demo_h = np.asarray(demo_h, dtype=np.float32)
-        self.xi_r = float(xi_r)
-        d = self.demo_h.shape[1]
+        self.reward = reward
+        self.logger_reward = reward or DemoReward("cosine", demo_h)
+        self.proprio = proprio
+        self.proprio_dim = 0
+        if proprio:
+            venv.reset()
+            first = venv.reset_infos[0].get("proprio")
+            if first is None:
+                raise TpilError("--obs h+proprio: this environment reports no proprioception")
+            self.proprio_dim = int(np.asarray(first).size)
+        d = int(np.asarray(demo_h).shape[1]) + self.proprio_dim
         obs_space = spaces.Box(-np.inf, np.inf, (d,), dtype=np.float32)
         super().__init__(venv, observation_space=obs_space)
         self.t = np.zeros(self.num_envs, dtype=np.int64)
 
-    def _ref(self, t: np.ndarray) -> np.ndarray:
-        return self.demo_h[np.minimum(t, len(self.demo_h) - 1)]
+    def _with_proprio(self, h: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
+        if not self.proprio:
+            return h
+        extra = np.stack([np.asarray(info["proprio"], dtype=np.float32) for info in infos])
+        return np.concatenate([h, extra], axis=1)
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
         self.t[:] = 0
-        return self.encoder(np.asarray(obs))
+        return self._with_proprio(self.encoder(np.asarray(obs)), self.venv.reset_infos)
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, env_rewards, dones, infos = self.venv.step_wait()
@@ -62,21 +139,20 @@ class EmbeddingReward(VecEnvWrapper):
             for i in done_idx:
                 frames[i] = infos[i]["terminal_observation"]
         h = self.encoder(frames)
-        cos = cosine(h, self._ref(self.t))
-        rewards = (cos >= self.xi_r).astype(np.float32)
-        new_obs = h
+        learned, cos = self.logger_reward(h, self.t)
+        rewards = learned if self.reward is not None else np.asarray(env_rewards, dtype=np.float32)
+        new_obs = self._with_proprio(h, list(infos))
         if len(done_idx):
-            new_obs = h.copy()
+            new_obs = new_obs.copy()
             reset_h = self.encoder(np.asarray(obs)[done_idx])
+            reset_infos = [self.venv.reset_infos[i] for i in done_idx]
+            reset_obs = self._with_proprio(reset_h, reset_infos)
             for k, i in enumerate(done_idx):
-                infos[i]["terminal_observation"] = h[i].copy()
-                new_obs[i] = reset_h[k]
+                infos[i]["terminal_observation"] = new_obs[i].copy()
+                new_obs[i] = reset_obs[k]
             self.t[done_idx] = 0
         for j, info in enumerate(infos):
             info["env_reward"] = float(env_rewards[j])
-            info["learned_reward"] = float(rewards[j])
+            info["learned_reward"] = float(learned[j])
             info["cosine"] = float(cos[j])
-        return new_obs, rewards, dones, infos
-
-    def get_config(self) -> dict[str, Any]:
-        return {"xi_r": self.xi_r, "demo_length": int(len(self.demo_h)), "h_dim": int(self.demo_h.shape[1])}
+        return new_obs, rewards.astype(np.float32), dones, infos

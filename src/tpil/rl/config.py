@@ -1,0 +1,174 @@
+"""The configs of ``tpil imitate`` and ``tpil reward-check``'s shared vocabulary. Light on imports: the
+CLI builds its flags from these dataclasses without loading PyTorch or Stable-Baselines3."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from tpil.errors import TpilError
+
+REWARDS = ("paper", "cosine", "progress", "env")
+LEARNED_REWARDS = ("paper", "cosine", "progress")
+OBSERVATIONS = ("h", "h+proprio", "state")
+
+
+@dataclass(frozen=True)
+class ImitateConfig:
+    """:param run: trained representation run directory.
+    :param demo: ``tpv`` (third-person imitation) or ``fpv`` (first-person imitation).
+    :param steps: PPO environment steps (the paper: 1e5 on Panda).
+    :param out: output directory (default ``<run>/imitate-<demo>``).
+    :param demo_traj: test-split trajectory used as the demonstration (default: the first).
+    :param demo_view: TPV view of the demonstration (``tpv``).
+    :param reward: ``paper`` (the paper's thresholded cosine), ``cosine``, ``progress`` (see
+        :mod:`tpil.rl.reward`) or ``env`` (the env's privileged dense reward: the ceiling, not imitation).
+    :param obs: the policy's observation: ``h`` (the frozen FPV state code, the paper's), ``h+proprio``
+        (plus the hand's position and gripper width) or ``state`` (the privileged object and hand state,
+        no images; only with ``--reward env``: the learnability ceiling of the task itself).
+    :param xi_r: threshold of the ``paper`` reward; default: calibrated, see :func:`calibrate_xi`.
+    :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps).
+    :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP).
+    :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
+    :param log_std_init: initial log standard deviation of the Gaussian policy (continuous actions).
+    :param terminate_on_success: end an episode when the task is solved (privileged, the same for every
+        row). Off by default: a learned reward keeps paying at the goal, so an early end would punish it.
+    :param n_envs: parallel environments. :param vec: ``subproc`` or ``dummy``.
+    :param eval_every: env steps between evaluations of true success (keeps the best model).
+    :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.
+    :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
+    :param n_steps: PPO rollout steps per env. :param batch_size: PPO minibatch.
+    :param n_epochs: PPO epochs per rollout. :param learning_rate: Adam learning rate.
+    :param gamma: discount. :param ent_coef: entropy bonus.
+    :param episode_length: PPO episode length (default: the env's own; past the demonstration's end the
+        time-indexed rewards compare with its last frame).
+    :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
+        ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
+    """
+
+    run: str
+    demo: str = "tpv"
+    steps: int = 100_000
+    out: str | None = None
+    demo_traj: str | None = None
+    demo_view: int = 0
+    reward: str = "paper"
+    obs: str = "h"
+    xi_r: float | None = None
+    xi_quantile: float = 0.2
+    policy_width: int = 0
+    normalize: bool = True
+    log_std_init: float = -1.0
+    terminate_on_success: bool = False
+    n_envs: int = 8
+    vec: str = "subproc"
+    eval_every: int = 10_000
+    eval_episodes: int = 20
+    final_episodes: int = 100
+    seed: int = 0
+    threads: int = 1
+    n_steps: int = 256
+    batch_size: int = 256
+    n_epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.95
+    ent_coef: float = 0.0
+    auto_grasp: bool = True
+    episode_length: int | None = None
+
+    def __post_init__(self) -> None:
+        """Every field's range, checked before anything is read or written."""
+        positive = (
+            "steps",
+            "n_envs",
+            "eval_every",
+            "eval_episodes",
+            "final_episodes",
+            "n_steps",
+            "batch_size",
+        )
+        for name in (*positive, "n_epochs"):
+            if getattr(self, name) < 1:
+                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        for name in ("seed", "threads", "demo_view"):
+            if getattr(self, name) < 0:
+                raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(self, name)}")
+        if not 0.0 <= self.xi_quantile <= 1.0:
+            raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
+        if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
+            raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
+        if self.demo not in ("tpv", "fpv"):
+            raise TpilError(f"--demo must be tpv or fpv, got {self.demo!r}")
+        if self.reward not in REWARDS:
+            raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if self.obs not in OBSERVATIONS:
+            raise TpilError(f"--obs must be one of {', '.join(OBSERVATIONS)}, got {self.obs!r}")
+        if self.obs == "state" and self.reward != "env":
+            raise TpilError("--obs state has no images to score: use it with --reward env (the ceiling)")
+        if self.policy_width < 0:
+            raise TpilError(f"--policy-width must be 0 (the input's width) or more, got {self.policy_width}")
+        if not math.isfinite(self.log_std_init):
+            raise TpilError(f"--log-std-init must be a number, got {self.log_std_init}")
+        if self.vec not in ("subproc", "dummy"):
+            raise TpilError(f"--vec must be subproc or dummy, got {self.vec!r}")
+        for name in ("learning_rate", "gamma"):
+            if not (
+                math.isfinite(getattr(self, name))
+                and 0 < getattr(self, name) <= (1 if name == "gamma" else 10)
+            ):
+                raise TpilError(f"--{name.replace('_', '-')} is out of range: {getattr(self, name)}")
+        if self.episode_length is not None and self.episode_length < 1:
+            raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
+
+
+@dataclass(frozen=True)
+class RewardCheckConfig:
+    """:param run: trained representation run directory.
+    :param demo: ``tpv`` (third-person demonstration) or ``fpv``.
+    :param demo_traj: test-split trajectory used as the demonstration (default: the first).
+    :param demo_view: TPV view of the demonstration.
+    :param reward: one learned reward (``paper``, ``cosine``, ``progress``) or ``all`` of them.
+    :param data: dataset to take the demonstration from (default: the run's; must be of the run's env).
+    :param episodes: episodes per behaviour (at least 10 for the issue's table).
+    :param seed: seed of the first episode; the rollouts use seeds seed, seed + 1, ... (the datasets use
+        0..29, so the default 10000 gives new object positions and layouts).
+    :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
+    :param xi_quantile: the calibration's quantile.
+    :param episode_length: steps per episode (default: the env's).
+    :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
+    """
+
+    run: str
+    demo: str = "tpv"
+    demo_traj: str | None = None
+    demo_view: int = 0
+    reward: str = "all"
+    data: str | None = None
+    episodes: int = 10
+    seed: int = 10_000
+    xi_r: float | None = None
+    xi_quantile: float = 0.2
+    episode_length: int | None = None
+    out: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.demo not in ("tpv", "fpv"):
+            raise TpilError(f"--demo must be tpv or fpv, got {self.demo!r}")
+        if self.reward not in (*LEARNED_REWARDS, "all"):
+            raise TpilError(
+                f"--reward must be one of {', '.join(LEARNED_REWARDS)} or all, got {self.reward!r}"
+            )
+        if self.episodes < 2:
+            raise TpilError(f"--episodes must be at least 2, got {self.episodes}")
+        if self.seed < 0 or self.demo_view < 0:
+            raise TpilError("--seed and --demo-view must be 0 or more")
+        if not 0.0 <= self.xi_quantile <= 1.0:
+            raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
+        if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
+            raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
+        if self.episode_length is not None and self.episode_length < 1:
+            raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        return LEARNED_REWARDS if self.reward == "all" else (self.reward,)

@@ -1,0 +1,164 @@
+"""``tpil reward-check``: is a learned reward worth optimising? Measured without PPO.
+
+On new object positions (or layouts) it rolls out four behaviours, ``episodes`` each: the oracle expert,
+the expert with 30% and with 60% of its actions replaced by uniformly random ones, and a random policy.
+Every episode is scored with each learned reward (:class:`~tpil.rl.reward.DemoReward`) from the same
+demonstration. A reward worth optimising orders expert > noisy > random, tells successful from failed
+episodes (ROC AUC of the learned return) and agrees with the env's dense return (Spearman rank
+correlation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from tpil.rl.config import RewardCheckConfig
+from tpil.rl.imitate import Encoders, calibrate_xi, env_kwargs, episode_length, load_demo
+from tpil.rl.reward import DemoReward
+
+BEHAVIOURS: tuple[tuple[str, float], ...] = (
+    ("expert", 0.0),
+    ("expert, 30% random actions", 0.3),
+    ("expert, 60% random actions", 0.6),
+    ("random", 1.0),
+)
+
+
+def rollout(env: Any, expert: Any, seed: int, p_random: float, rng: np.random.Generator) -> dict[str, Any]:
+    """One episode; each step the expert's action is replaced by a random one with probability
+    ``p_random`` (the expert still sees every state, so it recovers where it can)."""
+    obs, info = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    expert.reset()
+    frames, env_return, success = [obs], 0.0, bool(info["is_success"])
+    for _ in range(env.max_steps):
+        action = expert.act()
+        if rng.random() < p_random:
+            action = env.action_space.sample()
+        obs, r, terminated, truncated, info = env.step(action)
+        frames.append(obs)
+        env_return += float(r)
+        success = success or bool(info["is_success"])
+        if terminated or truncated:
+            break
+    return {"frames": np.stack(frames), "env_return": env_return, "success": success}
+
+
+def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """ROC AUC of ``scores`` for binary ``labels``; NaN when only one class is present."""
+    from sklearn.metrics import roc_auc_score
+
+    if labels.min() == labels.max():
+        return float("nan")
+    return float(roc_auc_score(labels, scores))
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    from scipy.stats import spearmanr
+
+    if np.ptp(a) == 0 or np.ptp(b) == 0:
+        return float("nan")
+    return float(spearmanr(a, b).statistic)
+
+
+def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
+    """Roll out every behaviour, score it with every requested reward; returns the summary (and the
+    per-step rewards of the first expert and random episodes, for the plot)."""
+    import gymnasium as gym
+
+    import tpil  # noqa: F401  (registers the envs)
+    from tpil.data.collect import make_expert
+
+    enc = Encoders(cfg.run)
+    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
+    env_id = demo["env_id"]
+    T = episode_length(env_id, cfg.episode_length)
+    xi_r = cfg.xi_r
+    if xi_r is None and "paper" in cfg.kinds:
+        xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
+    rewards = {k: DemoReward(k, demo["h"], xi_r if k == "paper" else None) for k in cfg.kinds}
+    env = gym.make(env_id, image_size=enc.size, max_steps=T, **env_kwargs(env_id)).unwrapped
+    expert = make_expert(env)
+    episodes: list[dict[str, Any]] = []
+    traces: dict[str, dict[str, list[float]]] = {}
+    try:
+        for b, (name, p) in enumerate(BEHAVIOURS):
+            rng = np.random.default_rng(cfg.seed + 7919 * b)
+            for i in range(cfg.episodes):
+                ep = rollout(env, expert, cfg.seed + i, p, rng)
+                h = enc.fpv(ep["frames"])
+                per_step = {k: r.episode(h) for k, r in rewards.items()}
+                if i == 0 and name in ("expert", "random"):
+                    traces[name] = {k: v.tolist() for k, v in per_step.items()}
+                episodes.append(
+                    {
+                        "behaviour": name,
+                        "seed": cfg.seed + i,
+                        "success": ep["success"],
+                        "env_return": ep["env_return"],
+                        "learned_return": {k: float(v.sum()) for k, v in per_step.items()},
+                    }
+                )
+    finally:
+        env.close()
+    return summarise(cfg, episodes, traces, xi_r, demo["name"], env_id)
+
+
+def summarise(
+    cfg: RewardCheckConfig,
+    episodes: list[dict[str, Any]],
+    traces: dict[str, dict[str, list[float]]],
+    xi_r: float | None,
+    demo_traj: str,
+    env_id: str,
+) -> dict[str, Any]:
+    success = np.asarray([e["success"] for e in episodes])
+    env_ret = np.asarray([e["env_return"] for e in episodes])
+    kinds: dict[str, Any] = {}
+    for k in cfg.kinds:
+        ret = np.asarray([e["learned_return"][k] for e in episodes])
+        per_b = {}
+        for name, _ in BEHAVIOURS:
+            m = np.asarray([e["behaviour"] == name for e in episodes])
+            per_b[name] = {
+                "learned_return_mean": float(ret[m].mean()),
+                "learned_return_std": float(ret[m].std()),
+                "success_rate": float(success[m].mean()),
+                "env_return_mean": float(env_ret[m].mean()),
+            }
+        means = [per_b[name]["learned_return_mean"] for name, _ in BEHAVIOURS]
+        kinds[k] = {
+            "behaviours": per_b,
+            "ordered": bool(all(a > b for a, b in zip(means, means[1:], strict=False))),
+            "auc_success": roc_auc(ret, success.astype(int)),
+            "spearman_env_return": spearman(ret, env_ret),
+        }
+    return {
+        "config": asdict(cfg),
+        "env_id": env_id,
+        "demo_traj": demo_traj,
+        "xi_r": xi_r,
+        "rewards": kinds,
+        "episodes": episodes,
+        "traces": traces,
+    }
+
+
+def format_reward_check(s: dict[str, Any]) -> str:
+    lines = []
+    for k, r in s["rewards"].items():
+        thr = f" (xi_r {s['xi_r']:.3f})" if k == "paper" and s["xi_r"] is not None else ""
+        lines.append(f"reward {k}{thr}")
+        lines.append(f"  {'behaviour':<28}{'learned return':>18}{'success':>9}{'env return':>12}")
+        for name, b in r["behaviours"].items():
+            ret = f"{b['learned_return_mean']:.2f} +- {b['learned_return_std']:.2f}"
+            lines.append(f"  {name:<28}{ret:>18}{b['success_rate']:>9.2f}{b['env_return_mean']:>12.1f}")
+        order = "yes" if r["ordered"] else "NO"
+        lines.append(
+            f"  expert > 30% > 60% > random: {order}   AUC(success) {r['auc_success']:.3f}   "
+            f"Spearman(env return) {r['spearman_env_return']:.3f}"
+        )
+    return "\n".join(lines)

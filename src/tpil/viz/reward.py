@@ -1,0 +1,40 @@
+"""Plots of learned rewards (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+
+def plot_reward_traces(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
+    """Per-step learned reward along the first expert and the first random episode of a reward check,
+    one panel per reward kind. Written to a temporary name, then renamed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    traces = summary["traces"]
+    kinds = list(summary["rewards"])
+    fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.2), squeeze=False)
+    for ax, kind in zip(axes[0], kinds, strict=True):
+        for name, style in (("expert", "-"), ("random", "--")):
+            if name in traces and kind in traces[name]:
+                ys = traces[name][kind]
+                ax.plot(range(1, len(ys) + 1), ys, style, label=f"{name} (return {sum(ys):.1f})")
+        ax.set_title(f"reward: {kind}")
+        ax.set_xlabel("env step")
+        ax.set_ylabel("learned reward")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"demonstration {summary['demo_traj']} ({summary['config']['demo']})", fontsize=9)
+    fig.tight_layout()
+    out = Path(path)
+    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}{out.suffix}")
+    try:
+        fig.savefig(tmp, dpi=100)
+        os.replace(tmp, out)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
+    return out
