@@ -16,7 +16,8 @@ import platform
 import tempfile
 from pathlib import Path
 
-from tpil.rl.imitate import ImitateConfig, imitate
+from tpil.rl.config import ImitateConfig
+from tpil.rl.imitate import imitate
 
 
 def ensure_run(run: str | None, tmp: str) -> str:

@@ -118,8 +118,6 @@ def test_collect_blockworld(tmp_path: Path) -> None:
 
 def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     """The representation and imitation steps take the block world as they are; Discrete -> categorical."""
-    from stable_baselines3.common.distributions import CategoricalDistribution
-
     from tpil.evaluate import evaluate_run
     from tpil.rl.imitate import ImitateConfig, imitate
     from tpil.train import TrainConfig, train
@@ -146,11 +144,12 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
         batch_size=64,
     )
     r = imitate(cfg, progress=False)
-    assert 0.0 <= r["success_rate"] <= 1.0
-    from stable_baselines3 import PPO
+    assert r["episodes"] == 2 and r["success_rate"] in (0.0, 0.5, 1.0)
+    from safetensors.numpy import load_file
 
-    model = PPO.load(run / "imitate-tpv" / "best_model.zip", device="cpu")
-    assert isinstance(model.policy.action_dist, CategoricalDistribution)
+    policy = load_file(str(run / "imitate-tpv" / "policy.safetensors"))
+    assert policy["policy.action_net.weight"].shape == (6, 16)  # categorical over the 6 actions
+    assert "policy.log_std" not in policy
 
 
 def _ndc(view: np.ndarray, proj: np.ndarray, point: tuple[float, float, float]) -> np.ndarray:

@@ -37,18 +37,15 @@ def test_bad_table(tiny_dataset: Path, tmp_path: Path) -> None:
 
 
 def test_table3_prints_the_paper_column_of_its_env() -> None:
-    from tpil.reproduce import PAPER_TABLE3, format_table3
+    from tpil.reproduce_imitation import PAPER_TABLE3, format_imitation_table
 
-    row = {
-        "row": "random policy",
-        "success_rate": 0.0,
-        "continuous_reward_mean": 9.0,
-        "continuous_reward_std": 1.0,
-    }
-    mine = format_table3({"paper_column": "Minecraft", "rows": [row]})
-    panda = format_table3({"paper_column": "Panda", "rows": [row]})
-    assert "paper (Minecraft)" in mine and "0.00 / 10.3 +- 9.47" in mine  # the paper's Minecraft random row
-    assert "paper (Panda)" in panda and "0.00 / 48.4 +- 11.00" in panda
+    row = {"row": "random policy", "success_mean": 0.0, "success_std": 0.0, "success_per_seed": [0.0, 0.0],
+           "continuous_reward_mean": 9.0, "continuous_reward_std": 1.0}  # fmt: skip
+    for column, paper in (("Minecraft", "0.00 / 10.3 +- 9.47"), ("Panda", "0.00 / 48.4 +- 11.00")):
+        col = 0 if column == "Minecraft" else 1
+        r = {**row, "paper": list(PAPER_TABLE3["random policy"][col])}
+        text = format_imitation_table({"table": "3", "seeds": [0, 1], "paper_column": column, "rows": [r]})
+        assert f"paper ({column})" in text and paper in text and "0.00, 0.00" in text
     assert PAPER_TABLE3["ours (third-person)"][0] == (0.52, 21.9, 10.5)
 
 
@@ -57,8 +54,7 @@ def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
     from tpil.rl.imitate import episode_length
 
     assert default_max_steps("tpil/PandaPick-v0") == 40 and default_max_steps("tpil/BlockWorldReach-v0") == 60
-    assert episode_length("tpil/BlockWorldReach-v0", 31) == 60  # a demo that ends at success
-    assert episode_length("tpil/PandaPick-v0", 80) == 80
-    assert episode_length("tpil/PandaPick-v0", 50, 20) == 20
+    assert episode_length("tpil/BlockWorldReach-v0") == 60  # the env's, whatever the demo's length
+    assert episode_length("tpil/PandaPick-v0", 20) == 20
     with pytest.raises(TpilError, match="--episode-length"):
-        episode_length("tpil/PandaPick-v0", 50, 0)
+        episode_length("tpil/PandaPick-v0", 0)

@@ -264,3 +264,30 @@ def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> N
         )  # fmt: skip
         assert r.returncode == 2 and needle in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr
         assert not (tmp_path / "x").exists()
+
+
+class SuccessEnv(CountingEnv):
+    """Terminates (success) at step 2 when the action is positive, else runs to the 3-step limit."""
+
+    def step(self, action: np.ndarray) -> Any:
+        obs, r, _, trunc, info = super().step(action)
+        term = bool(action[0] > 0 and self.t == 2)
+        return obs, r, term, trunc and not term, info
+
+
+def test_absorbing_success_pays_the_remaining_steps() -> None:
+    demo = np.array([[10.0, 10.0]], dtype=np.float32)
+    gamma = 0.5
+    venv = DummyVecEnv([lambda: SuccessEnv(0), lambda: SuccessEnv(0)])
+    env = EmbeddingReward(venv, encoder, DemoReward("cosine", demo), demo, absorbing=(gamma, 4))
+    env.reset()
+    act = np.array([[1.0], [-1.0]], dtype=np.float32)
+    env.step(act)
+    _, r, d, _ = env.step(act)
+    c2 = 300 / np.sqrt(500 * 200)  # frame 20: [20, 10] vs [10, 10]
+    # env 0 terminated at t = 2 of a 4-step horizon: r + r (gamma + gamma^2); env 1 goes on, no bonus
+    np.testing.assert_allclose(r, [c2 * (1 + 0.5 + 0.25), c2], rtol=1e-6)
+    assert d.tolist() == [True, False]
+    _, r, d, _ = env.step(act)  # env 1 is truncated by the time limit at t = 3: no bonus either
+    assert d.tolist() == [False, True]
+    np.testing.assert_allclose(r[1], 400 / np.sqrt(1000 * 200), rtol=1e-6)

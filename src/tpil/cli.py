@@ -194,15 +194,7 @@ def run_reward_check(a: argparse.Namespace) -> None:
 
 # --- reproduce ---------------------------------------------------------------------------------------
 def run_reproduce(a: argparse.Namespace) -> None:
-    from tpil.reproduce import (
-        ReproduceConfig,
-        Table3Config,
-        format_markdown,
-        format_table3,
-        reproduce,
-        reproduce_table3,
-        with_steps,
-    )
+    from tpil.reproduce import ReproduceConfig, format_markdown, reproduce, with_steps
     from tpil.train import TrainConfig
 
     if a.env not in ("panda", "blockworld"):
@@ -222,21 +214,32 @@ def run_reproduce(a: argparse.Namespace) -> None:
             overrides.append((key, json.loads(val)))
         except json.JSONDecodeError:
             overrides.append((key, val))
-    if a.table == "3":
-        t3 = Table3Config(
+    try:
+        seeds = tuple(int(s) for s in a.seeds.split(","))
+    except ValueError:
+        raise TpilError(
+            f"--seeds: expected comma-separated integers such as 0,1,2, got {a.seeds!r}"
+        ) from None
+    if a.table in ("3", "ladder", "fig5"):
+        from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
+
+        cfg3 = ImitationTableConfig(
+            table=a.table,
             data=a.data,
             out=a.out,
             rep_steps=a.steps or 1000,
             ppo_steps=a.ppo_steps or (50_000 if a.env == "blockworld" else 100_000),
-            seed=int(a.seeds.split(",")[0]),
+            seeds=seeds,
+            best_reward=a.best_reward,
+            policy_width=a.policy_width,
+            force=a.force,
+            rows=tuple(r for r in (a.rows or "").split(",") if r),
             overrides=tuple(overrides),
         )
-        s3 = reproduce_table3(t3)
-        print(format_table3(s3))
-        print(f"{a.out}/table3.json written ({s3['wall_seconds']:.0f} s)")
+        s3 = reproduce_imitation(cfg3)
+        print(format_imitation_table(s3))
+        print(f"{a.out}/{'fig5' if a.table == 'fig5' else 'table' + a.table}.json written")
         return
-
-    seeds = tuple(int(s) for s in a.seeds.split(","))
     cfg = ReproduceConfig(
         table=a.table,
         data=a.data,
@@ -389,7 +392,10 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="train and evaluate every row of a paper table")
     r.add_argument("--env", default="panda", help="panda (default) | blockworld")
     r.add_argument(
-        "--table", required=True, help="1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation)"
+        "--table",
+        required=True,
+        help="1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation), ladder (PPO on the true "
+        "reward), fig5 (success vs training trajectories)",
     )
     r.add_argument("--data", default=None, help="dataset (default data/ENV.h5)")
     r.add_argument("--out", default=None, help="runs and JSON (default results/, results/blockworld/)")
@@ -405,6 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="Table 3 PPO steps (default: the paper's, 100000 on panda, 50000 on blockworld)",
     )
     r.add_argument("--set", action="append", help="KEY=VALUE applied to every row (a tpil train field)")
+    r.add_argument("--best-reward", default="progress", help="Table 3's non-paper reward rows (progress)")
+    r.add_argument("--policy-width", type=int, default=0, help="Table 3/fig5 policy width (0: the paper's)")
+    r.add_argument("--rows", default=None, help="Table 3/ladder: only these row slugs (comma-separated)")
+    r.add_argument("--force", action="store_true", help="Table 3/ladder/fig5: rerun rows whose result exists")
 
     d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")
     d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")

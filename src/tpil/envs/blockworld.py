@@ -322,7 +322,14 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
 
     @staticmethod
     def _info(s: BlockState) -> dict[str, Any]:
-        return {"is_success": s.is_success, "distance": s.distance, "continuous_reward": s.continuous_reward}
+        yaw = math.radians(s.player_yaw)
+        proprio = np.array([s.player_position[0], s.player_position[1], math.cos(yaw), math.sin(yaw)])
+        return {
+            "is_success": s.is_success,
+            "distance": s.distance,
+            "continuous_reward": s.continuous_reward,
+            "proprio": proprio.astype(np.float32),  # the player's own position and heading
+        }
 
 
 class BlockWorldExpert:

@@ -32,7 +32,8 @@ class ImitateConfig:
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
     :param log_std_init: initial log standard deviation of the Gaussian policy (continuous actions).
     :param terminate_on_success: end an episode when the task is solved (privileged, the same for every
-        row). Off by default: a learned reward keeps paying at the goal, so an early end would punish it.
+        row). A learned reward then pays the terminal step as if the agent stayed there until the episode's
+        end (see EmbeddingReward's absorbing), so finishing early is never worth less than lingering.
     :param n_envs: parallel environments. :param vec: ``subproc`` or ``dummy``.
     :param eval_every: env steps between evaluations of true success (keeps the best model).
     :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.

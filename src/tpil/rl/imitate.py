@@ -282,7 +282,10 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
 
     def wrap(venv: VecEnv, training: bool) -> VecEnv:
         if cfg.obs != "state":
-            venv = EmbeddingReward(venv, enc.fpv, reward, demo["h"], proprio=cfg.obs == "h+proprio")
+            absorbing = (cfg.gamma, T) if cfg.terminate_on_success else None
+            venv = EmbeddingReward(
+                venv, enc.fpv, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
+            )
         if cfg.normalize:
             venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=training, gamma=cfg.gamma)
         return venv

@@ -92,6 +92,11 @@ class EmbeddingReward(VecEnvWrapper):
     :param reward: the learned reward, or ``None`` for the env's own.
     :param demo_h: (T, D) the demonstration's codes (kept for logging the time-indexed cosine).
     :param proprio: append ``info["proprio"]`` (the agent's own hand position and gripper) to ``h``.
+    :param absorbing: ``(gamma, horizon)``: an episode that *terminates* (the env ends it on success, not
+        the time limit) at step ``t`` is paid as if the agent stayed in its final state until ``horizon``,
+        earning the final step's learned reward every step: ``r_t * (1 + gamma + ... + gamma^(horizon-t))``.
+        Without it an early success would forfeit the reward the remaining steps pay, and a learned
+        reward that pays for looking like the demonstration would teach the agent to avoid finishing.
     """
 
     def __init__(
@@ -101,8 +106,10 @@ class EmbeddingReward(VecEnvWrapper):
         reward: DemoReward | None,
         demo_h: np.ndarray,
         proprio: bool = False,
+        absorbing: tuple[float, int] | None = None,
     ) -> None:
         self.encoder = encoder
+        self.absorbing = absorbing
         self.reward = reward
         self.logger_reward = reward or DemoReward("cosine", demo_h)
         self.proprio = proprio
@@ -141,6 +148,13 @@ class EmbeddingReward(VecEnvWrapper):
         h = self.encoder(frames)
         learned, cos = self.logger_reward(h, self.t)
         rewards = learned if self.reward is not None else np.asarray(env_rewards, dtype=np.float32)
+        if self.absorbing is not None and self.reward is not None and len(done_idx):
+            gamma, horizon = self.absorbing
+            rewards = rewards.copy()
+            for i in done_idx:
+                left = horizon - int(self.t[i])
+                if left > 0 and not infos[i].get("TimeLimit.truncated", False):
+                    rewards[i] += learned[i] * gamma * (1.0 - gamma**left) / (1.0 - gamma)
         new_obs = self._with_proprio(h, list(infos))
         if len(done_idx):
             new_obs = new_obs.copy()

@@ -1,0 +1,302 @@
+"""``tpil reproduce --table 3 | ladder | fig5``: the imitation tables, row by row, resumable.
+
+Every row is declared once in this file: its name, the representation it uses (by name), the
+demonstration, the reward and the observation. Each (row, PPO seed) writes its own ``imitate.json`` as
+soon as it finishes and is skipped when that file exists (``--force`` reruns it), so an interrupted
+reproduction loses at most the row in progress. The table's JSON is rewritten after every row.
+
+- ``ladder``: PPO on the env's true dense reward with three observations (privileged state, ours' ``h``,
+  multi-view TCN's ``h``): success against env steps; tells a task PPO cannot learn from a reward that
+  does not teach it.
+- ``3``: the paper's Table III, plus the env-reward ceiling and the best non-paper rewards.
+- ``fig5``: ours (third-person) success against the number of training trajectories (the paper's Fig. 5).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tpil import checkpoint as ckpt
+from tpil.envs import ENV_IDS
+from tpil.errors import TpilError
+
+PAPER_TABLE3 = {  # (success, reward mean, reward std): Minecraft, Panda
+    "random policy": ((0.0, 10.3, 9.47), (0.0, 48.4, 11.0)),
+    "single-view TCN (first-person)": ((0.12, 12.6, 8.33), (0.16, 64.0, 8.42)),
+    "ours (first-person)": ((0.46, 19.8, 9.34), (0.36, 69.3, 8.45)),
+    "multi-view TCN (third-person)": ((0.31, 18.9, 12.4), (0.32, 66.4, 9.00)),
+    "ours (third-person)": ((0.52, 21.9, 10.5), (0.44, 71.2, 7.01)),
+}
+
+# representation name -> (model, v_dim)
+REPRESENTATIONS = {"ours": ("dual-ae", 8), "tcn-multi": ("tcn-multi", 0), "tcn-single": ("tcn-single", 0)}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row: ``rep`` None is the random policy; ``obs``/``reward``/``policy_width`` as in imitate."""
+
+    name: str
+    slug: str
+    rep: str | None
+    demo: str = "tpv"
+    reward: str = "paper"
+    obs: str = "h"
+    policy_width: int = 0
+
+
+def ladder_rows() -> list[Row]:
+    return [
+        Row(
+            "(a) privileged state, 64-64 MLP",
+            "a-state-w64",
+            "ours",
+            reward="env",
+            obs="state",
+            policy_width=64,
+        ),
+        Row("(b) ours' h, paper MLP (16-16)", "b-ours-h-w16", "ours", reward="env"),
+        Row("(b) ours' h, 64-64 MLP", "b-ours-h-w64", "ours", reward="env", policy_width=64),
+        Row("(c) multi-view TCN's h, paper MLP (16-16)", "c-tcn-h-w16", "tcn-multi", reward="env"),
+        Row("(c) multi-view TCN's h, 64-64 MLP", "c-tcn-h-w64", "tcn-multi", reward="env", policy_width=64),
+    ]
+
+
+def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
+    w = policy_width
+    return [
+        Row("random policy", "random", None),
+        Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", policy_width=w),
+        Row("ours (first-person)", "ours-fpv", "ours", "fpv", policy_width=w),
+        Row("multi-view TCN (third-person)", "tcn-multi-tpv", "tcn-multi", "tpv", policy_width=w),
+        Row("ours (third-person)", "ours-tpv", "ours", "tpv", policy_width=w),
+        Row("ceiling: env's dense reward, ours' h", "ceiling-ours", "ours", reward="env", policy_width=w),
+        Row(f"ours (third-person), {best_reward} reward", f"ours-tpv-{best_reward}", "ours", "tpv",
+            best_reward, policy_width=w),
+        Row(f"multi-view TCN (third-person), {best_reward} reward", f"tcn-multi-tpv-{best_reward}",
+            "tcn-multi", "tpv", best_reward, policy_width=w),
+    ]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ImitationTableConfig:
+    """:param table: ``3``, ``ladder`` or ``fig5``. :param data: dataset. :param out: results folder.
+    :param rep_steps: training steps of each representation (trained once, seed 0, in ``out/reps``).
+    :param ppo_steps: PPO steps per row. :param seeds: PPO seeds. :param best_reward: the non-paper
+    reward of Table III's extra rows. :param policy_width: Table III's policy width (0: the paper's).
+    :param eval_every: env steps between evaluations. :param force: rerun rows whose result exists.
+    :param rows: only the rows whose slug is listed (all when empty).
+    :param fig5_trajectories: training-trajectory counts of Fig. 5.
+    :param overrides: TrainConfig fields for the representations."""
+
+    table: str
+    data: str
+    out: str = "results"
+    rep_steps: int = 1000
+    ppo_steps: int = 100_000
+    seeds: tuple[int, ...] = (0, 1, 2)
+    best_reward: str = "progress"
+    policy_width: int = 0
+    eval_every: int = 10_000
+    force: bool = False
+    rows: tuple[str, ...] = ()
+    fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
+    n_envs: int = 8
+    overrides: tuple[tuple[str, Any], ...] = field(default=())
+
+
+def representation(cfg: ImitationTableConfig, name: str, data: str | None = None, tag: str = "") -> str:
+    """The run of representation ``name`` (trained here once when missing)."""
+    from tpil.train import TrainConfig, train
+
+    model, v_dim = REPRESENTATIONS[name]
+    path = Path(cfg.out) / "reps" / f"{name}{tag}-{cfg.rep_steps}"
+    if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
+        tc = TrainConfig(
+            data=data or cfg.data, out=str(path), model=model, v_dim=v_dim, steps=cfg.rep_steps, seed=0,
+            eval_every=cfg.rep_steps, **dict(cfg.overrides),
+        )  # fmt: skip
+        print(f"  training representation {name}{tag} ({cfg.rep_steps} steps) -> {path}", flush=True)
+        train(tc, overwrite=True, progress=False)
+    return str(path)
+
+
+def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import episode_length, evaluate_random, imitate
+
+    out = folder / f"{row.slug}-s{seed}"
+    result_file = out / ("random.json" if row.rep is None else "imitate.json")
+    if result_file.exists() and not cfg.force:
+        return dict(json.loads(result_file.read_text()))
+    if row.rep is None:
+        from tpil.data.dataset import open_dataset
+
+        with open_dataset(cfg.data) as ds:
+            env_id, size = ds.env_id, ds.image_size
+        base = ImitateConfig(run="-", seed=seed)
+        res = evaluate_random(env_id, size, episode_length(env_id), 100, seed + 20_000, base)
+        out.mkdir(parents=True, exist_ok=True)
+        ckpt.write_json(result_file, res)
+        return res
+    assert run is not None
+    ic = ImitateConfig(
+        run=run, demo=row.demo, steps=cfg.ppo_steps, reward=row.reward, obs=row.obs,
+        policy_width=row.policy_width, seed=seed, out=str(out), n_envs=cfg.n_envs, eval_every=cfg.eval_every,
+        eval_episodes=40,
+    )  # fmt: skip
+    return imitate(ic, overwrite=True, progress=False)
+
+
+def summarise_rows(rows: list[Row], results: dict[str, dict[int, dict[str, Any]]]) -> list[dict[str, Any]]:
+    table = []
+    for row in rows:
+        per = results.get(row.slug, {})
+        if not per:
+            continue
+        succ = [r["success_rate"] for r in per.values()]
+        cont = [r["continuous_reward_mean"] for r in per.values()]
+        curves: dict[int, list[float]] = {}
+        for r in per.values():
+            for h in r.get("history", [])[:-1]:  # the last entry repeats the final step
+                curves.setdefault(int(h["step"]), []).append(float(h["success_rate"]))
+        table.append(
+            {
+                "row": row.name,
+                "slug": row.slug,
+                "seeds": sorted(per),
+                "success_mean": float(np.mean(succ)),
+                "success_std": float(np.std(succ)),
+                "success_per_seed": succ,
+                "continuous_reward_mean": float(np.mean(cont)),
+                "continuous_reward_std": float(np.std(cont)),
+                "curve": {str(k): float(np.mean(v)) for k, v in sorted(curves.items())},
+                "train_seconds": float(sum(r.get("train_seconds", 0.0) for r in per.values())),
+            }
+        )
+    return table
+
+
+def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
+    if cfg.table not in ("3", "ladder", "fig5"):
+        raise TpilError(f"--table must be 1, 2, 3, ladder or fig5, got {cfg.table!r}")
+    if not Path(cfg.data).exists():
+        raise TpilError(
+            f"--data: {cfg.data} does not exist; collect it with `tpil collect ... --out {cfg.data}`"
+        )
+    from tpil.data.dataset import open_dataset
+
+    with open_dataset(cfg.data) as ds:
+        env_id = ds.env_id
+        if not ds.split_names("test"):
+            raise TpilError(f"--data: {cfg.data} has no test split to take a demonstration from")
+    env = next((name for name, eid in ENV_IDS.items() if eid == env_id), env_id)
+    if cfg.table == "fig5":
+        return _fig5(cfg, env)
+    rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
+    if env != "panda":
+        rows = [r for r in rows if r.obs != "state"]
+    if cfg.rows:
+        unknown = sorted(set(cfg.rows) - {r.slug for r in rows})
+        if unknown:
+            raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in rows]}")
+        rows = [r for r in rows if r.slug in cfg.rows]
+    folder = Path(cfg.out) / f"table{cfg.table}"
+    t0 = time.perf_counter()
+    results: dict[str, dict[int, dict[str, Any]]] = {}
+    summary: dict[str, Any] = {}
+    for row in rows:
+        run = representation(cfg, row.rep) if row.rep else None
+        for seed in cfg.seeds:
+            res = _run_row(cfg, row, seed, folder, run)
+            results.setdefault(row.slug, {})[seed] = res
+            print(f"  {row.name} seed {seed}: success {res['success_rate']:.2f}", flush=True)
+            summary = _summary(cfg, env, rows, results, time.perf_counter() - t0)
+            ckpt.write_json(Path(cfg.out) / f"table{cfg.table}.json", summary)
+    return summary
+
+
+def _summary(
+    cfg: ImitationTableConfig, env: str, rows: list[Row], results: dict[str, Any], wall: float
+) -> dict[str, Any]:
+    table = summarise_rows(rows, results)
+    col = 0 if env == "blockworld" else 1
+    for r in table:
+        paper = PAPER_TABLE3.get(r["row"])
+        r["paper"] = list(paper[col]) if paper and cfg.table == "3" else None
+    return {
+        "table": cfg.table,
+        "env": env,
+        "paper_column": "Minecraft" if env == "blockworld" else "Panda",
+        "data": cfg.data,
+        "ppo_steps": cfg.ppo_steps,
+        "rep_steps": cfg.rep_steps,
+        "seeds": list(cfg.seeds),
+        "overrides": dict(cfg.overrides),
+        "wall_seconds_this_call": wall,
+        "rows": table,
+    }
+
+
+def _fig5(cfg: ImitationTableConfig, env: str) -> dict[str, Any]:
+    """Ours (third-person, paper reward) against the number of training trajectories: the dataset's
+    first N training trajectories (a subset file per N), the same test split and demonstration."""
+    from tpil.data.subset import write_subset
+
+    folder = Path(cfg.out) / "fig5"
+    t0 = time.perf_counter()
+    points = []
+    for n in cfg.fig5_trajectories:
+        data = folder / "data" / f"train{n}.h5"
+        if not data.exists():
+            write_subset(cfg.data, data, n)
+        run = representation(replace(cfg, out=str(folder)), "ours", str(data), tag=f"-n{n}")
+        row = Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}", "ours",
+                  policy_width=cfg.policy_width)  # fmt: skip
+        per = {s: _run_row(cfg, row, s, folder, run) for s in cfg.seeds}
+        succ = [r["success_rate"] for r in per.values()]
+        points.append({"train_trajectories": n, "success_mean": float(np.mean(succ)),
+                       "success_per_seed": succ})  # fmt: skip
+        print(f"  {n} training trajectories: success {np.mean(succ):.2f}", flush=True)
+        summary = {
+            "table": "fig5",
+            "env": env,
+            "data": cfg.data,
+            "ppo_steps": cfg.ppo_steps,
+            "seeds": list(cfg.seeds),
+            "points": points,
+            "wall_seconds_this_call": time.perf_counter() - t0,
+        }
+        ckpt.write_json(Path(cfg.out) / "fig5.json", summary)  # fmt: skip
+    return summary
+
+
+def format_imitation_table(summary: dict[str, Any]) -> str:
+    if summary["table"] == "fig5":
+        lines = ["| training trajectories | success (mean over seeds) | per seed |", "|---|---|---|"]
+        for p in summary["points"]:
+            lines.append(f"| {p['train_trajectories']} | {p['success_mean']:.2f} | "
+                         f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} |")  # fmt: skip
+        return "\n".join(lines)
+    n = len(summary["seeds"])
+    head = f"| row | success (mean +- std, {n} seeds) | per seed | continuous reward |"
+    if summary["table"] == "3":
+        head += f" paper ({summary['paper_column']}) |"
+    lines = [head, "|---|---|---|---|" + ("---|" if summary["table"] == "3" else "")]
+    for r in summary["rows"]:
+        line = (
+            f"| {r['row']} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | "
+            f"{', '.join(f'{s:.2f}' for s in r['success_per_seed'])} | "
+            f"{r['continuous_reward_mean']:.1f} +- {r['continuous_reward_std']:.1f} |"
+        )
+        if summary["table"] == "3":
+            p = r["paper"]
+            line += f" {p[0]:.2f} / {p[1]:.1f} +- {p[2]:.2f} |" if p else " - |"
+        lines.append(line)
+    return "\n".join(lines)
