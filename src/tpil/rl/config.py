@@ -60,7 +60,7 @@ class ImitateConfig:
     policy_width: int = 0
     normalize: bool = True
     log_std_init: float = -1.0
-    terminate_on_success: bool = False
+    terminate_on_success: bool = True
     n_envs: int = 8
     vec: str = "subproc"
     eval_every: int = 10_000
@@ -136,6 +136,9 @@ class RewardCheckConfig:
     :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
     :param xi_quantile: the calibration's quantile.
     :param episode_length: steps per episode (default: the env's).
+    :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
+        there (as ``tpil imitate`` does by default): the returns are those PPO would see.
+    :param gamma: the discount of that absorbing payment (``tpil imitate``'s).
     :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
     """
 
@@ -150,6 +153,8 @@ class RewardCheckConfig:
     xi_r: float | None = None
     xi_quantile: float = 0.2
     episode_length: int | None = None
+    terminate_on_success: bool = True
+    gamma: float = 0.95
     out: str | None = None
 
     def __post_init__(self) -> None:
@@ -167,6 +172,8 @@ class RewardCheckConfig:
             raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
         if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
             raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
+        if not (math.isfinite(self.gamma) and 0 < self.gamma <= 1):
+            raise TpilError(f"--gamma must be in (0, 1], got {self.gamma}")
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
 

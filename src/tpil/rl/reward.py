@@ -6,9 +6,11 @@ The frozen FPV encoder F_theta turns every agent frame into ``h^F_t``; the obser
 - ``paper``: ``R_t = 1[cos(h^F_t, h^E_t) >= xi_r]`` (paper section IV-D), with ``h^E_t`` the
   demonstration's code at the same timestep (its last frame past its end);
 - ``cosine``: ``cos(h^F_t, h^E_t)`` itself, the same comparison without the threshold (dense);
-- ``progress``: ``j*(t) / (T_E - 1)`` with ``j*(t) = argmax_j cos(h^F_t, h^E_j)``: how far along the
-  demonstration the agent's current frame is, whatever time it took to get there (in the spirit of XIRL's
-  distance to the goal embedding). It does not assume the agent keeps the demonstration's timing;
+- ``progress``: ``j*(t) / (T_E - 1) - 1`` with ``j*(t) = argmax_j cos(h^F_t, h^E_j)``: minus the share of
+  the demonstration still ahead of the agent's current frame, whatever time it took to get there (in the
+  spirit of XIRL's negative distance to the goal embedding). It does not assume the agent keeps the
+  demonstration's timing, and, being at most 0, it pays for reaching the demonstration's end sooner
+  (episodes end on success); a positive version paid a random policy for every step it lived;
 - ``env``: the env's own dense reward (privileged): the ceiling, not imitation.
 
 The env's own reward stays in ``info["env_reward"]``; ``is_success`` and ``continuous_reward`` pass through.
@@ -75,12 +77,19 @@ class DemoReward:
         if self.kind == "cosine":
             return cos.astype(np.float32), cos
         nearest = cosine_matrix(h, self.demo_h).argmax(axis=1)
-        return (nearest / max(len(self.demo_h) - 1, 1)).astype(np.float32), cos
+        return (nearest / max(len(self.demo_h) - 1, 1) - 1.0).astype(np.float32), cos
 
     def episode(self, h: np.ndarray) -> np.ndarray:
         """Rewards of one episode from its codes (T' + 1, D), the reset frame first: frame ``k`` is the
         one after step ``k``, so the T' rewards are those the wrapper pays for frames 1..T'."""
         return self(h[1:], np.arange(1, len(h)))[0]
+
+
+def absorbing_bonus(reward: float, t: int, horizon: int, gamma: float) -> float:
+    """What staying in the final state of an episode that terminated at step ``t`` would earn until
+    ``horizon``: ``reward * (gamma + ... + gamma^(horizon - t))`` (0 when ``t >= horizon``)."""
+    left = horizon - t
+    return float(reward * gamma * (1.0 - gamma**left) / (1.0 - gamma)) if left > 0 else 0.0
 
 
 class EmbeddingReward(VecEnvWrapper):
@@ -152,9 +161,8 @@ class EmbeddingReward(VecEnvWrapper):
             gamma, horizon = self.absorbing
             rewards = rewards.copy()
             for i in done_idx:
-                left = horizon - int(self.t[i])
-                if left > 0 and not infos[i].get("TimeLimit.truncated", False):
-                    rewards[i] += learned[i] * gamma * (1.0 - gamma**left) / (1.0 - gamma)
+                if not infos[i].get("TimeLimit.truncated", False):
+                    rewards[i] += absorbing_bonus(float(learned[i]), int(self.t[i]), horizon, gamma)
         new_obs = self._with_proprio(h, list(infos))
         if len(done_idx):
             new_obs = new_obs.copy()

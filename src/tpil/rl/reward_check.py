@@ -17,7 +17,7 @@ import numpy as np
 
 from tpil.rl.config import RewardCheckConfig
 from tpil.rl.imitate import Encoders, calibrate_xi, env_kwargs, episode_length, load_demo
-from tpil.rl.reward import DemoReward
+from tpil.rl.reward import DemoReward, absorbing_bonus
 
 BEHAVIOURS: tuple[tuple[str, float], ...] = (
     ("expert", 0.0),
@@ -33,7 +33,7 @@ def rollout(env: Any, expert: Any, seed: int, p_random: float, rng: np.random.Ge
     obs, info = env.reset(seed=seed)
     env.action_space.seed(seed)
     expert.reset()
-    frames, env_return, success = [obs], 0.0, bool(info["is_success"])
+    frames, env_return, success, terminated = [obs], 0.0, bool(info["is_success"]), False
     for _ in range(env.max_steps):
         action = expert.act()
         if rng.random() < p_random:
@@ -44,7 +44,12 @@ def rollout(env: Any, expert: Any, seed: int, p_random: float, rng: np.random.Ge
         success = success or bool(info["is_success"])
         if terminated or truncated:
             break
-    return {"frames": np.stack(frames), "env_return": env_return, "success": success}
+    return {
+        "frames": np.stack(frames),
+        "env_return": env_return,
+        "success": success,
+        "terminated": terminated,
+    }
 
 
 def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
@@ -80,7 +85,8 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
     if xi_r is None and "paper" in cfg.kinds:
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     rewards = {k: DemoReward(k, demo["h"], xi_r if k == "paper" else None) for k in cfg.kinds}
-    env = gym.make(env_id, image_size=enc.size, max_steps=T, **env_kwargs(env_id)).unwrapped
+    kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
+    env = gym.make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
     expert = make_expert(env)
     episodes: list[dict[str, Any]] = []
     traces: dict[str, dict[str, list[float]]] = {}
@@ -91,6 +97,10 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
                 ep = rollout(env, expert, cfg.seed + i, p, rng)
                 h = enc.fpv(ep["frames"])
                 per_step = {k: r.episode(h) for k, r in rewards.items()}
+                bonus = {
+                    k: absorbing_bonus(float(v[-1]), len(v), T, cfg.gamma) if ep["terminated"] else 0.0
+                    for k, v in per_step.items()
+                }
                 if i == 0 and name in ("expert", "random"):
                     traces[name] = {k: v.tolist() for k, v in per_step.items()}
                 episodes.append(
@@ -99,7 +109,8 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
                         "seed": cfg.seed + i,
                         "success": ep["success"],
                         "env_return": ep["env_return"],
-                        "learned_return": {k: float(v.sum()) for k, v in per_step.items()},
+                        "learned_return": {k: float(v.sum()) + bonus[k] for k, v in per_step.items()},
+                        "steps": len(ep["frames"]) - 1,
                     }
                 )
     finally:
