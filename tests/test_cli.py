@@ -81,6 +81,13 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
         "64",
     )
     assert r.returncode == 0, r.stderr[-2000:]
-    for needle in ("[demo 1/4]", "expert success", "dual-ae-v8", "tcn-multi", "ours (third-person)"):
+    for needle in (
+        "[demo 1/5]",
+        "expert success",
+        "dual-ae-v8",
+        "tcn-multi",
+        "random policy",
+        "ours (third-person",
+    ):
         assert needle in r.stdout
     assert (tmp_path / "runs" / "dual-ae-v8" / "imitate-tpv" / "imitate.json").exists()

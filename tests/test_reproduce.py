@@ -58,3 +58,32 @@ def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
     assert episode_length("tpil/PandaPick-v0", 20) == 20
     with pytest.raises(TpilError, match="--episode-length"):
         episode_length("tpil/PandaPick-v0", 0)
+
+
+def test_imitation_tables_resume_row_by_row(tiny_dataset: Path, tmp_path: Path) -> None:
+    from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
+
+    cfg = ImitationTableConfig(
+        table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0, 1),
+        rows=("random", "ours-tpv"), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
+        overrides=TINY,
+    )  # fmt: skip
+    summary = reproduce_imitation(cfg)
+    rows = {r["slug"]: r for r in summary["rows"]}
+    assert list(rows) == ["random", "ours-tpv"] and rows["ours-tpv"]["seeds"] == [0, 1]
+    assert rows["ours-tpv"]["paper"] == [0.44, 71.2, 7.01]  # Table III, Panda column
+    result = tmp_path / "table3" / "ours-tpv-s1" / "imitate.json"
+    first = result.stat().st_mtime_ns
+    assert (
+        json.loads((tmp_path / "table3.json").read_text())["rows"][1]["success_per_seed"]
+        == (rows["ours-tpv"]["success_per_seed"])
+    )
+    again = reproduce_imitation(cfg)  # every result exists: nothing reruns, the same table
+    assert result.stat().st_mtime_ns == first and again["rows"] == summary["rows"]
+    from dataclasses import replace
+
+    reproduce_imitation(replace(cfg, rows=("ours-tpv",), seeds=(1,), force=True))
+    assert result.stat().st_mtime_ns != first
+    assert "| ours (third-person) |" in format_imitation_table(summary)
+    with pytest.raises(TpilError, match="--rows"):
+        reproduce_imitation(replace(cfg, rows=("bogus",)))

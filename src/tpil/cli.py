@@ -259,39 +259,44 @@ def run_reproduce(a: argparse.Namespace) -> None:
 def run_demo(args: argparse.Namespace) -> None:
     """The whole pipeline on a small default, in a few minutes on 2 cores: collect Panda trajectories,
     train the dual AE (8-d v), evaluate its alignment against multi-view TCN, imitate one third-person
-    demonstration with PPO."""
+    demonstration with PPO, and compare with a random policy on the same episodes."""
     from tpil.data.collect import CollectConfig, collect
     from tpil.evaluate import format_table
-    from tpil.rl.imitate import ImitateConfig, format_result, imitate
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import episode_length, evaluate_random, format_result, imitate
     from tpil.train import TrainConfig, train
 
     data, runs = args.out, Path(args.runs)
-    print(f"[demo 1/4] collecting 10 Panda trajectories (1 FPV + 9 TPV, 64x64) into {data}")
+    print(f"[demo 1/5] collecting 10 Panda trajectories (1 FPV + 9 TPV, 64x64) into {data}")
     summary = collect(CollectConfig(env="panda", trajectories=10, views=9, size=64, out=data, overwrite=True))
     print(format_summary(summary))
     rows = []
     for name, model, v_dim in (("dual-ae-v8", "dual-ae", 8), ("tcn-multi", "tcn-multi", 0)):
-        print(f"[demo 2/4] training {name} for {args.steps} steps")
+        print(f"[demo 2/5] training {name} for {args.steps} steps")
         cfg = TrainConfig(
             data=data, out=str(runs / name), model=model, v_dim=v_dim, steps=args.steps, eval_every=args.steps
         )
         rows.append((name, train(cfg, overwrite=True)))
-    print("[demo 3/4] test-split alignment error (lower is better)")
+    print("[demo 3/5] test-split alignment error (lower is better)")
     print(format_table(rows))
-    print(f"[demo 4/4] PPO from one third-person demonstration, {args.ppo_steps} steps")
-    result = imitate(
-        ImitateConfig(
-            run=str(runs / "dual-ae-v8"),
-            demo="tpv",
-            steps=args.ppo_steps,
-            n_envs=4,
-            eval_every=max(args.ppo_steps // 2, 1),
-            eval_episodes=8,
-            final_episodes=20,
-        ),
-        overwrite=True,
+    print(
+        f"[demo 4/5] PPO from one third-person demonstration ({args.reward} reward), {args.ppo_steps} steps"
     )
-    print(format_result("ours (third-person)", result))
+    icfg = ImitateConfig(
+        run=str(runs / "dual-ae-v8"),
+        demo="tpv",
+        reward=args.reward,
+        steps=args.ppo_steps,
+        eval_every=max(args.ppo_steps // 4, 1),
+        eval_episodes=20,
+        final_episodes=40,
+    )
+    result = imitate(icfg, overwrite=True)
+    print("[demo 5/5] the random policy on the same env and episodes")
+    env_id = "tpil/PandaPick-v0"
+    rand = evaluate_random(env_id, 64, episode_length(env_id), icfg.final_episodes, icfg.seed + 20_000, icfg)
+    print(format_result("random policy", rand))
+    print(format_result(f"ours (third-person, {args.reward})", result))
     print(f"done: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")
 
 
@@ -420,7 +425,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")
     d.add_argument("--runs", default="runs/demo", help="where the demo's runs go")
     d.add_argument("--steps", type=int, default=300, help="representation training steps (300)")
-    d.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=4096, help="PPO steps (4096)")
+    d.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=30000, help="PPO steps (30000)")
+    d.add_argument("--reward", default="progress", help="imitation reward (progress; see tpil imitate)")
     return ap
 
 

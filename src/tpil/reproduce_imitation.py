@@ -108,6 +108,9 @@ class ImitationTableConfig:
     rows: tuple[str, ...] = ()
     fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
     n_envs: int = 8
+    vec: str = "subproc"
+    eval_episodes: int = 40
+    final_episodes: int = 100
     overrides: tuple[tuple[str, Any], ...] = field(default=())
 
 
@@ -141,15 +144,15 @@ def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: 
         with open_dataset(cfg.data) as ds:
             env_id, size = ds.env_id, ds.image_size
         base = ImitateConfig(run="-", seed=seed)
-        res = evaluate_random(env_id, size, episode_length(env_id), 100, seed + 20_000, base)
+        res = evaluate_random(env_id, size, episode_length(env_id), cfg.final_episodes, seed + 20_000, base)
         out.mkdir(parents=True, exist_ok=True)
         ckpt.write_json(result_file, res)
         return res
     assert run is not None
     ic = ImitateConfig(
         run=run, demo=row.demo, steps=cfg.ppo_steps, reward=row.reward, obs=row.obs,
-        policy_width=row.policy_width, seed=seed, out=str(out), n_envs=cfg.n_envs, eval_every=cfg.eval_every,
-        eval_episodes=40,
+        policy_width=row.policy_width, seed=seed, out=str(out), n_envs=cfg.n_envs, vec=cfg.vec,
+        eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
     )  # fmt: skip
     return imitate(ic, overwrite=True, progress=False)
 
