@@ -238,6 +238,10 @@ def run_reproduce(a: argparse.Namespace) -> None:
         )
         s3 = reproduce_imitation(cfg3)
         print(format_imitation_table(s3))
+        if a.table == "fig5":
+            from tpil.viz.reward import plot_fig5
+
+            print(f"wrote {plot_fig5(s3, Path(a.out) / 'fig5.png')}")
         print(f"{a.out}/{'fig5' if a.table == 'fig5' else 'table' + a.table}.json written")
         return
     cfg = ReproduceConfig(

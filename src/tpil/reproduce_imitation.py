@@ -130,13 +130,18 @@ def representation(cfg: ImitationTableConfig, name: str, data: str | None = None
     return str(path)
 
 
+def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
+    name = "random.json" if row.rep is None else "imitate.json"
+    return not cfg.force and (folder / f"{row.slug}-s{seed}" / name).exists()
+
+
 def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
     from tpil.rl.config import ImitateConfig
     from tpil.rl.imitate import episode_length, evaluate_random, imitate
 
     out = folder / f"{row.slug}-s{seed}"
     result_file = out / ("random.json" if row.rep is None else "imitate.json")
-    if result_file.exists() and not cfg.force:
+    if _done(cfg, row, seed, folder):
         return dict(json.loads(result_file.read_text()))
     if row.rep is None:
         from tpil.data.dataset import open_dataset
@@ -148,7 +153,7 @@ def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: 
         out.mkdir(parents=True, exist_ok=True)
         ckpt.write_json(result_file, res)
         return res
-    assert run is not None
+    assert run is not None, f"{row.slug} needs its representation"
     ic = ImitateConfig(
         run=run, demo=row.demo, steps=cfg.ppo_steps, reward=row.reward, obs=row.obs,
         policy_width=row.policy_width, seed=seed, out=str(out), n_envs=cfg.n_envs, vec=cfg.vec,
@@ -215,8 +220,10 @@ def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
     results: dict[str, dict[int, dict[str, Any]]] = {}
     summary: dict[str, Any] = {}
     for row in rows:
-        run = representation(cfg, row.rep) if row.rep else None
+        run = None
         for seed in cfg.seeds:
+            if row.rep and run is None and not _done(cfg, row, seed, folder):
+                run = representation(cfg, row.rep)  # trained only when a row still needs it
             res = _run_row(cfg, row, seed, folder, run)
             results.setdefault(row.slug, {})[seed] = res
             print(f"  {row.name} seed {seed}: success {res['success_rate']:.2f}", flush=True)
@@ -262,7 +269,7 @@ def _fig5(cfg: ImitationTableConfig, env: str) -> dict[str, Any]:
         run = representation(replace(cfg, out=str(folder)), "ours", str(data), tag=f"-n{n}")
         row = Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}", "ours",
                   policy_width=cfg.policy_width)  # fmt: skip
-        per = {s: _run_row(cfg, row, s, folder, run) for s in cfg.seeds}
+        per = {s: _run_row(cfg, row, s, folder, run) for s in cfg.seeds}  # a seed's result is kept
         succ = [r["success_rate"] for r in per.values()]
         points.append({"train_trajectories": n, "success_mean": float(np.mean(succ)),
                        "success_per_seed": succ})  # fmt: skip

@@ -34,22 +34,44 @@ def rollout(env: Any, expert: Any, seed: int, p_random: float, rng: np.random.Ge
     env.action_space.seed(seed)
     expert.reset()
     frames, env_return, success, terminated = [obs], 0.0, bool(info["is_success"]), False
+    rel = [_relative_target(env)]
     for _ in range(env.max_steps):
         action = expert.act()
         if rng.random() < p_random:
             action = env.action_space.sample()
         obs, r, terminated, truncated, info = env.step(action)
         frames.append(obs)
+        rel.append(_relative_target(env))
         env_return += float(r)
         success = success or bool(info["is_success"])
         if terminated or truncated:
             break
     return {
         "frames": np.stack(frames),
+        "relative_target": np.stack(rel),
         "env_return": env_return,
         "success": success,
         "terminated": terminated,
     }
+
+
+def _relative_target(env: Any) -> np.ndarray:
+    """The task's target relative to the agent (Panda: object minus hand; block world: pillar minus
+    player), what a policy acting on ``h`` alone must read from it."""
+    s = env.state()
+    if hasattr(s, "object_position"):
+        return np.asarray(s.object_position - s.ee_position, dtype=np.float64)
+    return np.asarray(s.pillar_position - s.player_position, dtype=np.float64)
+
+
+def linear_probe_r2(h: np.ndarray, y: np.ndarray, split: np.ndarray) -> float:
+    """R^2 on held-out frames of a ridge regression from codes ``h`` to targets ``y`` (``split`` True:
+    training frames): how much of the relative target position ``h`` carries, linearly."""
+    from sklearn.linear_model import Ridge
+    from sklearn.metrics import r2_score
+
+    model = Ridge(alpha=1e-3).fit(h[split], y[split])
+    return float(r2_score(y[~split], model.predict(h[~split])))
 
 
 def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
@@ -90,12 +112,18 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
     expert = make_expert(env)
     episodes: list[dict[str, Any]] = []
     traces: dict[str, dict[str, list[float]]] = {}
+    probe_h: list[np.ndarray] = []
+    probe_y: list[np.ndarray] = []
+    probe_split: list[np.ndarray] = []
     try:
         for b, (name, p) in enumerate(BEHAVIOURS):
             rng = np.random.default_rng(cfg.seed + 7919 * b)
             for i in range(cfg.episodes):
                 ep = rollout(env, expert, cfg.seed + i, p, rng)
                 h = enc.fpv(ep["frames"])
+                probe_h.append(h)
+                probe_y.append(ep["relative_target"])
+                probe_split.append(np.full(len(h), i % 2 == 0))  # even episodes fit, odd ones test
                 per_step = {k: r.episode(h) for k, r in rewards.items()}
                 bonus = {
                     k: absorbing_bonus(float(v[-1]), len(v), T, cfg.gamma) if ep["terminated"] else 0.0
@@ -115,7 +143,11 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
                 )
     finally:
         env.close()
-    return summarise(cfg, episodes, traces, xi_r, demo["name"], env_id)
+    summary = summarise(cfg, episodes, traces, xi_r, demo["name"], env_id)
+    summary["probe_r2_relative_target"] = linear_probe_r2(
+        np.concatenate(probe_h), np.concatenate(probe_y), np.concatenate(probe_split)
+    )
+    return summary
 
 
 def summarise(
@@ -160,6 +192,11 @@ def summarise(
 
 def format_reward_check(s: dict[str, Any]) -> str:
     lines = []
+    if "probe_r2_relative_target" in s:
+        lines.append(
+            f"linear probe h -> target position relative to the agent (held-out episodes): "
+            f"R^2 {s['probe_r2_relative_target']:.3f}"
+        )
     for k, r in s["rewards"].items():
         thr = f" (xi_r {s['xi_r']:.3f})" if k == "paper" and s["xi_r"] is not None else ""
         lines.append(f"reward {k}{thr}")

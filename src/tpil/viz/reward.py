@@ -38,3 +38,40 @@ def plot_reward_traces(summary: dict[str, Any], path: str | os.PathLike[str]) ->
         plt.close(fig)
         tmp.unlink(missing_ok=True)
     return out
+
+
+def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
+    import matplotlib.pyplot as plt
+
+    out = Path(path)
+    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}{out.suffix}")
+    try:
+        fig.savefig(tmp, dpi=100)
+        os.replace(tmp, out)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+def plot_fig5(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
+    """The paper's Fig. 5: third-person imitation success against the number of training trajectories,
+    the mean over PPO seeds with each seed as a dot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = summary["points"]
+    xs = [p["train_trajectories"] for p in pts]
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    ax.plot(xs, [p["success_mean"] for p in pts], "o-", label="ours (third-person), mean")
+    for p in pts:
+        ax.scatter([p["train_trajectories"]] * len(p["success_per_seed"]), p["success_per_seed"], s=10, c="k")
+    ax.set_xlabel("training trajectories")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xticks(xs)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
