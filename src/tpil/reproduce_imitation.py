@@ -130,6 +130,19 @@ def representation(cfg: ImitationTableConfig, name: str, data: str | None = None
     return str(path)
 
 
+def _collect(
+    cfg: ImitationTableConfig, rows: list[Row], folder: Path
+) -> dict[str, dict[int, dict[str, Any]]]:
+    """Every (row, seed) result of ``rows`` that exists in ``folder``."""
+    found: dict[str, dict[int, dict[str, Any]]] = {}
+    for row in rows:
+        for seed in cfg.seeds:
+            f = folder / f"{row.slug}-s{seed}" / ("random.json" if row.rep is None else "imitate.json")
+            if f.exists():
+                found.setdefault(row.slug, {})[seed] = json.loads(f.read_text())
+    return found
+
+
 def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
     name = "random.json" if row.rep is None else "imitate.json"
     return not cfg.force and (folder / f"{row.slug}-s{seed}" / name).exists()
@@ -210,6 +223,7 @@ def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
     rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
     if env != "panda":
         rows = [r for r in rows if r.obs != "state"]
+    all_rows = rows
     if cfg.rows:
         unknown = sorted(set(cfg.rows) - {r.slug for r in rows})
         if unknown:
@@ -217,7 +231,6 @@ def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
         rows = [r for r in rows if r.slug in cfg.rows]
     folder = Path(cfg.out) / f"table{cfg.table}"
     t0 = time.perf_counter()
-    results: dict[str, dict[int, dict[str, Any]]] = {}
     summary: dict[str, Any] = {}
     for row in rows:
         run = None
@@ -225,9 +238,10 @@ def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
             if row.rep and run is None and not _done(cfg, row, seed, folder):
                 run = representation(cfg, row.rep)  # trained only when a row still needs it
             res = _run_row(cfg, row, seed, folder, run)
-            results.setdefault(row.slug, {})[seed] = res
             print(f"  {row.name} seed {seed}: success {res['success_rate']:.2f}", flush=True)
-            summary = _summary(cfg, env, rows, results, time.perf_counter() - t0)
+            # the table holds every row's results found on disk (this call's and other calls'), so
+            # reproductions of different rows running side by side keep one complete table
+            summary = _summary(cfg, env, all_rows, _collect(cfg, all_rows, folder), time.perf_counter() - t0)
             ckpt.write_json(Path(cfg.out) / f"table{cfg.table}.json", summary)
     return summary
 
@@ -295,6 +309,15 @@ def format_imitation_table(summary: dict[str, Any]) -> str:
                          f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} |")  # fmt: skip
         return "\n".join(lines)
     n = len(summary["seeds"])
+    if summary["table"] == "ladder":
+        head = f"| row | final success (mean +- std, {n} seeds) | per seed | evaluation success at 20k / "
+        lines = [head + "40k / 60k / 80k / 100k steps (mean over seeds) |", "|---|---|---|---|"]
+        for r in summary["rows"]:
+            curve = {int(k): v for k, v in r["curve"].items()}
+            pts = " / ".join(f"{curve[k]:.2f}" if k in curve else "-" for k in range(20_000, 100_001, 20_000))
+            lines.append(f"| {r['row']} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | "
+                         f"{', '.join(f'{s:.2f}' for s in r['success_per_seed'])} | {pts} |")  # fmt: skip
+        return "\n".join(lines)
     head = f"| row | success (mean +- std, {n} seeds) | per seed | continuous reward |"
     if summary["table"] == "3":
         head += f" paper ({summary['paper_column']}) |"

@@ -7,6 +7,7 @@ uses its single encoder for both).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -238,7 +239,8 @@ class ImitationCallback(BaseCallback):
                 self._ret[i], self._succ[i] = 0.0, False
         self.bar.update(len(infos))
         if self.num_timesteps >= self.next_eval:
-            self.next_eval += self.cfg.eval_every
+            while self.next_eval <= self.num_timesteps:
+                self.next_eval += self.cfg.eval_every
             self.evaluate()
         return True
 
@@ -348,11 +350,13 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     obs_shape = train_env.observation_space.shape
     assert obs_shape is not None
     continuous = isinstance(train_env.action_space, spaces.Box)
+    # a budget below one rollout gets one shorter rollout (SB3 would run a whole n_steps x n_envs one)
+    n_steps = max(2, min(cfg.n_steps, math.ceil(cfg.steps / cfg.n_envs)))
     model = PPO(
         "MlpPolicy",
         train_env,
-        n_steps=cfg.n_steps,
-        batch_size=cfg.batch_size,
+        n_steps=n_steps,
+        batch_size=min(cfg.batch_size, n_steps * cfg.n_envs),
         n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate,
         gamma=cfg.gamma,
