@@ -53,7 +53,7 @@ class TrainConfig:
     :param lr: Adam learning rate.
     :param groups: contrastive groups per step (one trajectory and TPV view each).
     :param k: timesteps per group; every other frame of the group at least ``xi`` away is a negative.
-    :param xi: minimum distance of a negative in steps: 10% of the 50-step Panda episode.
+    :param xi: minimum distance of a negative in steps (10% of a full 50-step Panda episode).
     :param pos_window: single-view TCN positive window.
     :param h_groups: (trajectory, timestep) groups per step for the state permutation ``L_h``.
     :param h_views: TPVs per such group.
