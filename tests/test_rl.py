@@ -141,6 +141,15 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
     assert r.returncode == 2 and "no trajectory named 'nope'" in r.stderr and len(r.stderr.splitlines()) == 1
     r = cli("imitate", str(run), "--demo", "side")
     assert r.returncode == 2 and "--demo" in r.stderr
+    for bad, needle in (
+        (["--reward", "bogus"], "--reward must be one of paper, cosine, progress, env"),
+        (["--obs", "state"], "--obs state has no images"),
+        (["--xi-r", "nan"], "--xi-r"),
+        (["--policy-width", "-1"], "--policy-width"),
+    ):
+        r = cli("imitate", str(run), *bad, "--out", str(tmp_path / "im"))
+        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr
+        assert not (tmp_path / "im").exists()
 
 
 def test_cosine_and_progress_rewards_by_hand() -> None:
@@ -256,9 +265,20 @@ def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> N
     # the oracle expert lifts in 30 steps, a random policy does not: the check's own ground truth
     assert beh["expert"]["success_rate"] == 1.0 and beh["random"]["success_rate"] == 0.0
     assert beh["expert"]["env_return_mean"] > beh["random"]["env_return_mean"]
-    assert len(saved["traces"]["expert"]["progress"]) == 30
+    # the expert's episode ended on its success, before the 30-step limit; the trace has one reward a step
+    assert len(saved["traces"]["expert"]["progress"]) == saved["episodes"][0]["steps"] < 30
     assert (run / "reward-check-tpv" / "reward_trace.png").stat().st_size > 5000
-    for bad, needle in ((["--reward", "bogus"], "--reward"), (["--demo-traj", "traj_0000"], "train split")):
+    from tpil.data.collect import CollectConfig, collect
+
+    bw = tmp_path / "bw.h5"
+    collect(CollectConfig(env="blockworld", trajectories=2, views=1, size=32, out=str(bw), workers=1,
+                          env_kwargs={"max_steps": 4}), progress=False)  # fmt: skip
+    for bad, needle in (
+        (["--reward", "bogus"], "--reward"),
+        (["--demo-traj", "traj_0000"], "train split"),
+        (["--data", str(bw)], "comes from tpil/BlockWorldReach-v0"),
+        (["--episodes", "1"], "--episodes"),
+    ):
         r = subprocess.run(
             [sys.executable, "-m", "tpil.cli", "reward-check", str(run), "--out", str(tmp_path / "x"), *bad],
             capture_output=True, text=True, timeout=300,
