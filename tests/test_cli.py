@@ -79,6 +79,8 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
         "2",
         "--ppo-steps",
         "64",
+        "--episodes",
+        "4",
     )
     assert r.returncode == 0, r.stderr[-2000:]
     for needle in (

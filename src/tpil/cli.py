@@ -292,8 +292,8 @@ def run_demo(args: argparse.Namespace) -> None:
         reward=args.reward,
         steps=args.ppo_steps,
         eval_every=max(args.ppo_steps // 4, 1),
-        eval_episodes=20,
-        final_episodes=40,
+        eval_episodes=min(20, args.episodes),
+        final_episodes=args.episodes,
     )
     result = imitate(icfg, overwrite=True)
     print("[demo 5/5] the random policy on the same env and episodes")
@@ -431,6 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--steps", type=int, default=300, help="representation training steps (300)")
     d.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=30000, help="PPO steps (30000)")
     d.add_argument("--reward", default="progress", help="imitation reward (progress; see tpil imitate)")
+    d.add_argument("--episodes", type=int, default=40, help="final evaluation episodes, each policy (40)")
     return ap
 
 
