@@ -133,13 +133,14 @@ def representation(cfg: ImitationTableConfig, name: str, data: str | None = None
 def _collect(
     cfg: ImitationTableConfig, rows: list[Row], folder: Path
 ) -> dict[str, dict[int, dict[str, Any]]]:
-    """Every (row, seed) result of ``rows`` that exists in ``folder``."""
+    """Every (row, seed) result of ``rows`` that exists in ``folder``, whichever call wrote it."""
     found: dict[str, dict[int, dict[str, Any]]] = {}
     for row in rows:
-        for seed in cfg.seeds:
-            f = folder / f"{row.slug}-s{seed}" / ("random.json" if row.rep is None else "imitate.json")
-            if f.exists():
-                found.setdefault(row.slug, {})[seed] = json.loads(f.read_text())
+        name = "random.json" if row.rep is None else "imitate.json"
+        for f in sorted(folder.glob(f"{row.slug}-s*/{name}")):
+            seed = f.parent.name.removeprefix(f"{row.slug}-s")
+            if seed.isdigit():
+                found.setdefault(row.slug, {})[int(seed)] = json.loads(f.read_text())
     return found
 
 
@@ -261,7 +262,7 @@ def _summary(
         "data": cfg.data,
         "ppo_steps": cfg.ppo_steps,
         "rep_steps": cfg.rep_steps,
-        "seeds": list(cfg.seeds),
+        "seeds": sorted({int(k) for r in results.values() for k in r}),
         "overrides": dict(cfg.overrides),
         "wall_seconds_this_call": wall,
         "rows": table,
