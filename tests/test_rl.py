@@ -169,15 +169,18 @@ def test_cosine_and_progress_rewards_by_hand() -> None:
     np.testing.assert_allclose(cos, want, rtol=1e-6)
     # progress ignores t: nearest demo frames by cosine are 1 (0.949 vs 0.894, 0.707), 2, 0 and 1 of 0..2,
     # minus the share of the demonstration still ahead
-    r, _ = DemoReward("progress", demo)(h, t)
+    r, _ = DemoReward("progress", demo, xi_r=0.9)(h, t)
     np.testing.assert_allclose(r, [-0.5, 0.0, -1.0, -0.5])
+    # the gate: best cosines 0.949, 0.997, 1.0 and 0.981; at xi_r 0.95 the first frame earns -1, not -0.5
+    r, _ = DemoReward("progress", demo, xi_r=0.95)(h, t)
+    np.testing.assert_allclose(r, [-1.0, 0.0, -1.0, -0.5])
     # the paper's threshold on the same cosines
     r, _ = DemoReward("paper", demo, xi_r=0.9)(h, t)
     np.testing.assert_allclose(r, [1.0, 0.0, 0.0, 0.0])
     # an episode's codes (reset frame first): T' frames after the reset are judged at t = 1..T'
     ep = np.array([[0.0, 10.0], [10.0, 10.0], [30.0, 10.0]], dtype=np.float32)
     np.testing.assert_allclose(DemoReward("cosine", demo).episode(ep), [1.0, 1.0], rtol=1e-6)
-    np.testing.assert_allclose(DemoReward("progress", demo).episode(ep), [-0.5, 0.0])
+    np.testing.assert_allclose(DemoReward("progress", demo, 0.5).episode(ep), [-0.5, 0.0])
     with pytest.raises(Exception, match="--reward"):
         DemoReward("bogus", demo)
 

@@ -10,6 +10,7 @@ from tpil.errors import TpilError
 
 REWARDS = ("paper", "cosine", "progress", "env")
 LEARNED_REWARDS = ("paper", "cosine", "progress")
+THRESHOLDED = ("paper", "progress")  # the rewards that use the calibrated xi_r
 OBSERVATIONS = ("h", "h+proprio", "state")
 
 
@@ -26,7 +27,8 @@ class ImitateConfig:
     :param obs: the policy's observation: ``h`` (the frozen FPV state code, the paper's), ``h+proprio``
         (plus the hand's position and gripper width) or ``state`` (the privileged object and hand state,
         no images; only with ``--reward env``: the learnability ceiling of the task itself).
-    :param xi_r: threshold of the ``paper`` reward; default: calibrated, see :func:`calibrate_xi`.
+    :param xi_r: threshold of the ``paper`` reward and gate of ``progress``; default: calibrated, see
+        :func:`calibrate_xi`.
     :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP).
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).

@@ -34,7 +34,7 @@ from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, load_run
 from tpil.outputs import check_output_dir, prepare_output_dir
-from tpil.rl.config import ImitateConfig
+from tpil.rl.config import THRESHOLDED, ImitateConfig
 from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
 
 
@@ -321,7 +321,7 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     check_output_dir(out_arg, "imitate", inputs, overwrite)
     torch.set_num_threads(cfg.threads)
     xi_r = None
-    if cfg.reward == "paper":
+    if cfg.reward in THRESHOLDED:
         xi_r = (
             cfg.xi_r
             if cfg.xi_r is not None
@@ -336,7 +336,7 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         "demo_traj": demo["name"],
         "demo_view": cfg.demo_view if cfg.demo == "tpv" else None,
         "xi_r": xi_r,
-        "xi_quantile": cfg.xi_quantile if cfg.reward == "paper" and cfg.xi_r is None else None,
+        "xi_quantile": cfg.xi_quantile if cfg.reward in THRESHOLDED and cfg.xi_r is None else None,
         "reward": cfg.reward,
         "obs": cfg.obs,
         "episode_length": T,

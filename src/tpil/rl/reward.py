@@ -6,11 +6,14 @@ The frozen FPV encoder F_theta turns every agent frame into ``h^F_t``; the obser
 - ``paper``: ``R_t = 1[cos(h^F_t, h^E_t) >= xi_r]`` (paper section IV-D), with ``h^E_t`` the
   demonstration's code at the same timestep (its last frame past its end);
 - ``cosine``: ``cos(h^F_t, h^E_t)`` itself, the same comparison without the threshold (dense);
-- ``progress``: ``j*(t) / (T_E - 1) - 1`` with ``j*(t) = argmax_j cos(h^F_t, h^E_j)``: minus the share of
-  the demonstration still ahead of the agent's current frame, whatever time it took to get there (in the
-  spirit of XIRL's negative distance to the goal embedding). It does not assume the agent keeps the
-  demonstration's timing, and, being at most 0, it pays for reaching the demonstration's end sooner
-  (episodes end on success); a positive version paid a random policy for every step it lived;
+- ``progress``: ``j*(t) / (T_E - 1) - 1`` with ``j*(t) = argmax_j cos(h^F_t, h^E_j)``, when that best
+  cosine reaches ``xi_r`` (else -1): minus the share of the demonstration still ahead of the agent's
+  current frame, whatever time it took to get there (in the spirit of XIRL's negative distance to the goal
+  embedding). It does not assume the agent keeps the demonstration's timing, and, being at most 0, it pays
+  for reaching the demonstration's end sooner (episodes end on success); a positive version paid a random
+  policy for every step it lived. Without the ``xi_r`` gate PPO found frames whose *nearest* demonstration
+  frame was the last one at cosine 0.8 (the hand pulled back from the cube, high above the tray), and
+  collected nearly the whole reward without touching the cube (measured, BENCHMARKS.md);
 - ``env``: the env's own dense reward (privileged): the ceiling, not imitation.
 
 The env's own reward stays in ``info["env_reward"]``; ``is_success`` and ``continuous_reward`` pass through.
@@ -27,7 +30,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from tpil.errors import TpilError
-from tpil.rl.config import LEARNED_REWARDS, REWARDS
+from tpil.rl.config import LEARNED_REWARDS, REWARDS, THRESHOLDED
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # uint8 (N, H, W, 3) -> float32 (N, D)
 
@@ -51,14 +54,14 @@ class DemoReward:
 
     :param kind: ``paper``, ``cosine`` or ``progress``.
     :param demo_h: (T, D) the demonstration's state codes.
-    :param xi_r: the threshold of ``paper`` (required for it, ignored otherwise).
+    :param xi_r: the threshold of ``paper`` and the gate of ``progress`` (required for both).
     """
 
     def __init__(self, kind: str, demo_h: np.ndarray, xi_r: float | None = None) -> None:
         if kind not in LEARNED_REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {kind!r}")
-        if kind == "paper" and xi_r is None:
-            raise ValueError("the paper reward needs xi_r")
+        if kind in THRESHOLDED and xi_r is None:
+            raise ValueError(f"the {kind} reward needs xi_r")
         self.kind = kind
         self.demo_h = np.asarray(demo_h, dtype=np.float32)
         self.xi_r = None if xi_r is None else float(xi_r)
@@ -76,8 +79,12 @@ class DemoReward:
             return (cos >= self.xi_r).astype(np.float32), cos
         if self.kind == "cosine":
             return cos.astype(np.float32), cos
-        nearest = cosine_matrix(h, self.demo_h).argmax(axis=1)
-        return (nearest / max(len(self.demo_h) - 1, 1) - 1.0).astype(np.float32), cos
+        assert self.xi_r is not None
+        sims = cosine_matrix(h, self.demo_h)
+        nearest = sims.argmax(axis=1)
+        progress = nearest / max(len(self.demo_h) - 1, 1) - 1.0
+        gated = np.where(sims.max(axis=1) >= self.xi_r, progress, -1.0)
+        return gated.astype(np.float32), cos
 
     def episode(self, h: np.ndarray) -> np.ndarray:
         """Rewards of one episode from its codes (T' + 1, D), the reset frame first: frame ``k`` is the

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from tpil.rl.config import RewardCheckConfig
+from tpil.rl.config import THRESHOLDED, RewardCheckConfig
 from tpil.rl.imitate import Encoders, calibrate_xi, env_kwargs, episode_length, load_demo
 from tpil.rl.reward import DemoReward, absorbing_bonus
 
@@ -104,9 +104,9 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
     env_id = demo["env_id"]
     T = episode_length(env_id, cfg.episode_length)
     xi_r = cfg.xi_r
-    if xi_r is None and "paper" in cfg.kinds:
+    if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
-    rewards = {k: DemoReward(k, demo["h"], xi_r if k == "paper" else None) for k in cfg.kinds}
+    rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None) for k in cfg.kinds}
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
     env = gym.make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
     expert = make_expert(env)
@@ -198,7 +198,7 @@ def format_reward_check(s: dict[str, Any]) -> str:
             f"R^2 {s['probe_r2_relative_target']:.3f}"
         )
     for k, r in s["rewards"].items():
-        thr = f" (xi_r {s['xi_r']:.3f})" if k == "paper" and s["xi_r"] is not None else ""
+        thr = f" (xi_r {s['xi_r']:.3f})" if k in THRESHOLDED and s["xi_r"] is not None else ""
         lines.append(f"reward {k}{thr}")
         lines.append(f"  {'behaviour':<28}{'learned return':>18}{'success':>9}{'env return':>12}")
         for name, b in r["behaviours"].items():
