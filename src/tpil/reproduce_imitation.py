@@ -69,8 +69,10 @@ def ladder_rows() -> list[Row]:
 
 
 def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
+    """Table III's rows; with a policy width other than the paper's, every row says so in its name and
+    slug (so the paper-policy rows and the wider ones never share a result)."""
     w = policy_width
-    return [
+    rows = [
         Row("random policy", "random", None),
         Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", policy_width=w),
         Row("ours (first-person)", "ours-fpv", "ours", "fpv", policy_width=w),
@@ -82,6 +84,12 @@ def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
         Row(f"multi-view TCN (third-person), {best_reward} reward", f"tcn-multi-tpv-{best_reward}",
             "tcn-multi", "tpv", best_reward, policy_width=w),
     ]  # fmt: skip
+    if not w:
+        return rows
+    return [
+        r if r.rep is None else replace(r, name=f"{r.name}, {w}-{w} policy", slug=f"{r.slug}-w{w}")
+        for r in rows
+    ]
 
 
 @dataclass(frozen=True)
