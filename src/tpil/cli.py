@@ -290,6 +290,7 @@ def run_demo(args: argparse.Namespace) -> None:
         run=str(runs / "dual-ae-v8"),
         demo="tpv",
         reward=args.reward,
+        policy_width=args.policy_width,
         steps=args.ppo_steps,
         eval_every=max(args.ppo_steps // 4, 1),
         eval_episodes=min(20, args.episodes),
@@ -300,7 +301,8 @@ def run_demo(args: argparse.Namespace) -> None:
     env_id = "tpil/PandaPick-v0"
     rand = evaluate_random(env_id, 64, episode_length(env_id), icfg.final_episodes, icfg.seed + 20_000, icfg)
     print(format_result("random policy", rand))
-    print(format_result(f"ours (third-person, {args.reward})", result))
+    width = f", {args.policy_width}-{args.policy_width} policy" if args.policy_width else ""
+    print(format_result(f"ours (third-person, {args.reward}{width})", result))
     print(f"done: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")
 
 
@@ -429,8 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")
     d.add_argument("--runs", default="runs/demo", help="where the demo's runs go")
     d.add_argument("--steps", type=int, default=300, help="representation training steps (300)")
-    d.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=30000, help="PPO steps (30000)")
+    d.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=50000, help="PPO steps (50000)")
     d.add_argument("--reward", default="progress", help="imitation reward (progress; see tpil imitate)")
+    d.add_argument("--policy-width", type=int, default=64, help="policy width (64; 0: the paper's 16-16)")
     d.add_argument("--episodes", type=int, default=40, help="final evaluation episodes, each policy (40)")
     return ap
 
