@@ -292,7 +292,7 @@ def run_demo(args: argparse.Namespace) -> None:
         reward=args.reward,
         policy_width=args.policy_width,
         steps=args.ppo_steps,
-        eval_every=max(args.ppo_steps // 4, 1),
+        eval_every=max(args.ppo_steps // 2, 1),
         eval_episodes=min(20, args.episodes),
         final_episodes=args.episodes,
     )
