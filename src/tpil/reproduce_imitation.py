@@ -233,6 +233,13 @@ def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
     if env != "panda":
         rows = [r for r in rows if r.obs != "state"]
     all_rows = rows
+    if cfg.table == "3":  # the table shows every variant measured so far: both policies, both extra rewards
+        seen: dict[str, Row] = {}
+        for w in (0, 64, cfg.policy_width):
+            for best in (cfg.best_reward, "progress", "cosine"):
+                for r in table3_rows(best, w):
+                    seen.setdefault(r.slug, r)
+        all_rows = list(seen.values())
     if cfg.rows:
         unknown = sorted(set(cfg.rows) - {r.slug for r in rows})
         if unknown:
@@ -317,9 +324,8 @@ def format_imitation_table(summary: dict[str, Any]) -> str:
             lines.append(f"| {p['train_trajectories']} | {p['success_mean']:.2f} | "
                          f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} |")  # fmt: skip
         return "\n".join(lines)
-    n = len(summary["seeds"])
     if summary["table"] == "ladder":
-        head = f"| row | final success (mean +- std, {n} seeds) | per seed | evaluation success at 20k / "
+        head = "| row | final success (mean +- std over its seeds) | per seed | evaluation success at 20k / "
         lines = [head + "40k / 60k / 80k / 100k steps (mean over seeds) |", "|---|---|---|---|"]
         for r in summary["rows"]:
             curve = {int(k): v for k, v in r["curve"].items()}
@@ -327,7 +333,7 @@ def format_imitation_table(summary: dict[str, Any]) -> str:
             lines.append(f"| {r['row']} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | "
                          f"{', '.join(f'{s:.2f}' for s in r['success_per_seed'])} | {pts} |")  # fmt: skip
         return "\n".join(lines)
-    head = f"| row | success (mean +- std, {n} seeds) | per seed | continuous reward |"
+    head = "| row | success (mean +- std over its seeds) | per seed | continuous reward |"
     if summary["table"] == "3":
         head += f" paper ({summary['paper_column']}) |"
     lines = [head, "|---|---|---|---|" + ("---|" if summary["table"] == "3" else "")]
