@@ -87,3 +87,25 @@ def test_imitation_tables_resume_row_by_row(tiny_dataset: Path, tmp_path: Path) 
     assert "| ours (third-person) |" in format_imitation_table(summary)
     with pytest.raises(TpilError, match="--rows"):
         reproduce_imitation(replace(cfg, rows=("bogus",)))
+
+
+def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from tpil.data.dataset import open_dataset
+    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.viz.reward import plot_fig5
+
+    cfg = ImitationTableConfig(
+        table="fig5", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=32, seeds=(0,),
+        fig5_trajectories=(2, 4), n_envs=2, vec="dummy", eval_every=32, eval_episodes=2, final_episodes=2,
+        overrides=TINY,
+    )  # fmt: skip
+    summary = reproduce_imitation(cfg)
+    assert [p["train_trajectories"] for p in summary["points"]] == [2, 4]
+    with open_dataset(tiny_dataset) as full, open_dataset(tmp_path / "fig5" / "data" / "train2.h5") as sub:
+        assert sub.split_names("train") == full.split_names("train")[:2]
+        assert sub.split_names("test") == full.split_names("test")
+    assert plot_fig5(summary, tmp_path / "fig5.png").stat().st_size > 5000
+    with pytest.raises(TpilError, match="cannot take 9"):
+        reproduce_imitation(replace(cfg, fig5_trajectories=(9,)))
