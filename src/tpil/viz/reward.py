@@ -29,15 +29,7 @@ def plot_reward_traces(summary: dict[str, Any], path: str | os.PathLike[str]) ->
         ax.legend(fontsize=8)
     fig.suptitle(f"demonstration {summary['demo_traj']} ({summary['config']['demo']})", fontsize=9)
     fig.tight_layout()
-    out = Path(path)
-    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}{out.suffix}")
-    try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, out)
-    finally:
-        plt.close(fig)
-        tmp.unlink(missing_ok=True)
-    return out
+    return _save(fig, path)
 
 
 def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
