@@ -49,6 +49,7 @@ class Row:
     reward: str = "paper"
     obs: str = "h"
     policy_width: int = 0
+    same_as: str = ""  # a ladder row with the identical settings: its runs are this row's results
 
 
 def ladder_rows() -> list[Row]:
@@ -78,11 +79,16 @@ def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
         Row("ours (first-person)", "ours-fpv", "ours", "fpv", policy_width=w),
         Row("multi-view TCN (third-person)", "tcn-multi-tpv", "tcn-multi", "tpv", policy_width=w),
         Row("ours (third-person)", "ours-tpv", "ours", "tpv", policy_width=w),
-        Row("ceiling: env's dense reward, ours' h", "ceiling-ours", "ours", reward="env", policy_width=w),
-        Row(f"ours (third-person), {best_reward} reward", f"ours-tpv-{best_reward}", "ours", "tpv",
+        Row("ceiling: env's dense reward, ours' h", "ceiling-ours", "ours", reward="env", policy_width=w,
+            same_as=f"b-ours-h-w{w or 16}"),
+        Row(f"single-view TCN (first-person), {best_reward} reward", f"tcn-single-fpv-{best_reward}",
+            "tcn-single", "fpv", best_reward, policy_width=w),
+        Row(f"ours (first-person), {best_reward} reward", f"ours-fpv-{best_reward}", "ours", "fpv",
             best_reward, policy_width=w),
         Row(f"multi-view TCN (third-person), {best_reward} reward", f"tcn-multi-tpv-{best_reward}",
             "tcn-multi", "tpv", best_reward, policy_width=w),
+        Row(f"ours (third-person), {best_reward} reward", f"ours-tpv-{best_reward}", "ours", "tpv",
+            best_reward, policy_width=w),
     ]  # fmt: skip
     if not w:
         return rows
@@ -138,6 +144,13 @@ def representation(cfg: ImitationTableConfig, name: str, data: str | None = None
     return str(path)
 
 
+def _where(row: Row, folder: Path) -> tuple[Path, str]:
+    """The folder and slug holding ``row``'s runs (a ``same_as`` row reads the ladder's)."""
+    if row.same_as:
+        return folder.parent / "tableladder", row.same_as
+    return folder, row.slug
+
+
 def _collect(
     cfg: ImitationTableConfig, rows: list[Row], folder: Path
 ) -> dict[str, dict[int, dict[str, Any]]]:
@@ -145,8 +158,9 @@ def _collect(
     found: dict[str, dict[int, dict[str, Any]]] = {}
     for row in rows:
         name = "random.json" if row.rep is None else "imitate.json"
-        for f in sorted(folder.glob(f"{row.slug}-s*/{name}")):
-            seed = f.parent.name.removeprefix(f"{row.slug}-s")
+        where, slug = _where(row, folder)
+        for f in sorted(where.glob(f"{slug}-s*/{name}")):
+            seed = f.parent.name.removeprefix(f"{slug}-s")
             if seed.isdigit():
                 found.setdefault(row.slug, {})[int(seed)] = json.loads(f.read_text())
     return found
@@ -154,14 +168,16 @@ def _collect(
 
 def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
     name = "random.json" if row.rep is None else "imitate.json"
-    return not cfg.force and (folder / f"{row.slug}-s{seed}" / name).exists()
+    where, slug = _where(row, folder)
+    return not cfg.force and (where / f"{slug}-s{seed}" / name).exists()
 
 
 def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
     from tpil.rl.config import ImitateConfig
     from tpil.rl.imitate import episode_length, evaluate_random, imitate
 
-    out = folder / f"{row.slug}-s{seed}"
+    where, slug = _where(row, folder)
+    out = where / f"{slug}-s{seed}"
     result_file = out / ("random.json" if row.rep is None else "imitate.json")
     if _done(cfg, row, seed, folder):
         return dict(json.loads(result_file.read_text()))
