@@ -340,12 +340,14 @@ def train(
     )
     start = 0
     history: list[dict[str, Any]] = []
+    loss_history: list[float] = []  # loss/total of every step, kept across resumes
     if resume:
         ckpt.load_weights(run, model)
         meta = ckpt.load_trainer(run, optimizer, gen)
         sampler.set_state(meta["sampler"])
         start = int(meta["step"])
         history = list(meta.get("history", []))
+        loss_history = [float(x) for x in meta.get("loss_history", [])]
     config = {
         "train": asdict(cfg),
         "data": data_info,
@@ -367,7 +369,12 @@ def train(
 
     def save(step: int) -> None:
         ckpt.save_weights(run, model)
-        ckpt.save_trainer(run, optimizer, gen, {"step": step, "sampler": sampler.state(), "history": history})
+        ckpt.save_trainer(
+            run,
+            optimizer,
+            gen,
+            {"step": step, "sampler": sampler.state(), "history": history, "loss_history": loss_history},
+        )
 
     bar = tqdm(
         range(start, cfg.steps),
@@ -393,6 +400,7 @@ def train(
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
+            loss_history.append(metrics["loss/total"])
             n_images += (
                 batch.fpv.shape[0] * batch.fpv.shape[1] * 2 + batch.h_tpv.shape[0] * batch.h_tpv.shape[1]
             )
@@ -417,5 +425,5 @@ def train(
     final = evaluate_model(model, test_store)
     final["steps"] = cfg.steps
     final["train_seconds"] = time.perf_counter() - t0
-    ckpt.write_json(run / "train_summary.json", {**final, "history": history})
+    ckpt.write_json(run / "train_summary.json", {**final, "history": history, "loss_history": loss_history})
     return final
