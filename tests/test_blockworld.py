@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -130,7 +131,8 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
         ),
         progress=False,
     )
-    assert 0.0 <= evaluate_run(run)["alignment_error"] <= 1.0
+    summary = json.loads((run / "train_summary.json").read_text())
+    assert evaluate_run(run)["alignment_error"] == pytest.approx(summary["alignment_error"])
     cfg = ImitateConfig(
         run=str(run),
         demo="tpv",

@@ -6,11 +6,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import tpil
-from tpil.envs.experts import PandaPickExpert
-from tpil.envs.panda import LIFT_SUCCESS, PandaPickEnv
+import tpil.envs
+from tpil.envs.panda import LIFT_SUCCESS, PandaPickEnv, PandaPickExpert
 
-ALL_IDS = sorted(tpil.ENV_IDS.values())
+ALL_IDS = sorted(tpil.envs.ENV_IDS.values())
 PANDA = ["tpil/PandaPick-v0"]
 
 

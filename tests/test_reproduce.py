@@ -20,7 +20,9 @@ def test_table1_runs_every_row_with_the_same_budget(tiny_dataset: Path, tmp_path
     assert set(rows) == set(PAPER_TABLE1)
     assert rows["ours 8-d v"]["paper"] == 0.1550 and rows["multi-view TCN"]["paper"] == 0.2861
     for r in rows.values():
-        assert 0.0 <= r["alignment_error_mean"] <= 1.0 and len(r["per_seed"]) == 1
+        assert len(r["per_seed"]) == 1 and r["alignment_error_mean"] == r["per_seed"][0]
+    run_summary = json.loads((tmp_path / "table1" / "ours_8d_v-s0" / "train_summary.json").read_text())
+    assert rows["ours 8-d v"]["per_seed"] == [run_summary["alignment_error"]]  # the table reads its runs
     saved = json.loads((tmp_path / "table1.json").read_text())
     assert saved["steps"] == 2 and len(saved["rows"]) == 5
     md = format_markdown(summary)

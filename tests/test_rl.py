@@ -118,6 +118,42 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
     policy = load_file(str(out / "policy.safetensors"))
     assert policy["obs_rms.mean"].shape == (16,) and "policy.action_net.weight" in policy
     assert not list(out.glob("*.zip"))  # nothing pickled
+    if demo == "tpv":
+        _reload_without_the_dataset(out, r, policy)
+
+
+def _reload_without_the_dataset(out: Path, r: dict[str, Any], w: dict[str, np.ndarray]) -> None:
+    """The run's own files rebuild its reward and its policy; the policy acts as its saved weights say."""
+    import tpil.data.dataset
+    import tpil.rl.imitate
+    from tpil.rl.imitate import load_imitation
+
+    def no_dataset(*a: Any, **k: Any) -> None:
+        raise AssertionError("load_imitation opened a dataset")
+
+    orig = tpil.data.dataset.open_dataset
+    for mod in (tpil.data.dataset, tpil.rl.imitate):
+        mod.open_dataset = no_dataset  # type: ignore[assignment]
+    try:
+        pol = load_imitation(out)
+    finally:
+        for mod in (tpil.data.dataset, tpil.rl.imitate):
+            mod.open_dataset = orig  # type: ignore[assignment]
+    assert pol.reward is not None and pol.reward.kind == "paper" and pol.reward.xi_r == r["xi_r"]
+    from safetensors.numpy import load_file
+
+    demo_h = load_file(str(out / "demo.safetensors"))["demo_h"]
+    assert pol.reward.episode(demo_h).tolist() == [1.0] * (len(demo_h) - 1)  # the demo matches itself
+    obs = np.random.default_rng(0).normal(size=(3, 16)).astype(np.float32)
+    z = np.clip((obs - w["obs_rms.mean"]) / np.sqrt(w["obs_rms.var"] + 1e-8), -10, 10)
+    x = z
+    for i in (0, 2):  # two tanh layers, then the mean action, clipped to the action box
+        x = np.tanh(
+            x @ w[f"policy.mlp_extractor.policy_net.{i}.weight"].T
+            + w[f"policy.mlp_extractor.policy_net.{i}.bias"]
+        )
+    want = np.clip(x @ w["policy.action_net.weight"].T + w["policy.action_net.bias"], -1, 1)
+    np.testing.assert_allclose(pol.act(obs), want, rtol=1e-4, atol=1e-5)
 
 
 def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:

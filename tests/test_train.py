@@ -16,6 +16,7 @@ from tpil.data.dataset import open_dataset
 from tpil.data.samplers import FrameStore, MultiViewSampler
 from tpil.errors import DatasetError, TpilError
 from tpil.evaluate import evaluate_run
+from tpil.models import build
 from tpil.train import TrainConfig, dual_ae_objective, train
 
 TINY = {"steps": 3, "k": 4, "xi": 2, "groups": 2, "h_groups": 2, "h_views": 2, "width": 4, "eval_every": 2}
@@ -95,7 +96,7 @@ def test_permutation_never_touches_the_fpv_branch(tiny_dataset: Path) -> None:
     cfg = tiny_cfg(tiny_dataset, Path("unused"), alpha=0.0, recon=False)
     with open_dataset(tiny_dataset) as ds:
         store = FrameStore.load(ds, "train")
-    model = train_mod.build_model(cfg, 32)
+    model = build(cfg.model_spec(32))
     sampler = MultiViewSampler(store, 2, 4, 2, h_groups=2, h_views=2, seed=0)
     loss, metrics = dual_ae_objective(model, sampler.sample(), cfg, torch.Generator().manual_seed(0))
     assert metrics["loss/permute_v"] > 0 and metrics["loss/permute_h"] > 0
@@ -114,7 +115,7 @@ def test_tc_only_trains_no_decoder(tiny_dataset: Path) -> None:
     cfg = tiny_cfg(tiny_dataset, Path("unused"), recon=False, permute="none")
     with open_dataset(tiny_dataset) as ds:
         store = FrameStore.load(ds, "train")
-    model = train_mod.build_model(cfg, 32)
+    model = build(cfg.model_spec(32))
     loss, m = dual_ae_objective(model, MultiViewSampler(store, 2, 4, 2).sample(), cfg, torch.Generator())
     loss.backward()
     assert m["loss/recon"] == 0.0 and m["loss/permute"] == 0.0
@@ -129,7 +130,8 @@ def test_tc_only_trains_no_decoder(tiny_dataset: Path) -> None:
 def test_train_evaluate_smoke(tiny_dataset: Path, tmp_path: Path, model: str, v_dim: int) -> None:
     out = tmp_path / "run"
     res = train(tiny_cfg(tiny_dataset, out, model=model, v_dim=v_dim), progress=False)
-    assert 0.0 <= res["alignment_error"] <= 1.0
+    per_view = res["per_view_alignment_error"]  # every view has the same trajectories: the mean of means
+    assert res["alignment_error"] == pytest.approx(sum(per_view.values()) / len(per_view))
     for f in (
         "config.json",
         "model.safetensors",

@@ -36,6 +36,17 @@ def write_json(path: Path, obj: Any) -> None:
     _atomic(path, lambda p: Path(p).write_text(json.dumps(obj, indent=2, sort_keys=True)))
 
 
+def read_json(path: str | os.PathLike[str]) -> Any:
+    """A JSON file tpil wrote; one clear error when it is missing or not JSON."""
+    p = Path(path)
+    try:
+        return json.loads(p.read_text())
+    except FileNotFoundError:
+        raise TpilError(f"{p}: does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise TpilError(f"{p}: not valid JSON ({e}); was it written by tpil?") from None
+
+
 def save_weights(run: Path, model: torch.nn.Module) -> None:
     state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
     _atomic(run / WEIGHTS, lambda p: save_file(state, str(p)))

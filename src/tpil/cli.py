@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from tpil.errors import TpilError
 
@@ -63,22 +63,11 @@ def run_info(cfg: InfoConfig) -> None:
 
 
 # --- collect -----------------------------------------------------------------------------------------
-def run_collect(args: argparse.Namespace) -> None:
+def run_collect(a: argparse.Namespace) -> None:
+    from tpil.cliconfig import config_from_args
     from tpil.data.collect import CollectConfig, collect
 
-    cfg = CollectConfig(
-        env=args.env,
-        trajectories=args.trajectories,
-        views=args.views,
-        size=args.size,
-        out=args.out,
-        seed=args.seed,
-        test_fraction=args.test_fraction,
-        workers=args.workers,
-        overwrite=args.overwrite,
-        after_success=args.after_success,
-    )
-    summary = collect(cfg, progress=not args.quiet)
+    summary = collect(config_from_args(CollectConfig, a), progress=not a.quiet)
     print(format_summary(summary))
 
 
@@ -97,13 +86,17 @@ class ExportVideoConfig:
     fps: float | None = None
     frame: int | None = None
 
+    def __post_init__(self) -> None:
+        if self.scale < 1:
+            raise TpilError(f"--scale must be at least 1, got {self.scale}")
+        if self.fps is not None and not self.fps > 0:
+            raise TpilError(f"--fps must be a positive number, got {self.fps}")
+
 
 def run_export_video(cfg: ExportVideoConfig) -> None:
     from tpil.data.dataset import open_dataset
     from tpil.viz.video import trajectory_grid_frames, write_video
 
-    if cfg.scale < 1:
-        raise TpilError(f"--scale must be at least 1, got {cfg.scale}")
     with open_dataset(cfg.file) as ds:
         traj = ds[cfg.traj]
         frames = trajectory_grid_frames(traj, cfg.scale)
@@ -119,39 +112,28 @@ def run_export_video(cfg: ExportVideoConfig) -> None:
 
 
 # --- train / evaluate --------------------------------------------------------------------------------
-def _train_config(a: argparse.Namespace) -> object:
-    from tpil.train import TrainConfig
-
-    kw = {f: getattr(a, f) for f in TrainConfig.__dataclass_fields__ if getattr(a, f, None) is not None}
-    if a.tc_only:
-        kw |= {"recon": False, "permute": "none"}
-    if a.no_recon:
-        kw["recon"] = False
-    return TrainConfig(**kw)
-
-
 def run_train(a: argparse.Namespace) -> None:
+    from tpil.cliconfig import config_from_args
+    from tpil.evaluate import format_table
     from tpil.train import TrainConfig, train
 
-    cfg = _train_config(a)
-    assert isinstance(cfg, TrainConfig)
+    preset = {"recon": False, "permute": "none"} if a.tc_only else {}
+    a.__dict__.update(preset)
+    cfg = config_from_args(TrainConfig, a)
     result = train(cfg, resume=a.resume, overwrite=a.overwrite, progress=not a.quiet)
-    from tpil.evaluate import format_table
-
     print(format_table([(cfg.out, result)]))
     print(f"run saved in {cfg.out} ({result['train_seconds']:.0f} s)")
 
 
 def run_evaluate(a: argparse.Namespace) -> None:
-    from tpil.evaluate import evaluate_run, format_table
+    from tpil.cliconfig import config_from_args
+    from tpil.evaluate import EvaluateConfig, evaluate_run, format_table
 
-    rows = []
-    for run in a.runs:
-        rows.append((run, evaluate_run(run, a.data, a.metric, a.frames, a.split)))
+    cfg = config_from_args(EvaluateConfig, a)
+    rows = [(run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split)) for run in cfg.runs]
     print(format_table(rows))
-    print(
-        f"{a.split} split: alignment = mean |i - nn(i)| / L over trajectories and TPV views (lower is better)"
-    )
+    print(f"{cfg.split} split: alignment = mean |i - nn(i)| / L over trajectories and TPV views "
+          "(lower is better)")  # fmt: skip
 
 
 # --- imitate -----------------------------------------------------------------------------------------
@@ -194,73 +176,65 @@ def run_reward_check(a: argparse.Namespace) -> None:
 
 # --- reproduce ---------------------------------------------------------------------------------------
 def run_reproduce(a: argparse.Namespace) -> None:
-    from tpil.reproduce import ReproduceConfig, format_markdown, reproduce, with_steps
+    from tpil.cliconfig import config_from_args, parse_override
+    from tpil.reproduce import ReproduceCommand, format_markdown, reproduce
     from tpil.train import TrainConfig
 
-    if a.env not in ("panda", "blockworld"):
-        raise TpilError(f"--env must be panda or blockworld, got {a.env!r}")
-    if a.data is None:
-        a.data = f"data/{a.env}.h5"
-    if a.out is None:
-        a.out = "results" if a.env == "panda" else f"results/{a.env}"
-    overrides = []
-    for item in a.set or []:
-        key, _, val = item.partition("=")
-        if not key or not _:
-            raise TpilError(f"--set: expected KEY=VALUE (a tpil train field), got {item!r}")
-        if key not in TrainConfig.__dataclass_fields__:
-            raise TpilError(f"--set: {key!r} is not a tpil train field; see `tpil train --help`")
-        try:
-            overrides.append((key, json.loads(val)))
-        except json.JSONDecodeError:
-            overrides.append((key, val))
-    try:
-        seeds = tuple(int(s) for s in a.seeds.split(","))
-    except ValueError:
-        raise TpilError(
-            f"--seeds: expected comma-separated integers such as 0,1,2, got {a.seeds!r}"
-        ) from None
-    if a.table in ("3", "ladder", "fig5"):
-        from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
-
-        cfg3 = ImitationTableConfig(
-            table=a.table,
-            data=a.data,
-            out=a.out,
-            rep_steps=a.steps or 1000,
-            ppo_steps=a.ppo_steps or (50_000 if a.env == "blockworld" else 100_000),
-            seeds=seeds,
-            best_reward=a.best_reward,
-            policy_width=a.policy_width,
-            force=a.force,
-            rows=tuple(r for r in (a.rows or "").split(",") if r),
-            overrides=tuple(overrides),
-        )
-        s3 = reproduce_imitation(cfg3)
-        print(format_imitation_table(s3))
-        if a.table == "fig5":
-            from tpil.viz.reward import plot_fig5
-
-            print(f"wrote {plot_fig5(s3, Path(a.out) / 'fig5.png')}")
-        print(f"{a.out}/{'fig5' if a.table == 'fig5' else 'table' + a.table}.json written")
+    cmd = config_from_args(ReproduceCommand, a)
+    overrides = tuple(parse_override(TrainConfig, item) for item in a.set or [])
+    TrainConfig(data="-", out="-", **dict(overrides))  # an out-of-range --set is refused before any work
+    if cmd.table in ("1", "2"):
+        cfg = cmd.representation_table(overrides)
+        summary = reproduce(cfg)
+        print(format_markdown(summary))
+        print(f"{cfg.out}/table{cfg.table}.json written ({summary['wall_seconds']:.0f} s)")
         return
-    cfg = ReproduceConfig(
-        table=a.table,
-        data=a.data,
-        out=a.out,
-        seeds=seeds,
-        jobs=a.jobs,
-        overrides=tuple(overrides),
-        env=a.env,
-    )
-    cfg = with_steps(cfg, a.budget, a.steps)
-    summary = reproduce(cfg)
-    print(format_markdown(summary))
-    print(f"{cfg.out}/table{cfg.table}.json written ({summary['wall_seconds']:.0f} s)")
+    from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
+
+    cfg3 = ImitationTableConfig(
+        table=cmd.table, data=cmd.data_path, out=cmd.out_dir, rep_steps=cmd.rep_steps,
+        ppo_steps=cmd.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
+        policy_width=cmd.policy_width, force=cmd.force, rows=cmd.rows, fig5_reward=cmd.fig5_reward,
+        overrides=overrides,
+    )  # fmt: skip
+    s3 = reproduce_imitation(cfg3)
+    print(format_imitation_table(s3))
+    if cmd.table == "fig5":
+        from tpil.viz.reward import plot_fig5
+
+        print(f"wrote {plot_fig5(s3, Path(cmd.out_dir) / 'fig5.png')}")
+    print(f"{cmd.out_dir}/{'fig5' if cmd.table == 'fig5' else 'table' + cmd.table}.json written")
 
 
 # --- demo --------------------------------------------------------------------------------------------
-def run_demo(args: argparse.Namespace) -> None:
+@dataclass(frozen=True)
+class DemoConfig:
+    """``tpil demo``. :param out: where the demo dataset goes. :param runs: where the demo's runs go.
+    :param steps: representation training steps. :param ppo_steps: PPO steps.
+    :param reward: imitation reward (see tpil imitate). :param policy_width: policy width (0: the paper's
+    16-16). :param episodes: final evaluation episodes, each policy."""
+
+    out: str = "data/demo-panda.h5"
+    runs: str = "runs/demo"
+    steps: int = 300
+    ppo_steps: int = 50_000
+    reward: str = "progress"
+    policy_width: int = 64
+    episodes: int = 40
+
+    def __post_init__(self) -> None:
+        from tpil.rl.config import REWARDS
+
+        for name in ("steps", "ppo_steps", "episodes"):
+            if getattr(self, name) < 1:
+                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.reward not in REWARDS:
+            raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if self.policy_width < 0:
+            raise TpilError(f"--policy-width must be 0 (the paper's) or more, got {self.policy_width}")
+
+
+def run_demo(args: DemoConfig) -> None:
     """The whole pipeline on a small default, in a few minutes on 2 cores: collect Panda trajectories,
     train the dual AE (8-d v), evaluate its alignment against multi-view TCN, imitate one third-person
     demonstration with PPO, and compare with a random policy on the same episodes."""
@@ -308,148 +282,68 @@ def run_demo(args: argparse.Namespace) -> None:
 
 # --- entry point -------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="tpil", description="Third-person imitation learning with egomotion.")
+    """Every sub-command's flags come from its config dataclass (tpil.cliconfig); only the flags that
+    are not settings of the result (``--overwrite``, ``--resume``, ``--quiet``, ``--set``) are added here."""
     from tpil import __version__
+    from tpil.cliconfig import add_config_args
+    from tpil.data.collect import CollectConfig
+    from tpil.evaluate import EvaluateConfig
+    from tpil.reproduce import ReproduceCommand
+    from tpil.rl.config import ImitateConfig, RewardCheckConfig
+    from tpil.train import TrainConfig
 
+    ap = _Parser(prog="tpil", description="Third-person imitation learning with egomotion.")
     ap.add_argument("--version", action="version", version=f"tpil {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    c = sub.add_parser("collect", help="record expert trajectories (FPV + TPV) into an HDF5 dataset")
-    c.add_argument("env", help="environment: panda (or a tpil/... Gymnasium id)")
-    c.add_argument("--trajectories", type=int, default=30, help="number of trajectories (default 30)")
-    c.add_argument("--views", type=int, default=9, help="third-person views to record (default 9)")
-    c.add_argument("--size", type=int, default=64, help="image side in pixels, >= 16 (default 64)")
-    c.add_argument("--out", required=True, help="output .h5 file")
-    c.add_argument("--seed", type=int, default=0, help="trajectory i uses seed + i (default 0)")
-    c.add_argument("--test-fraction", type=float, default=0.2, help="trajectories kept for test (0.2)")
-    c.add_argument("--workers", type=int, default=0, help="worker processes (default: all cores)")
-    c.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
-    c.add_argument(
-        "--after-success",
-        type=int,
-        default=None,
-        metavar="N",
-        help="end each trajectory N frames after the expert's first success; -1 keeps the full episode "
-        "(default: the env's choice: blockworld 0, panda -1)",
+    def command(name: str, cls: type, help_text: str, positional: tuple[str, ...] = (), **kw: Any) -> Any:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        add_config_args(p, cls, positional=positional, **kw)
+        return p
+
+    quiet = {"action": "store_true", "help": "no progress bar"}
+    overwrite = {"action": "store_true", "help": "replace an output written by tpil (never an input)"}
+    what = "record expert trajectories (FPV + TPV) into an HDF5 dataset"
+    c = command("collect", CollectConfig, what, ("env",), required=("out",))
+    c.add_argument("--quiet", **quiet)
+    command("info", InfoConfig, "summarise a dataset", ("file",))
+    command(
+        "export-video", ExportVideoConfig, "write an mp4/GIF grid of all views of one trajectory", ("file",)
     )
-    c.add_argument("--quiet", action="store_true", help="no progress bar")
-
-    i = sub.add_parser("info", help="summarise a dataset")
-    i.add_argument("file")
-    i.add_argument("--json", action="store_true", help="print JSON")
-
-    v = sub.add_parser("export-video", help="write an mp4/GIF grid of all views of one trajectory")
-    v.add_argument("file")
-    v.add_argument("--traj", required=True, help="trajectory name, e.g. traj_0000")
-    v.add_argument("--out", default=None, help=".mp4 or .gif (default: next to the dataset)")
-    v.add_argument("--scale", type=int, default=2, help="pixel upscaling (default 2)")
-    v.add_argument("--fps", type=float, default=None, help="playback rate (default: the dataset's)")
-    v.add_argument("--frame", type=int, default=None, help="timestep drawn when --out is a .png")
-
-    t = sub.add_parser("train", help="train a representation (dual AE or TCN) on a dataset's train split")
-    t.add_argument("--data", required=True, help="dataset .h5 with train and test splits")
-    t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--model", default="dual-ae", help="dual-ae | tcn-multi | tcn-single (default dual-ae)")
-    t.add_argument("--v-dim", dest="v_dim", type=int, help="viewpoint code size: 0, 4, 8 (default), 12")
-    t.add_argument("--steps", type=int, help="optimizer steps (default 2000)")
-    t.add_argument("--lr", type=float, help="Adam learning rate (default 3e-4)")
-    t.add_argument("--width", type=int, help="first-layer channels (default 16)")
-    t.add_argument("--groups", type=int, help="contrastive groups per step (default 4)")
-    t.add_argument("--k", type=int, help="timesteps per group (default 16)")
-    t.add_argument("--xi", type=int, help="min distance of a negative, in steps (default 5)")
-    t.add_argument("--tau", type=float, help="cosine scale of the critic (default 10)")
-    t.add_argument("--margin", type=float, help="TCN triplet margin (default 0.2)")
-    t.add_argument("--alpha", type=float, help="weight of L_tc (default 1)")
-    t.add_argument("--beta", type=float, help="weight of L_permute (default 1)")
-    t.add_argument("--permute", help="permute (default) | vmatch | none  (Table II)")
-    t.add_argument("--pixel-scale", dest="pixel_scale", help="image (paper's sums) | pixel (means)")
-    t.add_argument("--shift", type=int, help="camera-jitter augmentation, max pixels (default 0: off)")
-    t.add_argument("--no-recon", action="store_true", help="drop L_recon (Table II)")
-    t.add_argument("--tc-only", action="store_true", help="L_tc alone (Table II)")
-    t.add_argument("--seed", type=int, help="seed (default 0)")
-    t.add_argument("--eval-every", dest="eval_every", type=int, help="steps between test evaluations")
-    t.add_argument("--ckpt-every", dest="ckpt_every", type=int, help="steps between checkpoints")
-    t.add_argument("--precision", help="fp32 (default) | bf16")
-    t.add_argument("--channels-last", dest="channels_last", action="store_const", const=True)
-    t.add_argument("--threads", type=int, help="torch threads (default: all cores)")
+    t = command("train", TrainConfig, "train a representation (dual AE or TCN) on a dataset's train split")
+    t.add_argument("--tc-only", action="store_true", help="L_tc alone (Table II): --no-recon --permute none")
     t.add_argument("--resume", action="store_true", help="continue the run in --out up to --steps")
-    t.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
-
-    e = sub.add_parser("evaluate", help="alignment error of trained runs on the test split")
-    e.add_argument("runs", nargs="+", help="run directories")
-    e.add_argument("--data", default=None, help="dataset (default: the one the run was trained on)")
-    e.add_argument("--metric", default="euclidean", choices=["euclidean", "cosine"])
-    e.add_argument("--frames", type=int, default=None, help="only the first N steps of each trajectory")
-    e.add_argument("--split", default="test", help="test (default) | train (to tell overfitting)")
-
-    from tpil.cliconfig import add_config_args
-
-    m = sub.add_parser("imitate", help="PPO from one demonstration with the embedding reward")
-    from tpil.rl.config import ImitateConfig
-
-    add_config_args(m, ImitateConfig, positional=("run",))
-    m.add_argument("--overwrite", action="store_true", help="replace a non-empty --out written by tpil")
-    m.add_argument("--quiet", action="store_true", help="no progress bar")
-
-    from tpil.rl.config import RewardCheckConfig
-
-    rc = sub.add_parser(
-        "reward-check", help="score expert, noisy and random rollouts with the learned reward"
-    )
-    add_config_args(rc, RewardCheckConfig, positional=("run",))
-    rc.add_argument("--overwrite", action="store_true", help="replace a non-empty --out written by tpil")
-
-    r = sub.add_parser("reproduce", help="train and evaluate every row of a paper table")
-    r.add_argument("--env", default="panda", help="panda (default) | blockworld")
-    r.add_argument(
-        "--table",
-        required=True,
-        help="1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation), ladder (PPO on the true "
-        "reward), fig5 (success vs training trajectories)",
-    )
-    r.add_argument("--data", default=None, help="dataset (default data/ENV.h5)")
-    r.add_argument("--out", default=None, help="runs and JSON (default results/, results/blockworld/)")
-    r.add_argument("--budget", default=None, help="quick (300 steps) | paper (1500 steps, default)")
-    r.add_argument("--steps", type=int, default=None, help="steps per row (overrides --budget)")
-    r.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
-    r.add_argument("--jobs", type=int, default=2, help="rows trained at once (default 2)")
-    r.add_argument(
-        "--ppo-steps",
-        dest="ppo_steps",
-        type=int,
-        default=None,
-        help="Table 3 PPO steps (default: the paper's, 100000 on panda, 50000 on blockworld)",
-    )
-    r.add_argument("--set", action="append", help="KEY=VALUE applied to every row (a tpil train field)")
-    r.add_argument("--best-reward", default="progress", help="Table 3's non-paper reward rows (progress)")
-    r.add_argument("--policy-width", type=int, default=0, help="Table 3/fig5 policy width (0: the paper's)")
-    r.add_argument("--rows", default=None, help="Table 3/ladder: only these row slugs (comma-separated)")
-    r.add_argument("--force", action="store_true", help="Table 3/ladder/fig5: rerun rows whose result exists")
-
-    d = sub.add_parser("demo", help="run the pipeline end to end on a small built-in default")
-    d.add_argument("--out", default="data/demo-panda.h5", help="where the demo dataset goes")
-    d.add_argument("--runs", default="runs/demo", help="where the demo's runs go")
-    d.add_argument("--steps", type=int, default=300, help="representation training steps (300)")
-    d.add_argument("--ppo-steps", dest="ppo_steps", type=int, default=50000, help="PPO steps (50000)")
-    d.add_argument("--reward", default="progress", help="imitation reward (progress; see tpil imitate)")
-    d.add_argument("--policy-width", type=int, default=64, help="policy width (64; 0: the paper's 16-16)")
-    d.add_argument("--episodes", type=int, default=40, help="final evaluation episodes, each policy (40)")
+    t.add_argument("--overwrite", **overwrite)
+    t.add_argument("--quiet", **quiet)
+    command("evaluate", EvaluateConfig, "alignment error of trained runs on the test split", ("runs",))
+    m = command("imitate", ImitateConfig, "PPO from one demonstration with the embedding reward", ("run",))
+    m.add_argument("--overwrite", **overwrite)
+    m.add_argument("--quiet", **quiet)
+    rc = command("reward-check", RewardCheckConfig, "score expert, noisy and random rollouts with the "
+                 "learned reward", ("run",))  # fmt: skip
+    rc.add_argument("--overwrite", **overwrite)
+    r = command("reproduce", ReproduceCommand, "train and evaluate every row of a paper table")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="a tpil train field for every row")
+    command("demo", DemoConfig, "run the pipeline end to end on a small built-in default")
     return ap
+
+
+def _configured(cls: type, run: Callable[[Any], None]) -> Callable[[argparse.Namespace], None]:
+    from tpil.cliconfig import config_from_args
+
+    return lambda a: run(config_from_args(cls, a))
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "collect": run_collect,
-    "info": lambda a: run_info(InfoConfig(a.file, a.json)),
-    "export-video": lambda a: run_export_video(
-        ExportVideoConfig(a.file, a.traj, a.out, a.scale, a.fps, a.frame)
-    ),
+    "info": _configured(InfoConfig, run_info),
+    "export-video": _configured(ExportVideoConfig, run_export_video),
     "train": run_train,
     "evaluate": run_evaluate,
     "imitate": run_imitate,
     "reward-check": run_reward_check,
     "reproduce": run_reproduce,
-    "demo": run_demo,
+    "demo": _configured(DemoConfig, run_demo),
 }
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ from tpil.data.dataset import open_dataset
 from tpil.data.samplers import FrameStore
 from tpil.errors import TpilError
 from tpil.metrics import alignment_error, cycle_error, kendall_tau
-from tpil.models import to_images
+from tpil.models import load, to_images
 
 
 @torch.no_grad()
@@ -61,22 +62,48 @@ def evaluate_model(
     }
 
 
-def load_run(run: str | Path) -> tuple[nn.Module, dict[str, Any]]:
-    """Rebuild the model of a run directory from its config and load its weights (no code executed)."""
-    from tpil.train import TrainConfig, build_model
+METRICS = ("euclidean", "cosine")
+SPLITS = ("train", "test")
 
-    config = ckpt.read_config(run)
-    try:
-        cfg = TrainConfig.from_dict(config["train"])
-        size = int(config["model"]["image_size"])
-    except (KeyError, TypeError) as e:
-        raise TpilError(
-            f"{Path(run) / ckpt.CONFIG}: missing field {e}; is this a tpil run directory?"
-        ) from None
-    model = build_model(cfg, size)
-    ckpt.load_weights(Path(run), model)
-    model.eval()
-    return model, config
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """``tpil evaluate``: alignment, cycle error and Kendall's tau of trained runs.
+
+    :param runs: run directories.
+    :param data: dataset (default: the one each run was trained on).
+    :param metric: distance between embeddings: euclidean or cosine.
+    :param frames: only the first N steps of each trajectory (default: all).
+    :param split: test, or train (to tell overfitting from not learning)."""
+
+    runs: tuple[str, ...]
+    data: str | None = None
+    metric: str = "euclidean"
+    frames: int | None = None
+    split: str = "test"
+
+    def __post_init__(self) -> None:
+        if not self.runs:
+            raise TpilError("runs: give at least one run directory")
+        if self.metric not in METRICS:
+            raise TpilError(f"--metric must be one of {', '.join(METRICS)}, got {self.metric!r}")
+        if self.split not in SPLITS:
+            raise TpilError(f"--split must be train or test, got {self.split!r}")
+        if self.frames is not None and self.frames < 2:
+            raise TpilError(f"--frames must be at least 2, got {self.frames}")
+
+
+def run_dataset(run: str | Path, config: dict[str, Any]) -> str:
+    """The dataset a run was trained on: its absolute path, else its path from the run directory."""
+    d = config.get("data", {})
+    candidates = [Path(d["path"])] if "path" in d else []
+    if "path_from_run" in d:
+        candidates.append(Path(run) / d["path_from_run"])
+    for c in candidates:
+        if c.exists():
+            return str(c)
+    where = " or ".join(str(c) for c in candidates) or "(none recorded)"
+    raise TpilError(f"{Path(run) / ckpt.CONFIG}: its dataset {where} does not exist; pass --data")
 
 
 def evaluate_run(
@@ -91,8 +118,8 @@ def evaluate_run(
     train split, which tells overfitting from not learning at all)."""
     if split not in ("train", "test"):
         raise TpilError(f"--split must be train or test, got {split!r}")
-    model, config = load_run(run)
-    path = data or config["data"]["path"]
+    model, config = load(run)
+    path = data or run_dataset(run, config)
     with open_dataset(path) as ds:
         if ds.image_size != config["model"]["image_size"]:
             raise TpilError(

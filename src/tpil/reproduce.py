@@ -4,7 +4,6 @@ data, budget and seeds, ours next to the paper's numbers (Tables I and II, Panda
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import time
@@ -16,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 
 PAPER_TABLE1 = {  # alignment error, (Minecraft, Panda)
@@ -35,23 +35,104 @@ PAPER_TABLE2 = {  # Panda, 8-d v
     "L_tc + 5 L_permute + L_recon": 0.1616,
 }
 
-TABLE1_ROWS: dict[str, dict[str, Any]] = {
-    "multi-view TCN": {"model": "tcn-multi", "v_dim": 0},
-    "ours 0-d v": {"model": "dual-ae", "v_dim": 0},
-    "ours 4-d v": {"model": "dual-ae", "v_dim": 4},
-    "ours 8-d v": {"model": "dual-ae", "v_dim": 8},
-    "ours 12-d v": {"model": "dual-ae", "v_dim": 12},
+# row name -> (the run directory it makes under out/table<N>/, minus "-s<seed>"; its TrainConfig fields)
+TABLE1_ROWS: dict[str, tuple[str, dict[str, Any]]] = {
+    "multi-view TCN": ("multiview_TCN", {"model": "tcn-multi", "v_dim": 0}),
+    "ours 0-d v": ("ours_0d_v", {"model": "dual-ae", "v_dim": 0}),
+    "ours 4-d v": ("ours_4d_v", {"model": "dual-ae", "v_dim": 4}),
+    "ours 8-d v": ("ours_8d_v", {"model": "dual-ae", "v_dim": 8}),
+    "ours 12-d v": ("ours_12d_v", {"model": "dual-ae", "v_dim": 12}),
 }
-TABLE2_ROWS: dict[str, dict[str, Any]] = {
-    "L_tc + L_permute + L_recon": {},
-    "L_tc + L_vmatch + L_recon": {"permute": "vmatch"},
-    "L_tc + L_recon": {"permute": "none"},
-    "L_tc + L_permute": {"recon": False},
-    "L_tc": {"permute": "none", "recon": False},
-    "5 L_tc + L_permute + L_recon": {"alpha": 5.0},
-    "L_tc + 5 L_permute + L_recon": {"beta": 5.0},
+TABLE2_ROWS: dict[str, tuple[str, dict[str, Any]]] = {
+    "L_tc + L_permute + L_recon": ("L_tc_p_L_permute_p_L_recon", {}),
+    "L_tc + L_vmatch + L_recon": ("L_tc_p_L_vmatch_p_L_recon", {"permute": "vmatch"}),
+    "L_tc + L_recon": ("L_tc_p_L_recon", {"permute": "none"}),
+    "L_tc + L_permute": ("L_tc_p_L_permute", {"recon": False}),
+    "L_tc": ("L_tc", {"permute": "none", "recon": False}),
+    "5 L_tc + L_permute + L_recon": ("5_L_tc_p_L_permute_p_L_recon", {"alpha": 5.0}),
+    "L_tc + 5 L_permute + L_recon": ("L_tc_p_5_L_permute_p_L_recon", {"beta": 5.0}),
 }
 BUDGETS = {"quick": 300, "paper": 1500}
+TABLES = ("1", "2", "3", "ladder", "fig5")
+ENVS = ("panda", "blockworld")
+
+
+@dataclass(frozen=True)
+class ReproduceCommand:
+    """``tpil reproduce``: one paper table, every row, its JSON and markdown.
+
+    :param table: 1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation), ladder (PPO on the
+        env's true reward), fig5 (success vs training trajectories).
+    :param env: panda or blockworld (the paper's Minecraft column).
+    :param data: dataset (default data/ENV.h5).
+    :param out: runs and JSON (default results/, results/blockworld/ for the block world).
+    :param budget: quick (300 steps) or paper (1500 steps, the default) per representation.
+    :param steps: representation training steps per row (overrides budget).
+    :param seeds: seeds per row, comma-separated.
+    :param jobs: Tables 1 and 2: rows trained at once.
+    :param ppo_steps: Table 3, ladder, fig5: PPO steps (default: the paper's, 100000 on panda, 50000 on
+        blockworld).
+    :param best_reward: Table 3's non-paper reward rows.
+    :param policy_width: Table 3, fig5: policy width (0: the paper's, two layers of the input's width).
+    :param fig5_reward: fig5's reward (the paper's figure uses its own reward).
+    :param rows: Table 3, ladder: only these row slugs, comma-separated (all when empty).
+    :param force: Table 3, ladder, fig5: rerun rows whose result exists."""
+
+    table: str
+    env: str = "panda"
+    data: str | None = None
+    out: str | None = None
+    budget: str = "paper"
+    steps: int | None = None
+    seeds: tuple[int, ...] = (0, 1, 2)
+    jobs: int = 2
+    ppo_steps: int | None = None
+    best_reward: str = "progress"
+    policy_width: int = 0
+    fig5_reward: str = "paper"
+    rows: tuple[str, ...] = ()
+    force: bool = False
+
+    def __post_init__(self) -> None:
+        if self.table not in TABLES:
+            raise TpilError(f"--table must be one of {', '.join(TABLES)}, got {self.table!r}")
+        if self.env not in ENVS:
+            raise TpilError(f"--env must be one of {', '.join(ENVS)}, got {self.env!r}")
+        if self.budget not in BUDGETS:
+            raise TpilError(f"--budget must be one of {', '.join(BUDGETS)}, got {self.budget!r}")
+        for name in ("steps", "ppo_steps"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if not self.seeds or any(s < 0 for s in self.seeds):
+            raise TpilError(
+                f"--seeds: expected comma-separated integers >= 0 such as 0,1,2, got {self.seeds}"
+            )
+        if self.jobs < 1:
+            raise TpilError(f"--jobs must be at least 1, got {self.jobs}")
+        if self.policy_width < 0:
+            raise TpilError(f"--policy-width must be 0 (the paper's) or more, got {self.policy_width}")
+
+    @property
+    def data_path(self) -> str:
+        return self.data or f"data/{self.env}.h5"
+
+    @property
+    def out_dir(self) -> str:
+        return self.out or ("results" if self.env == "panda" else f"results/{self.env}")
+
+    @property
+    def rep_steps(self) -> int:
+        return self.steps if self.steps is not None else BUDGETS[self.budget]
+
+    @property
+    def ppo_budget(self) -> int:
+        return self.ppo_steps or (50_000 if self.env == "blockworld" else 100_000)
+
+    def representation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ReproduceConfig:
+        return ReproduceConfig(
+            table=self.table, data=self.data_path, out=self.out_dir, steps=self.rep_steps, seeds=self.seeds,
+            jobs=self.jobs, overrides=overrides, env=self.env,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -81,7 +162,10 @@ def _run_one(job: tuple[str, int, dict[str, Any]]) -> tuple[str, int, dict[str, 
 
 
 def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
-    rows = {"1": TABLE1_ROWS, "2": {k: {"model": "dual-ae", "v_dim": 8, **v} for k, v in TABLE2_ROWS.items()}}
+    rows = {
+        "1": TABLE1_ROWS,
+        "2": {k: (slug, {"model": "dual-ae", "v_dim": 8, **v}) for k, (slug, v) in TABLE2_ROWS.items()},
+    }
     if cfg.table not in rows:
         raise TpilError(f"--table must be 1 or 2 for representation tables, got {cfg.table!r}")
     if not Path(cfg.data).exists():
@@ -97,8 +181,7 @@ def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
         **dict(cfg.overrides),
     }
     jobs = []
-    for row, kw in rows[cfg.table].items():
-        slug = row.replace(" ", "_").replace("+", "p").replace("-", "")
+    for row, (slug, kw) in rows[cfg.table].items():
         for seed in cfg.seeds:
             out = str(Path(cfg.out) / f"table{cfg.table}" / f"{slug}-s{seed}")
             jobs.append((row, seed, {**base, **kw, "seed": seed, "out": out}))
@@ -140,9 +223,7 @@ def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
         "wall_seconds": time.perf_counter() - t0,
         "rows": table,
     }
-    path = Path(cfg.out) / f"table{cfg.table}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(summary, indent=2))
+    ckpt.write_json(Path(cfg.out) / f"table{cfg.table}.json", summary)  # atomic: temp file, then rename
     return summary
 
 

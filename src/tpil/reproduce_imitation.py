@@ -106,13 +106,13 @@ class ImitationTableConfig:
     reward of Table III's extra rows. :param policy_width: Table III's policy width (0: the paper's).
     :param eval_every: env steps between evaluations. :param force: rerun rows whose result exists.
     :param rows: only the rows whose slug is listed (all when empty).
-    :param fig5_trajectories: training-trajectory counts of Fig. 5.
+    :param fig5_trajectories: training-trajectory counts of Fig. 5. :param fig5_reward: Fig. 5's reward.
     :param overrides: TrainConfig fields for the representations."""
 
     table: str
     data: str
     out: str = "results"
-    rep_steps: int = 1000
+    rep_steps: int = 1500
     ppo_steps: int = 100_000
     seeds: tuple[int, ...] = (0, 1, 2)
     best_reward: str = "progress"
@@ -121,6 +121,7 @@ class ImitationTableConfig:
     force: bool = False
     rows: tuple[str, ...] = ()
     fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
+    fig5_reward: str = "paper"
     n_envs: int = 8
     vec: str = "subproc"
     eval_episodes: int = 40
@@ -313,8 +314,10 @@ def _fig5(cfg: ImitationTableConfig, env: str) -> dict[str, Any]:
         if not data.exists():
             write_subset(cfg.data, data, n)
         run = representation(replace(cfg, out=str(folder)), "ours", str(data), tag=f"-n{n}")
-        row = Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}", "ours",
-                  policy_width=cfg.policy_width)  # fmt: skip
+        tag = "" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}"
+        tag += f"-w{cfg.policy_width}" if cfg.policy_width else ""
+        row = Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}{tag}", "ours",
+                  reward=cfg.fig5_reward, policy_width=cfg.policy_width)  # fmt: skip
         per = {s: _run_row(cfg, row, s, folder, run) for s in cfg.seeds}  # a seed's result is kept
         succ = [r["success_rate"] for r in per.values()]
         points.append({"train_trajectories": n, "success_mean": float(np.mean(succ)),

@@ -51,6 +51,22 @@ class CollectConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     after_success: int | None = None
 
+    def __post_init__(self) -> None:
+        """The checks that need no env (the env name and the number of views are checked by
+        :func:`validate`, which builds the env)."""
+        if self.trajectories < 1:
+            raise TpilError(f"--trajectories must be at least 1, got {self.trajectories}")
+        if self.views < 1:
+            raise TpilError(f"--views must be at least 1, got {self.views}")
+        if self.size < 16:
+            raise TpilError(f"--size must be at least 16 pixels, got {self.size}")
+        if not 0.0 <= self.test_fraction < 1.0:  # False for NaN too
+            raise TpilError(f"--test-fraction must be in [0, 1), got {self.test_fraction}")
+        if self.seed < 0:
+            raise TpilError(f"--seed must be 0 or more, got {self.seed}")
+        if self.workers < 0:
+            raise TpilError(f"--workers must be 0 (all cores) or more, got {self.workers}")
+
 
 def resolve_env_id(name: str) -> str:
     if name in ENV_IDS:
@@ -63,21 +79,16 @@ def resolve_env_id(name: str) -> str:
 
 def make_env(env_id: str, size: int, env_kwargs: dict[str, Any]) -> Any:
     """The unwrapped env (collection uses its camera and state methods)."""
-    import tpil  # noqa: F401  (registers the ids in a fresh worker)
-
     return gym.make(env_id, image_size=size, **env_kwargs).unwrapped
 
 
 def make_expert(env: Any) -> Any:
-    from tpil.envs.blockworld import BlockWorldExpert, BlockWorldReachEnv
-    from tpil.envs.experts import PandaPickExpert
-    from tpil.envs.panda import PandaPickEnv
+    from tpil.envs import make_expert as expert_of
 
-    if isinstance(env, PandaPickEnv):
-        return PandaPickExpert(env)
-    if isinstance(env, BlockWorldReachEnv):
-        return BlockWorldExpert(env)
-    raise TpilError(f"no oracle expert for {type(env).__name__}")
+    try:
+        return expert_of(env)
+    except ValueError as e:
+        raise TpilError(str(e)) from None
 
 
 def rig_size(env_id: str) -> int:
@@ -174,12 +185,6 @@ def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Iterator[di
 def validate(cfg: CollectConfig) -> str:
     """Check the flags before anything is written; returns the resolved env id."""
     env_id = resolve_env_id(cfg.env)
-    if cfg.trajectories < 1:
-        raise TpilError(f"--trajectories must be at least 1, got {cfg.trajectories}")
-    if cfg.size < 16:
-        raise TpilError(f"--size must be at least 16 pixels, got {cfg.size}")
-    if not 0.0 <= cfg.test_fraction < 1.0:
-        raise TpilError(f"--test-fraction must be in [0, 1), got {cfg.test_fraction}")
     n = rig_size(env_id)
     if not 1 <= cfg.views <= n:
         raise TpilError(f"--views must be between 1 and {n} (the cameras of {env_id}), got {cfg.views}")

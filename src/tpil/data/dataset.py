@@ -87,7 +87,7 @@ class DatasetWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
         self.file = h5py.File(self.tmp, "w")
-        from tpil import __version__
+        from tpil._version import __version__
 
         root = self.file.attrs
         root["format"] = FORMAT

@@ -53,7 +53,9 @@ class Batch:
     """uint8 frames (H, W, 3 last) and their indices.
 
     fpv, tpv: (G, K, H, W, 3); t: (G, K); view: (G,); traj: (G,); neg_mask: (G, K, K) with
-    ``|t_i - t_j| >= xi``; pos_mask: (G, K, K) with ``0 < |t_i - t_j| <= pos_window``;
+    ``|t_i - t_j| >= xi``; positive: (G, K), the index within its group of each item's near positive (its
+    pair partner, ``1..pos_window`` steps away; on trajectories too short for K/2 disjoint pairs the last
+    items are paired as drawn);
     h_tpv: (G2, M, H, W, 3) one timestep, M views; h_view: (G2, M).
     """
 
@@ -63,7 +65,7 @@ class Batch:
     view: np.ndarray
     traj: np.ndarray
     neg_mask: np.ndarray
-    pos_mask: np.ndarray
+    positive: np.ndarray
     h_tpv: np.ndarray
     h_view: np.ndarray
 
@@ -148,7 +150,7 @@ class MultiViewSampler:
         tpv = np.stack([s.tpv[i][view[j], t[j]] for j, i in enumerate(traj)])  # (G, K, H, W, 3)
         dt = np.abs(t[:, :, None] - t[:, None, :])  # (G, K, K)
         neg_mask = dt >= self.xi
-        pos_mask = (dt > 0) & (dt <= self.pos_window)
+        positive = np.broadcast_to(np.arange(self.k) ^ 1, t.shape).copy()  # _timesteps draws (t, t + d) pairs
         g2, m = self.h_groups, self.h_views
         h_tpv = np.zeros((g2, m) + fpv.shape[2:], dtype=np.uint8)
         h_view = np.zeros((g2, m), dtype=np.int64)
@@ -161,7 +163,7 @@ class MultiViewSampler:
         if self.shift:
             fpv, tpv = self._jitter(fpv), self._jitter(tpv)  # one offset per group
             h_tpv = self._jitter(h_tpv.reshape(g2 * m, 1, *h_tpv.shape[2:])).reshape(h_tpv.shape)  # per view
-        return Batch(fpv, tpv, t, view, traj, neg_mask, pos_mask, h_tpv, h_view)
+        return Batch(fpv, tpv, t, view, traj, neg_mask, positive, h_tpv, h_view)
 
     def _jitter(self, frames: np.ndarray) -> np.ndarray:
         """(N, K, H, W, 3): the K frames of row n all moved by row n's random offset."""

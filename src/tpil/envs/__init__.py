@@ -1,9 +1,13 @@
 """Environments (PyBullet, Gymnasium API), their camera rigs and oracle experts.
 
-``import tpil`` registers every id in :data:`ENV_IDS`.
+Importing this package registers every id in :data:`ENV_IDS` with Gymnasium.
 """
 
 from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 
@@ -12,16 +16,40 @@ from tpil.envs._quiet import c_stdout_silenced
 with c_stdout_silenced():
     import pybullet  # noqa: F401  (first import prints a banner)
 
-ENV_IDS: dict[str, str] = {
-    "panda": "tpil/PandaPick-v0",
-    "blockworld": "tpil/BlockWorldReach-v0",
-}
+
+@dataclass(frozen=True)
+class EnvEntry:
+    """One environment: its Gymnasium id, its class and its oracle expert (``module:Name`` entry points,
+    imported only when used)."""
+
+    env_id: str
+    entry_point: str
+    expert: str
 
 
-ENTRY_POINTS: dict[str, str] = {
-    "tpil/PandaPick-v0": "tpil.envs.panda:PandaPickEnv",
-    "tpil/BlockWorldReach-v0": "tpil.envs.blockworld:BlockWorldReachEnv",
+ENVS: dict[str, EnvEntry] = {
+    "panda": EnvEntry("tpil/PandaPick-v0", "tpil.envs.panda:PandaPickEnv", "tpil.envs.panda:PandaPickExpert"),
+    "blockworld": EnvEntry(
+        "tpil/BlockWorldReach-v0",
+        "tpil.envs.blockworld:BlockWorldReachEnv",
+        "tpil.envs.blockworld:BlockWorldExpert",
+    ),
 }
+ENV_IDS: dict[str, str] = {name: e.env_id for name, e in ENVS.items()}
+ENTRY_POINTS: dict[str, str] = {e.env_id: e.entry_point for e in ENVS.values()}
+
+
+def _load(entry_point: str) -> Any:
+    module, _, name = entry_point.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def make_expert(env: Any) -> Any:
+    """The oracle expert of an (unwrapped) tpil env, found through :data:`ENVS`."""
+    for entry in ENVS.values():
+        if isinstance(env, _load(entry.entry_point)):
+            return _load(entry.expert)(env)
+    raise ValueError(f"no oracle expert for {type(env).__name__}; add its env to tpil.envs.ENVS")
 
 
 def default_max_steps(env_id: str) -> int:
@@ -45,3 +73,6 @@ def register_envs() -> None:
     for env_id, entry_point in ENTRY_POINTS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry_point, max_episode_steps=None, disable_env_checker=True)
+
+
+register_envs()

@@ -2,15 +2,21 @@
 
 from tpil.models.dual_ae import DualAEOutput, DualAutoEncoder
 from tpil.models.frames import FrameDecoder, FrameEncoder, check_image_size, to_images
+from tpil.models.registry import MODELS, ModelSpec, Representation, build, load
 from tpil.models.tcn import TCN, TCNOutput
 
 __all__ = [
+    "MODELS",
     "TCN",
     "DualAEOutput",
     "DualAutoEncoder",
     "FrameDecoder",
     "FrameEncoder",
+    "ModelSpec",
+    "Representation",
     "TCNOutput",
+    "build",
     "check_image_size",
+    "load",
     "to_images",
 ]

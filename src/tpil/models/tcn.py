@@ -27,6 +27,11 @@ class TCN(nn.Module):
     def forward(self, x: torch.Tensor, view: str = "any") -> TCNOutput:
         return TCNOutput(h=F.normalize(self.encoder(x), dim=1))
 
+    def encode(self, x: torch.Tensor, view: str = "any") -> tuple[torch.Tensor, torch.Tensor]:
+        """-> (h (B, h_dim), an empty viewpoint code (B, 0)): the Representation protocol."""
+        h = self.forward(x).h
+        return h, h.new_zeros((h.shape[0], 0))
+
     def embed(self, x: torch.Tensor, view: str = "any") -> torch.Tensor:
         """(B, 3, S, S) -> (B, h_dim); ``view`` is ignored (one encoder for all views)."""
         return self.forward(x).h

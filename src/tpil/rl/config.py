@@ -122,6 +122,8 @@ class ImitateConfig:
                 raise TpilError(f"--{name.replace('_', '-')} is out of range: {getattr(self, name)}")
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
+        if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
+            raise TpilError(f"--ent-coef must be a number >= 0, got {self.ent_coef}")
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,8 @@ from tqdm import tqdm
 from tpil import checkpoint as ckpt
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
-from tpil.evaluate import embed_frames, load_run
+from tpil.evaluate import embed_frames, run_dataset
+from tpil.models import load
 from tpil.outputs import check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, ImitateConfig
 from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
@@ -53,7 +54,7 @@ def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str,
     def make() -> Any:
         import gymnasium as gym
 
-        import tpil  # noqa: F401
+        import tpil.envs  # noqa: F401  (registers the ids in a spawned worker)
 
         env = gym.make(env_id, image_size=size, max_steps=max_steps, **kwargs)
         env.reset(seed=seed)
@@ -83,7 +84,8 @@ class Encoders:
     """The frozen encoders of a run, batched, eval mode, no_grad."""
 
     def __init__(self, run: str) -> None:
-        self.model, self.config = load_run(run)
+        self.run = run
+        self.model, self.config = load(run)
         self.size = int(self.config["model"]["image_size"])
         self.h_dim = int(self.config["model"]["h_dim"])
 
@@ -100,7 +102,7 @@ def load_demo(
     """The demonstration's state codes and the held-out expert runs used to calibrate xi_r, from the run's
     dataset (or ``data``, which must come from the same env)."""
     run_env = enc.config["data"].get("env_id")
-    data = data or enc.config["data"]["path"]
+    data = data or run_dataset(enc.run, enc.config)
     with open_dataset(data) as ds:
         if run_env is not None and ds.env_id != run_env:
             raise TpilError(f"--data: {data} comes from {ds.env_id}, the run was trained on {run_env}")
@@ -307,52 +309,33 @@ def policy_kwargs(cfg: ImitateConfig, obs_dim: int, continuous: bool) -> dict[st
     return kw
 
 
-def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
-    enc = Encoders(cfg.run)
-    if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
-        raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
-    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view)
-    if cfg.obs == "state" and demo["env_id"] != "tpil/PandaPick-v0":
-        raise TpilError(
-            f"--obs state: only tpil/PandaPick-v0 has a privileged observation, not {demo['env_id']}"
-        )
-    out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
-    inputs = [cfg.run, enc.config["data"]["path"]]
-    check_output_dir(out_arg, "imitate", inputs, overwrite)
-    torch.set_num_threads(cfg.threads)
+def _reward_of(
+    cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any]
+) -> tuple[DemoReward | None, float | None]:
+    """The reward of ``cfg`` for this demonstration, and its threshold xi_r (None for unthresholded ones)."""
     xi_r = None
     if cfg.reward in THRESHOLDED:
-        xi_r = (
-            cfg.xi_r
-            if cfg.xi_r is not None
-            else calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
-        )
+        xi_r = cfg.xi_r
+        if xi_r is None:
+            xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r)
-    T = episode_length(demo["env_id"], cfg.episode_length)
-    out = prepare_output_dir(out_arg, "imitate", inputs, overwrite)
-    reward_cfg = {
-        "run": str(Path(cfg.run).resolve()),
-        "demo": cfg.demo,
-        "demo_traj": demo["name"],
-        "demo_view": cfg.demo_view if cfg.demo == "tpv" else None,
-        "xi_r": xi_r,
-        "xi_quantile": cfg.xi_quantile if cfg.reward in THRESHOLDED and cfg.xi_r is None else None,
-        "reward": cfg.reward,
-        "obs": cfg.obs,
-        "episode_length": T,
-        "demo_length": len(demo["h"]),
-        "env_id": demo["env_id"],
-    }
-    ckpt.write_json(out / "reward_config.json", reward_cfg)
-    save_file({"demo_h": torch.as_tensor(demo["h"])}, str(out / "demo.safetensors"))
+    return reward, xi_r
 
-    train_env, eval_env = build_envs(cfg, enc, demo, reward, T)
+
+def _action_space_json(space: spaces.Space[Any]) -> dict[str, Any]:
+    if isinstance(space, spaces.Box):
+        return {"type": "box", "low": space.low.tolist(), "high": space.high.tolist()}
+    assert isinstance(space, spaces.Discrete)
+    return {"type": "discrete", "n": int(space.n)}
+
+
+def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
     obs_shape = train_env.observation_space.shape
     assert obs_shape is not None
     continuous = isinstance(train_env.action_space, spaces.Box)
     # a budget below one rollout gets one shorter rollout (SB3 would run a whole n_steps x n_envs one)
     n_steps = max(2, min(cfg.n_steps, math.ceil(cfg.steps / cfg.n_envs)))
-    model = PPO(
+    return PPO(
         "MlpPolicy",
         train_env,
         n_steps=n_steps,
@@ -367,6 +350,47 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         device="cpu",
         verbose=0,
     )
+
+
+def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
+    """PPO from one demonstration; writes the reward, the demonstration's codes, the best policy and
+    ``imitate.json`` into the output directory (:func:`load_imitation` reads them back)."""
+    enc = Encoders(cfg.run)
+    if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
+        raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
+    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view)
+    if cfg.obs == "state" and demo["env_id"] != "tpil/PandaPick-v0":
+        raise TpilError(
+            f"--obs state: only tpil/PandaPick-v0 has a privileged observation, not {demo['env_id']}"
+        )
+    out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
+    inputs = [cfg.run, run_dataset(cfg.run, enc.config)]
+    check_output_dir(out_arg, "imitate", inputs, overwrite)
+    torch.set_num_threads(cfg.threads)
+    reward, xi_r = _reward_of(cfg, enc, demo)
+    T = episode_length(demo["env_id"], cfg.episode_length)
+    out = prepare_output_dir(out_arg, "imitate", inputs, overwrite)
+    train_env, eval_env = build_envs(cfg, enc, demo, reward, T)
+    reward_cfg = {
+        "run": str(Path(cfg.run).resolve()),
+        "demo": cfg.demo,
+        "demo_traj": demo["name"],
+        "demo_view": cfg.demo_view if cfg.demo == "tpv" else None,
+        "xi_r": xi_r,
+        "xi_quantile": cfg.xi_quantile if cfg.reward in THRESHOLDED and cfg.xi_r is None else None,
+        "reward": cfg.reward,
+        "obs": cfg.obs,
+        "episode_length": T,
+        "demo_length": len(demo["h"]),
+        "env_id": demo["env_id"],
+        "policy": {
+            "obs_dim": int(train_env.observation_space.shape[0]),  # type: ignore[index]
+            "action_space": _action_space_json(train_env.action_space),
+        },  # fmt: skip
+    }
+    ckpt.write_json(out / "reward_config.json", reward_cfg)
+    save_file({"demo_h": torch.as_tensor(demo["h"])}, str(out / "demo.safetensors"))
+    model = _ppo(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
     cb = ImitationCallback(eval_env, cfg, bar)
     t0 = time.perf_counter()
@@ -395,6 +419,60 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     }
     ckpt.write_json(out / "imitate.json", result)
     return result
+
+
+class ImitationPolicy:
+    """A trained imitation run read back from its files alone (no dataset, nothing unpickled): the reward
+    it was trained with and its best policy, acting on the same observations (``h``, ``h+proprio`` or
+    ``state``) through the saved normaliser statistics."""
+
+    def __init__(self, out: str | Path) -> None:
+        from safetensors.torch import load_file
+        from stable_baselines3.common.policies import ActorCriticPolicy
+
+        out = Path(out)
+        for name in ("reward_config.json", "demo.safetensors", "policy.safetensors", "imitate.json"):
+            if not (out / name).exists():
+                raise TpilError(f"{out}: not a finished imitation run (no {name}); run `tpil imitate` first")
+        self.reward_config = ckpt.read_json(out / "reward_config.json")
+        cfg = ImitateConfig(**ckpt.read_json(out / "imitate.json")["config"])
+        demo_h = load_file(str(out / "demo.safetensors"))["demo_h"].numpy()
+        kind = self.reward_config["reward"]
+        self.reward = None if kind == "env" else DemoReward(kind, demo_h, self.reward_config["xi_r"])
+        tensors = load_file(str(out / "policy.safetensors"))
+        pol = self.reward_config.get("policy")
+        if pol is None:
+            raise TpilError(f"{out / 'reward_config.json'}: made by an older tpil (no policy section); rerun")
+        act = pol["action_space"]
+        action_space: spaces.Space[Any] = (
+            spaces.Box(np.asarray(act["low"], np.float32), np.asarray(act["high"], np.float32))
+            if act["type"] == "box"
+            else spaces.Discrete(int(act["n"]))
+        )
+        obs_space = spaces.Box(-np.inf, np.inf, (int(pol["obs_dim"]),), dtype=np.float32)
+        continuous = act["type"] == "box"
+        self.policy = ActorCriticPolicy(obs_space, action_space, lambda _: 0.0,
+                                        **policy_kwargs(cfg, int(pol["obs_dim"]), continuous))  # fmt: skip
+        self.policy.load_state_dict({k[7:]: v for k, v in tensors.items() if k.startswith("policy.")})
+        self.policy.set_training_mode(False)
+        self.obs_mean = tensors["obs_rms.mean"].numpy() if "obs_rms.mean" in tensors else None
+        self.obs_var = tensors["obs_rms.var"].numpy() if "obs_rms.var" in tensors else None
+
+    def normalise(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the policy saw it in training (SB3 VecNormalize: clip 10, epsilon 1e-8)."""
+        if self.obs_mean is None or self.obs_var is None:
+            return np.asarray(obs, dtype=np.float32)
+        z = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / np.sqrt(self.obs_var + 1e-8)
+        return np.clip(z, -10.0, 10.0).astype(np.float32)
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """Actions for a batch of raw observations (B, obs_dim)."""
+        actions, _ = self.policy.predict(self.normalise(obs), deterministic=deterministic)
+        return np.asarray(actions)
+
+
+def load_imitation(out: str | Path) -> ImitationPolicy:
+    return ImitationPolicy(out)
 
 
 def evaluate_random(env_id: str, size: int, max_steps: int, episodes: int, seed: int,

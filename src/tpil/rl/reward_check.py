@@ -96,7 +96,7 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
     per-step rewards of the first expert and random episodes, for the plot)."""
     import gymnasium as gym
 
-    import tpil  # noqa: F401  (registers the envs)
+    import tpil.envs  # noqa: F401  (registers the envs)
     from tpil.data.collect import make_expert
 
     enc = Encoders(cfg.run)

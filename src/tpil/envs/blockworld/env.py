@@ -15,19 +15,17 @@ pillar's nearest face.
 
 from __future__ import annotations
 
-import heapq
 import math
 import os
-import tempfile
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 import pybullet as p
 from gymnasium import spaces
 
-from tpil.envs.cameras import CameraSpec, TPVRig, TPVRigViews
+from tpil.envs.base import MultiViewEnv, cached_file
+from tpil.envs.cameras import CameraSpec, TPVRig
 from tpil.envs.sim import Sim
 
 ARENA = 12  # blocks per side; cells (i, j) with 0 <= i, j < ARENA, centre at (i + 0.5, j + 0.5)
@@ -62,11 +60,9 @@ def _texture(kind: str, cells: int, px: int = 8, seed: int = 0) -> np.ndarray:
 def _load_texture(sim: Sim, kind: str, cells: int) -> int:
     import imageio.v2 as imageio
 
-    path = os.path.join(tempfile.gettempdir(), f"tpil-block-{kind}-{cells}-{os.getuid()}.png")
-    if not os.path.exists(path):
-        tmp = f"{path}.{os.getpid()}.tmp.png"
-        imageio.imwrite(tmp, _texture(kind, cells))
-        os.replace(tmp, path)
+    path = cached_file(
+        f"tpil-block-{kind}-{cells}-{os.getuid()}.png", lambda t: imageio.imwrite(t, _texture(kind, cells))
+    )
     return int(sim.client.loadTexture(path))
 
 
@@ -82,7 +78,7 @@ class BlockState:
     continuous_reward: float
 
 
-class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
+class BlockWorldReachEnv(MultiViewEnv[np.int64]):
     """Reach the diamond pillar. Observation: FPV RGB (S, S, 3) uint8; actions ``Discrete(6)``.
 
     :param image_size: image side (>= 16). :param max_steps: episode length.
@@ -91,10 +87,10 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
-    tpv_rig = "per-trajectory"  # camera poses drawn anew at every reset
+    tpv_rig: ClassVar[str] = "per-trajectory"  # camera poses drawn anew at every reset
     # demonstrations end on the first frame at the pillar: past it the expert can only turn on the spot,
     # which changes the FPV completely while the TPVs stay still (no state to align)
-    demo_after_success: int | None = 0
+    demo_after_success: ClassVar[int | None] = 0
 
     def __init__(
         self,
@@ -104,16 +100,7 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
         render_mode: str | None = None,
         render_size: int = 256,
     ) -> None:
-        if image_size < 16:
-            raise ValueError(f"image_size must be at least 16, got {image_size}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.image_size, self.max_steps = int(image_size), int(max_steps)
-        self.terminate_on_success, self.render_mode, self.render_size = (
-            terminate_on_success,
-            render_mode,
-            render_size,
-        )
+        self._init_common(image_size, max_steps, terminate_on_success, render_mode, render_size)
         self.observation_space = spaces.Box(0, 255, (self.image_size, self.image_size, 3), dtype=np.uint8)
         self.action_space = spaces.Discrete(len(ACTIONS))
         self.sim = Sim(timestep=1.0 / 240.0, substeps=1)
@@ -126,9 +113,7 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
         self.yaw = 0.0
         self.pillar = np.zeros(2, dtype=np.int64)
         self.blocked: set[tuple[int, int]] = set()
-        self._steps = 0
-        self._d0 = 1.0
-        self._best = 1.0
+        self._continuous = 0.0
         self.reset(seed=0)
 
     # --- world -------------------------------------------------------------------------------------
@@ -235,8 +220,8 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
         self.rig = TPVRig(self.tpv_cameras)
         self._place_avatar()
         self._steps = 0
-        self._d0 = self._distance()
-        self._best = self._d0
+        self._start_progress(self._distance())
+        self._continuous = self._progress(self._distance())
         return self.render_fpv(), self._info(self.state())
 
     def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -255,6 +240,7 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
                 self.pos = cand
         self._place_avatar()
         self._steps += 1
+        self._continuous = self._progress(self._distance())
         s = self.state()
         reward = -0.1 * s.distance + 10.0 * float(s.is_success)
         terminated = bool(self.terminate_on_success and s.is_success)
@@ -273,9 +259,6 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
             far=60.0,
         )
         return self.sim.render(cam.view_matrix(), cam.projection_matrix(), self.render_size)
-
-    def close(self) -> None:
-        self.sim.close()
 
     # --- geometry ----------------------------------------------------------------------------------
     def _free(self, xy: np.ndarray) -> bool:
@@ -308,8 +291,6 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
     # --- state -------------------------------------------------------------------------------------
     def state(self) -> BlockState:
         d = self._distance()
-        self._best = min(self._best, d)
-        closed = max(0.0, (self._d0 - self._best) / self._d0) if self._d0 > 0 else 0.0
         i, j = self.pillar
         return BlockState(
             player_position=np.array([self.pos[0], self.pos[1], 0.0]),
@@ -317,7 +298,7 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
             pillar_position=np.array([i + 0.5, j + 0.5, 0.5]),
             distance=d,
             is_success=d <= 1.0,
-            continuous_reward=100.0 * min(1.0, closed),
+            continuous_reward=self._continuous,
         )
 
     @staticmethod
@@ -330,77 +311,3 @@ class BlockWorldReachEnv(TPVRigViews, gym.Env[np.ndarray, np.int64]):
             "continuous_reward": s.continuous_reward,
             "proprio": proprio.astype(np.float32),  # the player's own position and heading
         }
-
-
-class BlockWorldExpert:
-    """Privileged oracle: A* over free cells to a cell next to the pillar, then turn-and-walk along the path
-    (turn while the heading is off by more than ``TURN``/2 degrees, else forward)."""
-
-    def __init__(self, env: BlockWorldReachEnv) -> None:
-        self.env = env
-        self.reset()
-
-    def reset(self) -> None:
-        self.path: list[tuple[float, float]] = []
-
-    def _plan(self) -> list[tuple[float, float]]:
-        env = self.env
-        start = (int(env.pos[0]), int(env.pos[1]))
-        pi, pj = (int(v) for v in env.pillar)
-        goals = {(pi + di, pj + dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))}
-        goals = {g for g in goals if 0 <= g[0] < ARENA and 0 <= g[1] < ARENA and g not in env.blocked}
-        frontier: list[tuple[float, tuple[int, int]]] = [(0.0, start)]
-        came: dict[tuple[int, int], tuple[int, int] | None] = {start: None}
-        cost = {start: 0.0}
-        end = None
-        while frontier:
-            _, cur = heapq.heappop(frontier)
-            if cur in goals:
-                end = cur
-                break
-            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
-                nxt = (cur[0] + di, cur[1] + dj)
-                if not (0 <= nxt[0] < ARENA and 0 <= nxt[1] < ARENA) or nxt in env.blocked:
-                    continue
-                if (
-                    di
-                    and dj
-                    and ((cur[0] + di, cur[1]) in env.blocked or (cur[0], cur[1] + dj) in env.blocked)
-                ):
-                    continue  # no corner cutting
-                c = cost[cur] + math.hypot(di, dj)
-                if c < cost.get(nxt, math.inf):
-                    cost[nxt], came[nxt] = c, cur
-                    h = min(math.hypot(nxt[0] - g[0], nxt[1] - g[1]) for g in goals)
-                    heapq.heappush(frontier, (c + h, nxt))
-        if end is None:
-            return []
-        cells = []
-        node: tuple[int, int] | None = end
-        while node is not None:
-            cells.append(node)
-            node = came[node]
-        return [(i + 0.5, j + 0.5) for i, j in reversed(cells[:-1])] or [(end[0] + 0.5, end[1] + 0.5)]
-
-    def act(self) -> int:
-        env = self.env
-        if env.state().is_success:
-            target = env.pillar + 0.5
-            return self._steer(np.asarray(target, dtype=np.float64), allow_move=False)
-        if not self.path:
-            self.path = self._plan()
-        while self.path and np.linalg.norm(np.asarray(self.path[0]) - env.pos) < 0.3:
-            self.path.pop(0)
-        target = np.asarray(self.path[0]) if self.path else env.pillar + 0.5
-        return self._steer(np.asarray(target, dtype=np.float64), allow_move=True)
-
-    def _steer(self, target: np.ndarray, allow_move: bool) -> int:
-        env = self.env
-        d = target - env.pos
-        want = math.degrees(math.atan2(d[1], d[0]))
-        err = (want - env.yaw + 180.0) % 360.0 - 180.0
-        if abs(err) > TURN / 2 + 1e-6:
-            return ACTIONS.index("turn_left" if err > 0 else "turn_right")
-        if not allow_move:
-            return ACTIONS.index("turn_left") if err > 0 else ACTIONS.index("turn_right")
-        return ACTIONS.index("forward")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tpil.envs.panda import JOINT_TORQUE_SCALE, PandaPickEnv
+from tpil.envs.panda.env import PandaPickEnv
+from tpil.envs.panda.robot import JOINT_TORQUE_SCALE
 
 
 class PandaPickExpert:

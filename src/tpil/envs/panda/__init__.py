@@ -1,0 +1,19 @@
+"""``tpil/PandaPick-v0``: robot (arm and control), scene (desk, tray, object), env (task), expert (oracle)."""
+
+from tpil.envs.panda.env import FPV_CAMERA, PandaPickEnv, PandaState, default_tpv_rig, privileged_vector
+from tpil.envs.panda.expert import PandaPickExpert
+from tpil.envs.panda.robot import LIFT_SUCCESS, TRAY_CENTER, PandaRobot
+from tpil.envs.panda.scene import PandaScene
+
+__all__ = [
+    "FPV_CAMERA",
+    "LIFT_SUCCESS",
+    "TRAY_CENTER",
+    "PandaPickEnv",
+    "PandaPickExpert",
+    "PandaRobot",
+    "PandaScene",
+    "PandaState",
+    "default_tpv_rig",
+    "privileged_vector",
+]

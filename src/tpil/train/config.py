@@ -1,0 +1,136 @@
+"""``tpil train``'s configuration: every field documented, every range checked on construction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from tpil.errors import TpilError
+from tpil.models import MODELS, ModelSpec
+from tpil.models.dual_ae import V_DIMS
+
+PERMUTE_MODES = ("permute", "vmatch", "none")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """``tpil train``. Paper-fixed values: h_dim 16, v_dim in {0, 4, 8, 12}, alpha = beta = 1, 7 conv +
+    7 deconv layers. The rest is ours:
+
+    :param data: dataset (.h5) with a train and a test split.
+    :param out: run directory.
+    :param model: ``dual-ae`` (ours), ``tcn-multi`` (one encoder for FPV and TPV, triplet loss) or
+        ``tcn-single`` (FPV only: positives within ``pos_window``, negatives ``xi`` away).
+    :param v_dim: viewpoint code size (dual-ae); 0 = no split, no permutation loss.
+    :param h_dim: state code size (16 in every model of the paper).
+    :param width: first-layer channels (16..128 through the stack): 460+ images/s on 2 cores.
+    :param steps: optimizer steps.
+    :param lr: Adam learning rate.
+    :param groups: contrastive groups per step (one trajectory and TPV view each).
+    :param k: timesteps per group; every other frame of the group at least ``xi`` away is a negative.
+    :param xi: minimum distance of a negative in steps (10% of a full 50-step Panda episode).
+    :param pos_window: single-view TCN positive window.
+    :param h_groups: (trajectory, timestep) groups per step for the state permutation ``L_h``.
+    :param h_views: TPVs per such group.
+    :param tau: scale of the cosine in the critic (CMC's temperature 0.1 = scale 10).
+    :param margin: triplet margin for TCN on unit-norm embeddings.
+    :param alpha: weight of ``L_tc``. :param beta: weight of ``L_permute``.
+    :param recon: include ``L_recon`` (Table II: off in "L_tc + L_permute").
+    :param permute: ``permute`` (the paper's), ``vmatch`` (Table II ablation) or ``none``.
+    :param pixel_scale: ``pixel`` (default): L_recon and L_permute per pixel value (MSE and RMSE);
+        ``image``: the per-image sum of squared errors and L2 norm as the paper writes them. Measured on
+        Panda 64x64: with ``image`` the recon term is ~500x L_tc and L_tc does not move in 600 steps
+        (alignment 0.35, chance level); with ``pixel`` it learns (BENCHMARKS.md).
+    :param shift: camera-jitter augmentation in pixels (0: off, the paper has none); see
+        :class:`~tpil.data.samplers.MultiViewSampler`. Against overfitting few trajectories.
+    :param seed: seeds the weights, the sampler and the permutations.
+    :param eval_every: steps between test-split alignment evaluations (TensorBoard).
+    :param ckpt_every: steps between checkpoints.
+    :param precision: ``fp32`` or ``bf16`` (CPU autocast).
+    :param channels_last: NHWC memory format for the convolutions.
+    :param threads: torch threads (0: all cores).
+    """
+
+    data: str
+    out: str
+    model: str = "dual-ae"
+    v_dim: int = 8
+    h_dim: int = 16
+    width: int = 16
+    steps: int = 2000
+    lr: float = 3e-4
+    groups: int = 4
+    k: int = 16
+    xi: int = 5
+    pos_window: int = 2
+    h_groups: int = 4
+    h_views: int = 4
+    tau: float = 10.0
+    margin: float = 0.2
+    alpha: float = 1.0
+    beta: float = 1.0
+    recon: bool = True
+    permute: str = "permute"
+    pixel_scale: str = "pixel"
+    shift: int = 0
+    seed: int = 0
+    eval_every: int = 250
+    ckpt_every: int = 250
+    precision: str = "fp32"
+    channels_last: bool = False
+    threads: int = 0
+
+    def __post_init__(self) -> None:
+        """Every field that can be out of range is refused here, naming it (CLI, ``--set`` and Python)."""
+        if self.model not in MODELS:
+            raise TpilError(f"--model must be one of {', '.join(MODELS)}, got {self.model!r}")
+        if self.v_dim not in V_DIMS:
+            raise TpilError(f"--v-dim must be one of {V_DIMS}, got {self.v_dim}")
+        if self.model != "dual-ae" and self.v_dim not in (0, 8):
+            raise TpilError(
+                f"--v-dim applies to --model dual-ae only (got {self.model} with --v-dim {self.v_dim})"
+            )
+        if self.permute not in PERMUTE_MODES:
+            raise TpilError(f"--permute must be one of {', '.join(PERMUTE_MODES)}, got {self.permute!r}")
+        if self.pixel_scale not in ("image", "pixel"):
+            raise TpilError(f"--pixel-scale must be image or pixel, got {self.pixel_scale!r}")
+        if self.precision not in ("fp32", "bf16"):
+            raise TpilError(f"--precision must be fp32 or bf16, got {self.precision!r}")
+        for name in ("steps", "groups", "k", "xi", "h_views"):
+            if getattr(self, name) < 1:
+                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.k % 2 or self.k < 2:
+            raise TpilError(f"--k must be even and at least 2, got {self.k}")
+        for name in ("h_dim", "width", "eval_every", "ckpt_every", "h_groups", "pos_window"):
+            if getattr(self, name) < 1:
+                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        for name in ("seed", "threads"):
+            if getattr(self, name) < 0:
+                raise TpilError(f"--{name} must be 0 or more, got {getattr(self, name)}")
+        for name in ("lr", "tau"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise TpilError(f"--{name} must be a positive number, got {getattr(self, name)}")
+        for name in ("margin", "alpha", "beta"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise TpilError(f"--{name} must be a number >= 0, got {getattr(self, name)}")
+        if self.shift < 0:
+            raise TpilError(f"--shift must be 0 (off) or a positive number of pixels, got {self.shift}")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "config") -> TrainConfig:
+        """A config from JSON; an unknown key is an error naming ``source`` (a file, ``--set``)."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise TpilError(f"{source}: unknown train field(s) {', '.join(unknown)}; see `tpil train --help`")
+        return cls(**d)
+
+    def model_spec(self, image_size: int) -> ModelSpec:
+        return ModelSpec(
+            self.model, image_size, self.h_dim, self.v_dim if self.model == "dual-ae" else 0, self.width
+        )
+
+
+def uses_h_groups(cfg: TrainConfig) -> bool:
+    return cfg.model == "dual-ae" and cfg.v_dim > 0 and cfg.permute != "none"

@@ -1,0 +1,231 @@
+"""The training loop: data in, a run directory out (weights, trainer state, TensorBoard, summary).
+
+The objectives are in :mod:`tpil.train.objectives`, the configuration in :mod:`tpil.train.config`; this
+module owns the optimiser, the sampler, checkpoints (bit-exact resume) and logging.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from contextlib import AbstractContextManager, nullcontext
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from tpil import checkpoint as ckpt
+from tpil.data.dataset import open_dataset
+from tpil.data.samplers import FrameStore, MultiViewSampler
+from tpil.errors import DatasetError, TpilError
+from tpil.evaluate import evaluate_model
+from tpil.models import build
+from tpil.outputs import prepare_output_dir
+from tpil.train.config import TrainConfig, uses_h_groups
+from tpil.train.objectives import OBJECTIVES
+
+
+class TrainingDiverged(TpilError):
+    """A loss became NaN or infinite; the last good checkpoint is kept."""
+
+
+def autocast(cfg: TrainConfig) -> AbstractContextManager[Any]:
+    if cfg.precision == "bf16":
+        return torch.autocast("cpu", dtype=torch.bfloat16)
+    return nullcontext()
+
+
+def seed_everything(seed: int) -> torch.Generator:
+    torch.manual_seed(seed)
+    return torch.Generator().manual_seed(seed)
+
+
+def prepare_run(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
+    run = Path(cfg.out)
+    if resume:
+        saved = ckpt.read_config(run)
+        if not (run / ckpt.TRAINER).exists():
+            raise TpilError(f"{run}: has no {ckpt.TRAINER} to resume from")
+        old = TrainConfig.from_dict(saved["train"])
+        changed = [
+            f.name
+            for f in fields(cfg)
+            if f.name not in ("steps", "out") and getattr(old, f.name) != getattr(cfg, f.name)
+        ]
+        if changed:
+            raise TpilError(
+                f"--resume: {run} was trained with other settings ({', '.join(changed)}); "
+                "drop them or use a new --out"
+            )
+        return run
+    if run.is_dir() and any(run.iterdir()) and not overwrite:
+        raise TpilError(f"--out: {run} is not empty; pass --overwrite to replace it or --resume to continue")
+    return prepare_output_dir(run, "train", inputs=[cfg.data], overwrite=overwrite)
+
+
+def dataset_paths(data: str | os.PathLike[str], run: Path) -> dict[str, str]:
+    """Where a run finds its dataset: the absolute path, and the path from the run directory (so a
+    project folder moved as a whole keeps working)."""
+    absolute = Path(data).resolve()
+    return {"path": str(absolute), "path_from_run": os.path.relpath(absolute, run.resolve())}
+
+
+@dataclass
+class _Data:
+    train: FrameStore
+    test: FrameStore
+    env_id: str
+    size: int
+
+
+def _load_data(cfg: TrainConfig) -> _Data:
+    with open_dataset(cfg.data) as ds:
+        size = ds.image_size
+        if not ds.split_names("test"):
+            raise DatasetError(f"{cfg.data}: has no test split; re-collect with --test-fraction > 0")
+        data = _Data(FrameStore.load(ds, "train"), FrameStore.load(ds, "test"), ds.env_id, size)
+    if cfg.model != "tcn-single" and data.train.num_views < 1:
+        raise DatasetError(f"{cfg.data}: --model {cfg.model} needs TPV views; the data has none")
+    if uses_h_groups(cfg) and data.train.num_views < 2:
+        raise DatasetError(
+            f"{cfg.data}: --model dual-ae with --v-dim {cfg.v_dim} needs at least 2 TPV views for the state "
+            f"permutation; the data has {data.train.num_views} (use --v-dim 0 or more views)"
+        )
+    if cfg.xi >= data.train.min_length:
+        raise TpilError(
+            f"--xi: {cfg.xi} steps is not shorter than the shortest training trajectory "
+            f"({data.train.min_length} frames of {cfg.data}), so no frame would have a negative; lower it"
+        )
+    cfg.model_spec(size)  # checks the image size before anything is written
+    return data
+
+
+@dataclass
+class _State:
+    """What a checkpoint holds besides the weights."""
+
+    start: int = 0
+    history: list[dict[str, Any]] = field(default_factory=list)
+    loss_history: list[float] = field(default_factory=list)  # loss/total of every step, across resumes
+
+
+def _sampler(cfg: TrainConfig, store: FrameStore) -> MultiViewSampler:
+    return MultiViewSampler(
+        store,
+        groups=cfg.groups,
+        k=cfg.k,
+        xi=cfg.xi,
+        pos_window=cfg.pos_window,
+        h_groups=cfg.h_groups if uses_h_groups(cfg) else 0,
+        h_views=max(2, min(cfg.h_views, store.num_views)),
+        seed=cfg.seed,
+        shift=cfg.shift,
+    )
+
+
+def train(
+    cfg: TrainConfig, resume: bool = False, overwrite: bool = False, progress: bool = True
+) -> dict[str, Any]:
+    """Train one representation; returns the final test-split evaluation summary."""
+    data = _load_data(cfg)
+    run = prepare_run(cfg, resume, overwrite)
+    torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
+    gen = seed_everything(cfg.seed)
+    model = build(cfg.model_spec(data.size))
+    if cfg.channels_last:
+        model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sampler = _sampler(cfg, data.train)
+    state = _State()
+    if resume:
+        ckpt.load_weights(run, model)
+        meta = ckpt.load_trainer(run, optimizer, gen)
+        sampler.set_state(meta["sampler"])
+        state = _State(int(meta["step"]), list(meta.get("history", [])),
+                       [float(x) for x in meta.get("loss_history", [])])  # fmt: skip
+    data_info = {**dataset_paths(cfg.data, run), "env_id": data.env_id, "image_size": data.size}
+    config = {"train": asdict(cfg), "data": data_info, "model": cfg.model_spec(data.size).to_json()}
+    ckpt.write_json(run / ckpt.CONFIG, config)
+    t0 = time.perf_counter()
+    _loop(cfg, run, model, optimizer, gen, sampler, data.test, state, progress)
+    final = evaluate_model(model, data.test)
+    final["steps"] = cfg.steps
+    final["train_seconds"] = time.perf_counter() - t0
+    summary = {**final, "history": state.history, "loss_history": state.loss_history}
+    ckpt.write_json(run / "train_summary.json", summary)
+    return final
+
+
+def _loop(
+    cfg: TrainConfig,
+    run: Path,
+    model: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    gen: torch.Generator,
+    sampler: MultiViewSampler,
+    test: FrameStore,
+    state: _State,
+    progress: bool,
+) -> None:
+    """Steps ``state.start .. cfg.steps``: sample, objective, NaN guard, Adam, log, evaluate, checkpoint."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(run / "tb"), purge_step=state.start if state.start else None)
+    objective = OBJECTIVES[cfg.model]
+    good_step = state.start
+
+    def save(step: int) -> None:
+        ckpt.save_weights(run, model)
+        meta = {"step": step, "sampler": sampler.state(), "history": state.history,
+                "loss_history": state.loss_history}  # fmt: skip
+        ckpt.save_trainer(run, optimizer, gen, meta)
+
+    bar = tqdm(range(state.start, cfg.steps), desc=f"train {cfg.model}", unit="step", disable=not progress,
+               initial=state.start, total=cfg.steps)  # fmt: skip
+    t0, n_images = time.perf_counter(), 0
+    try:
+        for step in bar:
+            batch = sampler.sample()
+            model.train()
+            with autocast(cfg):
+                loss, metrics = objective(model, batch, cfg, gen)
+            _check_finite(loss, metrics, step, good_step, run)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            state.loss_history.append(metrics["loss/total"])
+            n_images += (
+                batch.fpv.shape[0] * batch.fpv.shape[1] * 2 + batch.h_tpv.shape[0] * batch.h_tpv.shape[1]
+            )
+            done = step + 1
+            if done % 10 == 0 or done == cfg.steps:
+                for key, val in metrics.items():
+                    writer.add_scalar(key, val, done)
+                writer.add_scalar("speed/images_per_s", n_images / (time.perf_counter() - t0), done)
+                bar.set_postfix(loss=f"{metrics['loss/total']:.3g}")
+            if done % cfg.eval_every == 0 or done == cfg.steps:
+                ev = evaluate_model(model, test)
+                for key in ("alignment_error", "cycle_error", "kendall_tau"):
+                    writer.add_scalar(f"eval/{key}", ev[key], done)
+                state.history.append({"step": done, "alignment_error": ev["alignment_error"]})
+            if done % cfg.ckpt_every == 0 or done == cfg.steps:
+                save(done)
+                good_step = done
+    finally:
+        bar.close()
+        writer.close()
+
+
+def _check_finite(
+    loss: torch.Tensor, metrics: dict[str, float], step: int, good_step: int, run: Path
+) -> None:
+    bad = [k for k, v in metrics.items() if not math.isfinite(v)] or ["loss/total"]
+    if not torch.isfinite(loss) or not all(math.isfinite(v) for v in metrics.values()):
+        raise TrainingDiverged(
+            f"{bad[0]} is {metrics.get(bad[0], float(loss.detach()))} at step {step}; stopped, the last good "
+            f"checkpoint (step {good_step}) is kept in {run}. Lower --lr or use --precision fp32"
+        )

@@ -1,0 +1,157 @@
+"""Every command's config refuses an out-of-range field with one line naming it, from Python, the CLI and
+``--set``; and the CLI's flags are the config's fields. The loop covers every numeric field of every config:
+a new field needs a bad value here or a reason it has none."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+import typing
+from typing import Any
+
+import pytest
+
+from tpil.cli import DemoConfig, ExportVideoConfig, build_parser
+from tpil.cliconfig import parse_override
+from tpil.data.collect import CollectConfig
+from tpil.errors import TpilError
+from tpil.evaluate import EvaluateConfig
+from tpil.models import ModelSpec
+from tpil.reproduce import ReproduceCommand
+from tpil.rl.config import ImitateConfig, RewardCheckConfig
+from tpil.train import TrainConfig
+
+NAN = math.nan
+# config -> (the required fields, {field: an out-of-range value}, {field: why any value is fine})
+CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
+    TrainConfig: (
+        {"data": "d.h5", "out": "r"},
+        {"v_dim": 5, "h_dim": 0, "width": 0, "steps": 0, "lr": NAN, "groups": 0, "k": 1, "xi": 0,
+         "pos_window": 0, "h_groups": 0, "h_views": 0, "tau": 0.0, "margin": -1.0, "alpha": -1.0,
+         "beta": NAN, "shift": -1, "seed": -1, "eval_every": 0, "ckpt_every": 0, "threads": -1},
+        {},
+    ),
+    ImitateConfig: (
+        {"run": "r"},
+        {"steps": 0, "demo_view": -1, "xi_r": 1.5, "xi_quantile": 2.0, "policy_width": -1,
+         "log_std_init": NAN, "n_envs": 0, "eval_every": 0, "eval_episodes": 0, "final_episodes": 0,
+         "seed": -1, "threads": -1,
+         "n_steps": 0, "batch_size": 0, "n_epochs": 0, "learning_rate": 0.0, "gamma": 1.5, "ent_coef": -1.0,
+         "episode_length": 0},
+        {},
+    ),
+    RewardCheckConfig: (
+        {"run": "r"},
+        {"demo_view": -1, "episodes": 1, "seed": -1, "xi_r": -2.0, "xi_quantile": -0.1, "episode_length": 0,
+         "gamma": 0.0},
+        {},
+    ),
+    ReproduceCommand: (
+        {"table": "3"},
+        {"steps": 0, "jobs": 0, "ppo_steps": 0, "policy_width": -1, "seeds": (-1,)},
+        {},
+    ),
+    EvaluateConfig: ({"runs": ("r",)}, {"frames": 1}, {}),
+    ModelSpec: (
+        {"name": "dual-ae", "image_size": 64}, {"image_size": 20, "h_dim": 0, "v_dim": 3, "width": 0}, {}
+    ),
+    CollectConfig: (
+        {},
+        {"trajectories": 0, "views": 0, "size": 8, "test_fraction": 1.0, "seed": -1, "workers": -1},
+        {"after_success": "any value: negative keeps the whole episode, None the env's default"},
+    ),
+    DemoConfig: ({}, {"steps": 0, "ppo_steps": 0, "policy_width": -1, "episodes": 0}, {}),
+    ExportVideoConfig: (
+        {"file": "d.h5", "traj": "traj_0000"},
+        {"scale": 0, "fps": -1.0},
+        {"frame": "checked against the trajectory's length once it is read"},
+    ),
+}  # fmt: skip
+
+
+def numeric_fields(cls: type) -> list[str]:
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        t = hints[f.name]
+        inner = [a for a in typing.get_args(t) if a is not type(None)] or [t]
+        if any(
+            a in (int, float) or typing.get_origin(a) is tuple and typing.get_args(a)[0] is int for a in inner
+        ):
+            out.append(f.name)
+    return out
+
+
+@pytest.mark.parametrize("cls", list(CASES), ids=lambda c: c.__name__)
+def test_every_numeric_field_has_a_bad_value(cls: type) -> None:
+    _, bad, free = CASES[cls]
+    missing = sorted(set(numeric_fields(cls)) - set(bad) - set(free))
+    assert not missing, f"{cls.__name__}: numeric fields with no out-of-range case: {missing}"
+
+
+@pytest.mark.parametrize(
+    ("cls", "name"),
+    [(c, n) for c, (_, bad, _) in CASES.items() for n in bad],
+    ids=lambda x: getattr(x, "__name__", x),
+)
+def test_an_out_of_range_field_is_refused_naming_it(cls: type, name: str) -> None:
+    required, bad, _ = CASES[cls]
+    cls(**required)  # the defaults are valid
+    with pytest.raises(TpilError) as e:
+        cls(**{**required, name: bad[name]})
+    msg = str(e.value)
+    assert any(n in msg for n in (name, name.replace("_", "-"), name.replace("_", " "))), msg
+    assert "\n" not in msg
+
+
+def test_set_goes_through_the_field_types_and_refuses_unknown_keys() -> None:
+    assert parse_override(TrainConfig, "h_groups=3") == ("h_groups", 3)
+    assert parse_override(TrainConfig, "recon=false") == ("recon", False)
+    assert parse_override(TrainConfig, "lr=1e-3") == ("lr", 1e-3)
+    with pytest.raises(TpilError, match="not a field of TrainConfig"):
+        parse_override(TrainConfig, "hgroups=3")
+    with pytest.raises(TpilError, match="expected int"):
+        parse_override(TrainConfig, "h_groups=two")
+    with pytest.raises(TpilError, match="KEY=VALUE"):
+        parse_override(TrainConfig, "h_groups")
+    with pytest.raises(TpilError, match="unknown train field"):
+        TrainConfig.from_dict({"data": "d", "out": "o", "typo": 1}, "config.json")
+
+
+def test_the_cli_flags_are_the_config_fields() -> None:
+    ap = build_parser()
+    sub = next(a for a in ap._actions if isinstance(a, __import__("argparse")._SubParsersAction))
+    commands = (("train", TrainConfig), ("imitate", ImitateConfig), ("reward-check", RewardCheckConfig),
+                ("reproduce", ReproduceCommand), ("evaluate", EvaluateConfig), ("demo", DemoConfig),
+                ("collect", CollectConfig), ("export-video", ExportVideoConfig))  # fmt: skip
+    for command, cls in commands:
+        dests = {a.dest for a in sub.choices[command]._actions}
+        fields = {f.name for f in dataclasses.fields(cls) if f.name != "env_kwargs"}
+        assert fields <= dests, f"{command}: fields without a flag: {sorted(fields - dests)}"
+    ns = ap.parse_args(["reproduce", "--table", "3", "--seeds", "1,2", "--rows", "a,b"])
+    assert ns.seeds == (1, 2) and ns.rows == ("a", "b")
+    ns = ap.parse_args(["train", "--data", "d.h5", "--out", "r", "--no-recon", "--v-dim", "4"])
+    assert ns.recon is False and ns.v_dim == 4 and ns.lr == 3e-4
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["reproduce", "--table", "1", "--set", "h_groups=0"],
+        ["reproduce", "--table", "1", "--set", "nope=1"],
+        ["train", "--data", "d.h5", "--out", "r", "--k", "1"],
+        ["train", "--data", "d.h5", "--out", "r", "--lr", "nan"],
+        ["imitate", "r", "--gamma", "2"],
+        ["reproduce", "--table", "9"],
+        ["reproduce", "--table", "3", "--seeds", "0,x"],
+    ],
+)
+def test_bad_flags_exit_2_with_one_line(args: list[str], tmp_path: Any) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert not list(tmp_path.iterdir())  # nothing written
