@@ -127,11 +127,15 @@ def run_train(a: argparse.Namespace) -> None:
 
 def run_evaluate(a: argparse.Namespace) -> None:
     from tpil.cliconfig import config_from_args
-    from tpil.evaluate import EvaluateConfig, evaluate_run, format_table
+    from tpil.evaluate import EvaluateConfig, evaluate_run, format_probes, format_table
 
     cfg = config_from_args(EvaluateConfig, a)
-    rows = [(run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split)) for run in cfg.runs]
+    rows = [
+        (run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split, cfg.probes)) for run in cfg.runs
+    ]
     print(format_table(rows))
+    if cfg.probes:
+        print(format_probes(rows))
     print(f"{cfg.split} split: alignment = mean |i - nn(i)| / L over trajectories and TPV views "
           "(lower is better)")  # fmt: skip
 

@@ -63,7 +63,7 @@ def evaluate_model(
 
 
 METRICS = ("euclidean", "cosine")
-SPLITS = ("train", "test")
+SPLITS = ("train", "test", "all")
 
 
 @dataclass(frozen=True)
@@ -74,13 +74,16 @@ class EvaluateConfig:
     :param data: dataset (default: the one each run was trained on).
     :param metric: distance between embeddings: euclidean or cosine.
     :param frames: only the first N steps of each trajectory (default: all).
-    :param split: test, or train (to tell overfitting from not learning)."""
+    :param split: test, train (to tell overfitting from not learning) or all (every trajectory: for a
+        dataset recorded only for evaluation, such as one with unseen cameras).
+    :param probes: also fit the linear probes and the permutation reconstructions (tpil.probes)."""
 
     runs: tuple[str, ...]
     data: str | None = None
     metric: str = "euclidean"
     frames: int | None = None
     split: str = "test"
+    probes: bool = True
 
     def __post_init__(self) -> None:
         if not self.runs:
@@ -88,7 +91,7 @@ class EvaluateConfig:
         if self.metric not in METRICS:
             raise TpilError(f"--metric must be one of {', '.join(METRICS)}, got {self.metric!r}")
         if self.split not in SPLITS:
-            raise TpilError(f"--split must be train or test, got {self.split!r}")
+            raise TpilError(f"--split must be one of {', '.join(SPLITS)}, got {self.split!r}")
         if self.frames is not None and self.frames < 2:
             raise TpilError(f"--frames must be at least 2, got {self.frames}")
 
@@ -112,12 +115,13 @@ def evaluate_run(
     metric: str = "euclidean",
     frames: int | None = None,
     split: str = "test",
+    probes: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run
     (``eval-first<frames>.json`` when restricted to the first ``frames`` steps; ``eval-train.json`` for the
     train split, which tells overfitting from not learning at all)."""
-    if split not in ("train", "test"):
-        raise TpilError(f"--split must be train or test, got {split!r}")
+    if split not in SPLITS:
+        raise TpilError(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
     model, config = load(run)
     path = data or run_dataset(run, config)
     with open_dataset(path) as ds:
@@ -126,14 +130,20 @@ def evaluate_run(
                 f"{path}: images are {ds.image_size}x{ds.image_size} but {run} was trained on "
                 f"{config['model']['image_size']}x{config['model']['image_size']}"
             )
-        if not ds.split_names(split):
-            raise TpilError(f"{path}: has no {split} split")
+        if split != "all" and not ds.split_names(split):
+            raise TpilError(f"{path}: has no {split} split; use --split all for every trajectory")
         store = FrameStore.load(ds, split)
     if frames is not None and frames < 2:
         raise TpilError(f"--frames must be at least 2, got {frames}")
     result = evaluate_model(model, store, metric, frames)
+    if probes:
+        from tpil.probes import probe_model
+
+        result["probes"] = probe_model(model, store)
     result |= {"run": str(run), "data": str(path), "split": split, "model": config["model"]}
     name = "eval" + ("" if split == "test" else f"-{split}") + ("" if frames is None else f"-first{frames}")
+    if data is not None and Path(data).resolve() != Path(run_dataset(run, config)).resolve():
+        name += f"-{Path(data).stem}"  # another dataset (unseen cameras) never overwrites the run's own eval
     ckpt.write_json(Path(run) / f"{name}.json", result)
     return result
 
@@ -145,4 +155,24 @@ def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
         lines.append(
             f"{name:<34}{r['alignment_error']:>10.4f}{r['cycle_error']:>8.3f}{r['kendall_tau']:>9.3f}"
         )
+    return "\n".join(lines)
+
+
+def format_probes(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    """The probes of :func:`evaluate_run` (``probes=True``): camera accuracy of ``v`` and ``h``, time R^2
+    of ``h`` and ``v``, and the permutation-reconstruction errors (pixel MSE)."""
+    head = f"{'run':<34}{'v->cam':>8}{'h->cam':>8}{'h->time':>9}{'v->time':>9}"
+    head += f"{'recon':>9}{'v-swap':>9}{'t-swap':>9}"
+    lines = [head, "-" * len(head)]
+    for name, r in rows:
+        p = r["probes"]
+        cells = [p["v_to_camera_accuracy"], p["h_to_camera_accuracy"], p["h_to_time_r2"], p["v_to_time_r2"]]
+        text = "".join(f"{c:>8.3f}" if i < 2 else f"{c:>9.3f}" for i, c in enumerate(cells))
+        errs = "".join(
+            f"{p[k]:>9.5f}" if k in p else f"{'-':>9}"
+            for k in ("recon_mse", "view_swap_mse", "time_swap_mse")
+        )
+        lines.append(f"{name:<34}{text}{errs}")
+    lines.append(f"camera chance level {rows[0][1]['probes']['camera_chance']:.3f}; nan: the model has no v"
+                 if rows else "")  # fmt: skip
     return "\n".join(lines)

@@ -35,6 +35,8 @@ class CollectConfig:
     :param workers: worker processes (0: all cores, at most one per trajectory).
     :param overwrite: replace an existing ``out``.
     :param env_kwargs: extra keyword arguments for the environment.
+    :param rig: the third-person rig of an env with fixed cameras: ``train`` (the one models train on)
+        or ``unseen`` (other poses, to measure generalisation; Panda).
     :param after_success: frames kept after the expert's first successful frame (0: the trajectory ends on
         it; negative: the full episode; ``None``: the env's ``demo_after_success`` default).
     """
@@ -50,6 +52,7 @@ class CollectConfig:
     overwrite: bool = False
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     after_success: int | None = None
+    rig: str = "train"
 
     def __post_init__(self) -> None:
         """The checks that need no env (the env name and the number of views are checked by
@@ -91,8 +94,20 @@ def make_expert(env: Any) -> Any:
         raise TpilError(str(e)) from None
 
 
-def rig_size(env_id: str) -> int:
-    env = make_env(env_id, 16, {})
+def env_rigs(env_id: str) -> tuple[str, ...]:
+    """The named fixed rigs of an env (without building it)."""
+    from tpil.envs import env_class
+
+    return tuple(getattr(env_class(env_id), "rigs", ()))
+
+
+def env_kwargs_of(cfg: CollectConfig) -> dict[str, Any]:
+    """The env arguments of a collection: ``env_kwargs`` plus the rig (for envs with named rigs)."""
+    return cfg.env_kwargs | ({"rig": cfg.rig} if cfg.rig != "train" else {})
+
+
+def rig_size(env_id: str, cfg: CollectConfig | None = None) -> int:
+    env = make_env(env_id, 16, {} if cfg is None else env_kwargs_of(cfg))
     try:
         return len(env.tpv_cameras)
     finally:
@@ -169,7 +184,7 @@ def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Iterator[di
     workers = cfg.workers or mp.cpu_count() or 1
     workers = max(1, min(workers, cfg.trajectories))
     if workers == 1:
-        env = make_env(env_id, cfg.size, cfg.env_kwargs)
+        env = make_env(env_id, cfg.size, env_kwargs_of(cfg))
         expert = make_expert(env)
         try:
             for seed, views, _ in jobs:
@@ -178,14 +193,24 @@ def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Iterator[di
             env.close()
         return
     ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_worker_init, initargs=(env_id, cfg.size, cfg.env_kwargs)) as pool:
+    with ctx.Pool(workers, initializer=_worker_init, initargs=(env_id, cfg.size, env_kwargs_of(cfg))) as pool:
         yield from pool.imap(_worker_rollout, jobs)
 
 
 def validate(cfg: CollectConfig) -> str:
     """Check the flags before anything is written; returns the resolved env id."""
     env_id = resolve_env_id(cfg.env)
-    n = rig_size(env_id)
+    rigs = env_rigs(env_id)
+    if cfg.rig != "train" and cfg.rig not in rigs:
+        raise TpilError(
+            f"--rig: {env_id} has no rig {cfg.rig!r}"
+            + (
+                f"; choose one of {', '.join(rigs)}"
+                if rigs
+                else "; its cameras are drawn anew for every trajectory"
+            )
+        )
+    n = rig_size(env_id, cfg)
     if not 1 <= cfg.views <= n:
         raise TpilError(f"--views must be between 1 and {n} (the cameras of {env_id}), got {cfg.views}")
     return env_id
@@ -196,14 +221,14 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     env_id = validate(cfg)
     names = [f"traj_{i:04d}" for i in range(cfg.trajectories)]
     split = assign_split(names, cfg.test_fraction, cfg.seed)
-    probe = make_env(env_id, cfg.size, cfg.env_kwargs)
+    probe = make_env(env_id, cfg.size, env_kwargs_of(cfg))
     rig = rig_to_json(probe.tpv_cameras[: cfg.views])
     fps = float(probe.metadata.get("render_fps", 0))
     rig_kind = getattr(probe, "tpv_rig", "fixed")
     after = after_success_frames(probe, cfg.after_success)
     probe.close()
     config = {**asdict(cfg), "env_id": env_id, "after_success": -1 if after is None else after}
-    attrs = {"tpv_rig": rig_kind, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction}
+    attrs = {"tpv_rig": rig_kind, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction, "rig": cfg.rig}
     if rig_kind == "fixed":
         attrs["tpv_cameras"] = rig
     with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs) as writer:

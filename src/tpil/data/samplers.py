@@ -32,7 +32,7 @@ class FrameStore:
 
     @classmethod
     def load(cls, ds: Dataset, split: str) -> FrameStore:
-        names = ds.split_names(split)
+        names = list(ds.names) if split == "all" else ds.split_names(split)
         if not names:
             raise DatasetError(f"{ds.path}: the {split!r} split is empty; collect more trajectories")
         fpv = [np.asarray(ds[n].fpv) for n in names]

@@ -44,6 +44,13 @@ def _load(entry_point: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
+def env_class(env_id: str) -> Any:
+    """The class registered for ``env_id`` (imports its module)."""
+    if env_id not in ENTRY_POINTS:
+        raise ValueError(f"unknown environment {env_id!r}; known: {', '.join(ENTRY_POINTS)}")
+    return _load(ENTRY_POINTS[env_id])
+
+
 def make_expert(env: Any) -> Any:
     """The oracle expert of an (unwrapped) tpil env, found through :data:`ENVS`."""
     for entry in ENVS.values():

@@ -1,6 +1,14 @@
 """``tpil/PandaPick-v0``: robot (arm and control), scene (desk, tray, object), env (task), expert (oracle)."""
 
-from tpil.envs.panda.env import FPV_CAMERA, PandaPickEnv, PandaState, default_tpv_rig, privileged_vector
+from tpil.envs.panda.env import (
+    FPV_CAMERA,
+    RIGS,
+    PandaPickEnv,
+    PandaState,
+    default_tpv_rig,
+    privileged_vector,
+    unseen_tpv_rig,
+)
 from tpil.envs.panda.expert import PandaPickExpert
 from tpil.envs.panda.robot import LIFT_SUCCESS, TRAY_CENTER, PandaRobot
 from tpil.envs.panda.scene import PandaScene
@@ -14,6 +22,8 @@ __all__ = [
     "PandaRobot",
     "PandaScene",
     "PandaState",
+    "RIGS",
     "default_tpv_rig",
     "privileged_vector",
+    "unseen_tpv_rig",
 ]

@@ -52,6 +52,21 @@ def default_tpv_rig() -> tuple[CameraSpec, ...]:
     return ring_rig(target, yaws, pitches, distances)
 
 
+def unseen_tpv_rig() -> tuple[CameraSpec, ...]:
+    """9 cameras at poses the training rig does not have, for measuring generalisation to new views
+    (``--rig unseen``): yaws between the training ones and two outside its 0..180 degree half ring,
+    pitches shallower (-15) and steeper (-70) than any training camera's (-20..-60), distances nearer
+    (0.8 m) and farther (1.15 m) than its 0.9..1.05 m."""
+    target = (0.45, 0.0, 0.12)
+    yaws = (15.0, 75.0, 105.0, 165.0, -20.0, 200.0, 45.0, 135.0, 90.0)
+    pitches = (-30.0, -30.0, -30.0, -30.0, -15.0, -15.0, -50.0, -50.0, -70.0)
+    distances = (1.15, 0.85, 0.85, 1.15, 1.0, 1.0, 1.1, 1.1, 0.8)
+    return ring_rig(target, yaws, pitches, distances)
+
+
+RIGS = {"train": default_tpv_rig, "unseen": unseen_tpv_rig}
+
+
 FPV_CAMERA = EgoCamera(offset=(0.07, 0.0, 0.0), forward=(-0.18, 0.0, 1.0), up=(1.0, 0.0, 0.0), fov=80.0)
 
 
@@ -76,7 +91,9 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
     :param control: ``"ee"`` (end-effector displacement + gripper, default) or ``"joint"`` (the paper's
         forces on 11 joints in [-0.5, 0.5]).
     :param image_size: side of the square FPV/TPV images in pixels (at least 16).
-    :param tpv_cameras: the third-person rig; default :func:`default_tpv_rig` (9 cameras).
+    :param tpv_cameras: the third-person rig; default: the named ``rig``.
+    :param rig: ``"train"`` (:func:`default_tpv_rig`, the cameras of the datasets models train on) or
+        ``"unseen"`` (:func:`unseen_tpv_rig`, 9 other poses, for testing generalisation to new views).
     :param max_steps: episode length; the episode is truncated after it.
     :param object_range: half-width in metres of the square, centred in the tray, where the object starts.
     :param ee_step: metres per step of end-effector motion at |action| = 1 (``"ee"`` mode).
@@ -95,12 +112,14 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
     # demonstrations end 6 frames after the first success (lift >= 5 cm): the expert's lift is complete ~5
     # frames after it, so at most 2 of ~28 frames show the cube held still (a full 50-step episode had 22)
     demo_after_success: ClassVar[int | None] = 6
+    rigs: ClassVar[tuple[str, ...]] = tuple(RIGS)
 
     def __init__(
         self,
         control: str = "ee",
         image_size: int = 64,
         tpv_cameras: tuple[CameraSpec, ...] | None = None,
+        rig: str = "train",
         max_steps: int = 40,
         object_range: float = 0.05,
         ee_step: float = 0.05,
@@ -118,7 +137,10 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
             raise ValueError(f"observation must be 'fpv' or 'state', got {observation!r}")
         self.observation = observation
         self.control = control
-        self.tpv_cameras = default_tpv_rig() if tpv_cameras is None else tuple(tpv_cameras)
+        if rig not in RIGS:
+            raise ValueError(f"rig must be one of {', '.join(RIGS)}, got {rig!r}")
+        self.rig_name = rig
+        self.tpv_cameras = RIGS[rig]() if tpv_cameras is None else tuple(tpv_cameras)
         self.object_range = float(object_range)
         self.ee_step = float(ee_step)
         self.auto_grasp = auto_grasp
