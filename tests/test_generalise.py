@@ -82,3 +82,33 @@ def test_evaluate_all_trajectories_with_probes(tiny_dataset: Path, tmp_path: Pat
     assert p["camera_chance"] == pytest.approx(1 / 3)
     assert {"recon_mse", "view_swap_mse", "time_swap_mse"} <= set(p)
     assert json.loads((run / "eval-all.json").read_text())["probes"] == p
+
+
+def test_device_cpu_and_auto_train_alike_here(tiny_dataset: Path, tmp_path: Path) -> None:
+    import torch
+
+    from tpil.train import TrainConfig, train
+
+    if torch.cuda.is_available():
+        pytest.skip("auto picks CUDA on this machine")
+    runs = {}
+    for device in ("cpu", "auto"):
+        cfg = TrainConfig(data=str(tiny_dataset), out=str(tmp_path / device), steps=3, k=4, xi=2, groups=2,
+                          h_groups=2, h_views=2, width=4, threads=1, device=device)  # fmt: skip
+        train(cfg, progress=False)
+        runs[device] = json.loads((tmp_path / device / "train_summary.json").read_text())
+    assert runs["cpu"]["loss_history"] == runs["auto"]["loss_history"]
+    assert runs["cpu"]["alignment_error"] == runs["auto"]["alignment_error"]
+
+
+@pytest.mark.parametrize(
+    "command", [["train", "--data", "d.h5", "--out", "r"], ["evaluate", "r"], ["imitate", "r"]]
+)
+def test_device_cuda_without_a_gpu_is_one_line(command: list[str], tmp_path: Path) -> None:
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    r = subprocess.run([sys.executable, "-m", "tpil.cli", *command, "--device", "cuda"], capture_output=True,
+                       text=True, cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 2 and "--device cuda" in r.stderr and len(r.stderr.strip().splitlines()) == 1

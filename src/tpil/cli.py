@@ -131,7 +131,8 @@ def run_evaluate(a: argparse.Namespace) -> None:
 
     cfg = config_from_args(EvaluateConfig, a)
     rows = [
-        (run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split, cfg.probes)) for run in cfg.runs
+        (run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split, cfg.probes, cfg.device))
+        for run in cfg.runs
     ]
     print(format_table(rows))
     if cfg.probes:

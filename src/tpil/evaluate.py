@@ -15,7 +15,7 @@ from tpil.data.dataset import open_dataset
 from tpil.data.samplers import FrameStore
 from tpil.errors import TpilError
 from tpil.metrics import alignment_error, cycle_error, kendall_tau
-from tpil.models import load, to_images
+from tpil.models import load, model_device, resolve_device, to_images
 
 
 @torch.no_grad()
@@ -25,7 +25,8 @@ def embed_frames(model: nn.Module, frames: np.ndarray, view: str, batch: int = 2
     model.eval()
     out = []
     for i in range(0, len(frames), batch):
-        out.append(model.embed(to_images(frames[i : i + batch]), view).float().numpy())  # type: ignore[operator]
+        x = to_images(frames[i : i + batch], device=model_device(model))
+        out.append(model.embed(x, view).float().cpu().numpy())  # type: ignore[operator]
     model.train(was_training)
     return np.concatenate(out)
 
@@ -76,7 +77,8 @@ class EvaluateConfig:
     :param frames: only the first N steps of each trajectory (default: all).
     :param split: test, train (to tell overfitting from not learning) or all (every trajectory: for a
         dataset recorded only for evaluation, such as one with unseen cameras).
-    :param probes: also fit the linear probes and the permutation reconstructions (tpil.probes)."""
+    :param probes: also fit the linear probes and the permutation reconstructions (tpil.probes).
+    :param device: auto (CUDA when torch sees a GPU), cpu or cuda."""
 
     runs: tuple[str, ...]
     data: str | None = None
@@ -84,8 +86,10 @@ class EvaluateConfig:
     frames: int | None = None
     split: str = "test"
     probes: bool = True
+    device: str = "auto"
 
     def __post_init__(self) -> None:
+        resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
         if not self.runs:
             raise TpilError("runs: give at least one run directory")
         if self.metric not in METRICS:
@@ -116,13 +120,14 @@ def evaluate_run(
     frames: int | None = None,
     split: str = "test",
     probes: bool = False,
+    device: str = "cpu",
 ) -> dict[str, Any]:
     """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run
     (``eval-first<frames>.json`` when restricted to the first ``frames`` steps; ``eval-train.json`` for the
     train split, which tells overfitting from not learning at all)."""
     if split not in SPLITS:
         raise TpilError(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
-    model, config = load(run)
+    model, config = load(run, resolve_device(device))
     path = data or run_dataset(run, config)
     with open_dataset(path) as ds:
         if ds.image_size != config["model"]["image_size"]:

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from tpil.data.samplers import FrameStore
-from tpil.models import to_images
+from tpil.models import model_device, to_images
 
 
 def _folds(groups: np.ndarray) -> Any:
@@ -70,7 +70,7 @@ def probe_codes(h: np.ndarray, v: np.ndarray, camera: np.ndarray, time: np.ndarr
 
 @torch.no_grad()
 def _codes(model: nn.Module, frames: np.ndarray, view: str) -> tuple[torch.Tensor, torch.Tensor]:
-    h, v = model.encode(to_images(frames), view)  # type: ignore[operator]
+    h, v = model.encode(to_images(frames, device=model_device(model)), view)  # type: ignore[operator]
     return h.float(), v.float()
 
 
@@ -83,13 +83,14 @@ def probe_model(model: nn.Module, store: FrameStore, max_frames: int = 64) -> di
     hs, vs, cams, times, groups = [], [], [], [], []
     swap_v, swap_t, own = [], [], []
     decodes = hasattr(model, "decode") and getattr(model, "v_dim", 0) > 0
+    dev = model_device(model)
     for i, tpv in enumerate(store.tpv):
         n_views, length = tpv.shape[:2]
         steps = np.unique(np.linspace(0, length - 1, min(max_frames, length)).round().astype(int))
         per_view = [_codes(model, tpv[c, steps], "tpv") for c in range(n_views)]
         for c, (h, v) in enumerate(per_view):
-            hs.append(h.numpy())
-            vs.append(v.numpy())
+            hs.append(h.cpu().numpy())
+            vs.append(v.cpu().numpy())
             cams.append(np.full(len(steps), c))
             times.append(steps / max(length - 1, 1))
             groups.append(np.full(len(steps), i))
@@ -97,14 +98,14 @@ def probe_model(model: nn.Module, store: FrameStore, max_frames: int = 64) -> di
             for c in range(n_views):
                 h, v = per_view[c]
                 other = (c + 1) % n_views
-                x = to_images(tpv[c, steps])
+                x = to_images(tpv[c, steps], device=dev)
                 own.append(float(((model.decode(h, v, "tpv") - x) ** 2).mean()))  # type: ignore[operator]
                 # the state of view c with the viewpoint of another view at the same timesteps -> that view
-                x_other = to_images(tpv[other, steps])
+                x_other = to_images(tpv[other, steps], device=dev)
                 r = model.decode(h, per_view[other][1], "tpv")  # type: ignore[operator]
                 swap_v.append(float(((r - x_other) ** 2).mean()))
                 # the viewpoint code of other timesteps of the same view -> the same images
-                shift = torch.roll(torch.arange(len(steps)), len(steps) // 2)
+                shift = torch.roll(torch.arange(len(steps), device=dev), len(steps) // 2)
                 r = model.decode(h, v[shift], "tpv")  # type: ignore[operator]
                 swap_t.append(float(((r - x) ** 2).mean()))
     model.train(was)

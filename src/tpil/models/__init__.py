@@ -2,10 +2,20 @@
 
 from tpil.models.dual_ae import DualAEOutput, DualAutoEncoder
 from tpil.models.frames import FrameDecoder, FrameEncoder, check_image_size, to_images
-from tpil.models.registry import MODELS, ModelSpec, Representation, build, load
+from tpil.models.registry import (
+    DEVICES,
+    MODELS,
+    ModelSpec,
+    Representation,
+    build,
+    load,
+    model_device,
+    resolve_device,
+)
 from tpil.models.tcn import TCN, TCNOutput
 
 __all__ = [
+    "DEVICES",
     "MODELS",
     "TCN",
     "DualAEOutput",
@@ -18,5 +28,7 @@ __all__ = [
     "build",
     "check_image_size",
     "load",
+    "model_device",
+    "resolve_device",
     "to_images",
 ]

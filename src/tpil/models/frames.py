@@ -122,8 +122,13 @@ class FrameDecoder(nn.Module):
         return torch.sigmoid(self.net(z[:, :, None, None]))  # (B, z_dim) -> (B, z_dim, 1, 1) -> (B, 3, S, S)
 
 
-def to_images(frames: np.ndarray, channels_last: bool = False) -> torch.Tensor:
-    """uint8 (..., H, W, 3) -> float (N, 3, H, W) in [0, 1]."""
+def to_images(
+    frames: np.ndarray, channels_last: bool = False, device: torch.device | None = None
+) -> torch.Tensor:
+    """uint8 (..., H, W, 3) -> float (N, 3, H, W) in [0, 1] (on ``device``: the uint8 frames travel, 4x
+    smaller than floats)."""
     x = torch.from_numpy(np.ascontiguousarray(frames)).reshape(-1, *frames.shape[-3:])
+    if device is not None and device.type != "cpu":
+        x = x.to(device, non_blocking=True)
     x = x.permute(0, 3, 1, 2).float().div_(255.0)  # (N, H, W, 3) -> (N, 3, H, W)
     return x.contiguous(memory_format=torch.channels_last) if channels_last else x.contiguous()

@@ -19,6 +19,24 @@ from tpil.models.frames import check_image_size
 from tpil.models.tcn import TCN
 
 MODELS = ("dual-ae", "tcn-multi", "tcn-single")
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto``: CUDA when torch sees a GPU, else the CPU; ``cuda`` without one is an error naming
+    the flag."""
+    if name not in DEVICES:
+        raise TpilError(f"--device must be one of {', '.join(DEVICES)}, got {name!r}")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise TpilError("--device cuda: torch sees no CUDA GPU here (torch.cuda.is_available() is False); "
+                        "use --device cpu or auto")  # fmt: skip
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def model_device(model: nn.Module) -> torch.device:
+    return next(model.parameters()).device
 
 
 @runtime_checkable
@@ -76,9 +94,9 @@ def build(spec: ModelSpec) -> nn.Module:
     return TCN(spec.image_size, spec.h_dim, spec.width)
 
 
-def load(run: str | Path) -> tuple[nn.Module, dict[str, Any]]:
+def load(run: str | Path, device: str | torch.device = "cpu") -> tuple[nn.Module, dict[str, Any]]:
     """The trained model of a run directory (its ``config.json`` and safetensors weights; no code is
-    executed), in eval mode, and the run's config."""
+    executed), in eval mode on ``device``, and the run's config."""
     config = ckpt.read_config(run)
     try:
         m = config["model"]
@@ -90,4 +108,4 @@ def load(run: str | Path) -> tuple[nn.Module, dict[str, Any]]:
     model = build(spec)
     ckpt.load_weights(Path(run), model)
     model.eval()
-    return model, config
+    return model.to(device if isinstance(device, torch.device) else resolve_device(device)), config

@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 
 from tpil.errors import TpilError
+from tpil.models.registry import resolve_device
 
 REWARDS = ("paper", "cosine", "progress", "env")
 LEARNED_REWARDS = ("paper", "cosine", "progress")
@@ -47,6 +48,8 @@ class ImitateConfig:
         time-indexed rewards compare with its last frame).
     :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
         ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
+    :param device: where the frozen encoders run: auto (CUDA when torch sees a GPU), cpu or cuda (PPO's
+        small MLP stays on the CPU).
     """
 
     run: str
@@ -77,10 +80,12 @@ class ImitateConfig:
     gamma: float = 0.95
     ent_coef: float = 0.0
     auto_grasp: bool = True
+    device: str = "auto"
     episode_length: int | None = None
 
     def __post_init__(self) -> None:
         """Every field's range, checked before anything is read or written."""
+        resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
         positive = (
             "steps",
             "n_envs",
@@ -144,6 +149,7 @@ class RewardCheckConfig:
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
     :param gamma: the discount of that absorbing payment (``tpil imitate``'s).
     :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
+    :param device: where the encoders run: auto (CUDA when torch sees a GPU), cpu or cuda.
     """
 
     run: str
@@ -160,8 +166,10 @@ class RewardCheckConfig:
     terminate_on_success: bool = True
     gamma: float = 0.95
     out: str | None = None
+    device: str = "auto"
 
     def __post_init__(self) -> None:
+        resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
         if self.demo not in ("tpv", "fpv"):
             raise TpilError(f"--demo must be tpv or fpv, got {self.demo!r}")
         if self.reward not in (*LEARNED_REWARDS, "all"):

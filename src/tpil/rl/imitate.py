@@ -33,7 +33,7 @@ from tpil import checkpoint as ckpt
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, run_dataset
-from tpil.models import load
+from tpil.models import load, resolve_device
 from tpil.outputs import check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, ImitateConfig
 from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
@@ -83,9 +83,9 @@ def make_vec_env(
 class Encoders:
     """The frozen encoders of a run, batched, eval mode, no_grad."""
 
-    def __init__(self, run: str) -> None:
+    def __init__(self, run: str, device: str = "cpu") -> None:
         self.run = run
-        self.model, self.config = load(run)
+        self.model, self.config = load(run, resolve_device(device))
         self.size = int(self.config["model"]["image_size"])
         self.h_dim = int(self.config["model"]["h_dim"])
 
@@ -355,7 +355,7 @@ def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
 def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
     """PPO from one demonstration; writes the reward, the demonstration's codes, the best policy and
     ``imitate.json`` into the output directory (:func:`load_imitation` reads them back)."""
-    enc = Encoders(cfg.run)
+    enc = Encoders(cfg.run, cfg.device)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
     demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view)

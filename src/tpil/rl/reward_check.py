@@ -99,7 +99,7 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
     import tpil.envs  # noqa: F401  (registers the envs)
     from tpil.data.collect import make_expert
 
-    enc = Encoders(cfg.run)
+    enc = Encoders(cfg.run, cfg.device)
     demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
     env_id = demo["env_id"]
     T = episode_length(env_id, cfg.episode_length)

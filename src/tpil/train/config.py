@@ -7,7 +7,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from tpil.errors import TpilError
-from tpil.models import MODELS, ModelSpec
+from tpil.models import MODELS, ModelSpec, resolve_device
 from tpil.models.dual_ae import V_DIMS
 
 PERMUTE_MODES = ("permute", "vmatch", "none")
@@ -50,6 +50,7 @@ class TrainConfig:
     :param precision: ``fp32`` or ``bf16`` (CPU autocast).
     :param channels_last: NHWC memory format for the convolutions.
     :param threads: torch threads (0: all cores).
+    :param device: auto (CUDA when torch sees a GPU), cpu or cuda; the CPU path is what tests and CI run.
     """
 
     data: str
@@ -80,6 +81,7 @@ class TrainConfig:
     precision: str = "fp32"
     channels_last: bool = False
     threads: int = 0
+    device: str = "auto"
 
     def __post_init__(self) -> None:
         """Every field that can be out of range is refused here, naming it (CLI, ``--set`` and Python)."""
@@ -95,6 +97,7 @@ class TrainConfig:
             raise TpilError(f"--permute must be one of {', '.join(PERMUTE_MODES)}, got {self.permute!r}")
         if self.pixel_scale not in ("image", "pixel"):
             raise TpilError(f"--pixel-scale must be image or pixel, got {self.pixel_scale!r}")
+        resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
         if self.precision not in ("fp32", "bf16"):
             raise TpilError(f"--precision must be fp32 or bf16, got {self.precision!r}")
         for name in ("steps", "groups", "k", "xi", "h_views"):

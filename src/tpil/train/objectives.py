@@ -14,7 +14,7 @@ from torch import nn
 
 from tpil import losses
 from tpil.data.samplers import Batch
-from tpil.models import DualAutoEncoder, to_images
+from tpil.models import DualAutoEncoder, model_device, to_images
 from tpil.train.config import TrainConfig
 
 Objective = Callable[[nn.Module, Batch, TrainConfig, torch.Generator], tuple[torch.Tensor, dict[str, float]]]
@@ -32,13 +32,13 @@ def dual_ae_objective(
     """``alpha * L_tc + beta * L_permute + L_recon`` (paper eq. 2), with the switches of Table II."""
     assert isinstance(model, DualAutoEncoder)
     g, k = b.fpv.shape[:2]
-    cl = cfg.channels_last
-    x_f, x_t = to_images(b.fpv, cl), to_images(b.tpv, cl)  # (G*K, 3, S, S) each
+    cl, dev = cfg.channels_last, model_device(model)
+    x_f, x_t = to_images(b.fpv, cl, dev), to_images(b.tpv, cl, dev)  # (G*K, 3, S, S) each
     per_pixel = cfg.pixel_scale == "pixel"
     need_decoder = cfg.recon or (cfg.permute == "permute" and model.v_dim > 0)
     h_f, v_f = model.encode(x_f, "fpv")
     h_t, v_t = model.encode(x_t, "tpv")
-    mask = torch.from_numpy(b.neg_mask.reshape(g * k, k))
+    mask = torch.from_numpy(b.neg_mask.reshape(g * k, k)).to(dev)
     l_tc_f = losses.time_contrastive(h_f, h_t, _group_negatives(h_t, g, k), cfg.tau, mask)
     l_tc_t = losses.time_contrastive(h_t, h_f, _group_negatives(h_f, g, k), cfg.tau, mask)
     l_match = losses.match(h_t, h_f)
@@ -51,17 +51,17 @@ def dual_ae_objective(
     l_perm = zero
     use_h = b.h_tpv.shape[0] > 0 and model.v_dim > 0 and cfg.permute != "none"
     if use_h:
-        x_h = to_images(b.h_tpv, cl)
+        x_h = to_images(b.h_tpv, cl, dev)
         h_h, v_h = model.encode(x_h, "tpv")
     if need_decoder:
         recons += [model.decode(h_f, v_f, "fpv"), model.decode(h_t, v_t, "tpv")]
         targets += [x_f, x_t]
     if model.v_dim > 0 and cfg.permute == "permute":
-        perm_v = losses.derangement(g, k, gen)  # same TPV, other timestep
+        perm_v = losses.derangement(g, k, gen).to(dev)  # same TPV, other timestep
         r_v = model.decode(h_t, v_t[perm_v], "tpv")
         l_v = losses.permutation(r_v, x_t, per_pixel)
         g2, mv = b.h_tpv.shape[:2]
-        perm_h = losses.derangement(g2, mv, gen)  # same timestep, other TPV
+        perm_h = losses.derangement(g2, mv, gen).to(dev)  # same timestep, other TPV
         r_h = model.decode(h_h[perm_h], v_h, "tpv")
         l_h = losses.permutation(r_h, x_h, per_pixel)
         l_perm = l_v + l_h
@@ -69,7 +69,7 @@ def dual_ae_objective(
         targets += [x_t, x_h]
         m |= {"loss/permute_v": l_v.item(), "loss/permute_h": l_h.item()}
     elif model.v_dim > 0 and cfg.permute == "vmatch":
-        views = torch.from_numpy(np.concatenate([np.repeat(b.view, k), b.h_view.reshape(-1)]))
+        views = torch.from_numpy(np.concatenate([np.repeat(b.view, k), b.h_view.reshape(-1)])).to(dev)
         l_perm = losses.vmatch(torch.cat([v_t, v_h]), views)
         m["loss/vmatch"] = l_perm.item()
     if use_h and need_decoder:
@@ -94,11 +94,11 @@ def tcn_multi_objective(
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Multi-view TCN: anchor one view at t, positive the other view at t, negative the anchor's view
     at least ``xi`` away; both directions (FPV and TPV anchors), all valid negatives of the group."""
-    x = to_images(np.concatenate([b.fpv, b.tpv]), cfg.channels_last)
+    x = to_images(np.concatenate([b.fpv, b.tpv]), cfg.channels_last, model_device(model))
     h = model(x).h
     n = b.fpv.shape[0] * b.fpv.shape[1]
     h_f, h_t = h[:n], h[n:]
-    a, o = _all_pairs(b.neg_mask)
+    a, o = (i.to(h.device) for i in _all_pairs(b.neg_mask))
     l_f = losses.triplet(h_f[a], h_t[a], h_f[o], cfg.margin)
     l_t = losses.triplet(h_t[a], h_f[a], h_t[o], cfg.margin)
     total = l_f + l_t
@@ -110,10 +110,11 @@ def tcn_single_objective(
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Single-view TCN on FPV only: the positive is the anchor's pair partner (1..pos_window steps away),
     negatives the frames of the group at least ``xi`` away."""
-    h = model(to_images(b.fpv, cfg.channels_last)).h
+    h = model(to_images(b.fpv, cfg.channels_last, model_device(model))).h
     a, o = _all_pairs(b.neg_mask)
     g, k = b.positive.shape
     pos = torch.from_numpy((a.numpy() // k) * k + b.positive.reshape(-1)[a.numpy()])
+    a, pos, o = a.to(h.device), pos.to(h.device), o.to(h.device)
     total = losses.triplet(h[a], h[pos], h[o], cfg.margin)
     return total, {"loss/triplet": total.item(), "loss/total": total.item()}
 

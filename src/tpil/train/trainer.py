@@ -23,7 +23,7 @@ from tpil.data.dataset import open_dataset
 from tpil.data.samplers import FrameStore, MultiViewSampler
 from tpil.errors import DatasetError, TpilError
 from tpil.evaluate import evaluate_model
-from tpil.models import build
+from tpil.models import build, resolve_device
 from tpil.outputs import prepare_output_dir
 from tpil.train.config import TrainConfig, uses_h_groups
 from tpil.train.objectives import OBJECTIVES
@@ -33,9 +33,9 @@ class TrainingDiverged(TpilError):
     """A loss became NaN or infinite; the last good checkpoint is kept."""
 
 
-def autocast(cfg: TrainConfig) -> AbstractContextManager[Any]:
+def autocast(cfg: TrainConfig, device: torch.device | None = None) -> AbstractContextManager[Any]:
     if cfg.precision == "bf16":
-        return torch.autocast("cpu", dtype=torch.bfloat16)
+        return torch.autocast(device.type if device is not None else "cpu", dtype=torch.bfloat16)
     return nullcontext()
 
 
@@ -54,7 +54,7 @@ def prepare_run(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
         changed = [
             f.name
             for f in fields(cfg)
-            if f.name not in ("steps", "out") and getattr(old, f.name) != getattr(cfg, f.name)
+            if f.name not in ("steps", "out", "device") and getattr(old, f.name) != getattr(cfg, f.name)
         ]
         if changed:
             raise TpilError(
@@ -135,7 +135,8 @@ def train(
     run = prepare_run(cfg, resume, overwrite)
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     gen = seed_everything(cfg.seed)
-    model = build(cfg.model_spec(data.size))
+    device = resolve_device(cfg.device)
+    model = build(cfg.model_spec(data.size)).to(device)  # initialised on the CPU: the same weights anywhere
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -151,7 +152,7 @@ def train(
     config = {"train": asdict(cfg), "data": data_info, "model": cfg.model_spec(data.size).to_json()}
     ckpt.write_json(run / ckpt.CONFIG, config)
     t0 = time.perf_counter()
-    _loop(cfg, run, model, optimizer, gen, sampler, data.test, state, progress)
+    _loop(cfg, run, model, optimizer, gen, sampler, data.test, state, progress, device)
     final = evaluate_model(model, data.test)
     final["steps"] = cfg.steps
     final["train_seconds"] = time.perf_counter() - t0
@@ -170,6 +171,7 @@ def _loop(
     test: FrameStore,
     state: _State,
     progress: bool,
+    device: torch.device,
 ) -> None:
     """Steps ``state.start .. cfg.steps``: sample, objective, NaN guard, Adam, log, evaluate, checkpoint."""
     from torch.utils.tensorboard import SummaryWriter
@@ -191,7 +193,7 @@ def _loop(
         for step in bar:
             batch = sampler.sample()
             model.train()
-            with autocast(cfg):
+            with autocast(cfg, device):
                 loss, metrics = objective(model, batch, cfg, gen)
             _check_finite(loss, metrics, step, good_step, run)
             optimizer.zero_grad(set_to_none=True)
