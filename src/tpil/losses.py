@@ -1,19 +1,44 @@
 """The paper's losses as pure functions (section IV-B). Shapes: B batch, N negatives, D code size.
 
-``sg`` in the paper is ``Tensor.detach()`` here.
+``sg`` in the paper is ``Tensor.detach()`` here. Every loss computes in fp32 even under bf16 autocast
+(:func:`fp32`): the cosine critic scaled by ``tau`` and the sums of squared pixel errors are where bf16's
+8-bit mantissa loses the signal, while the convolutions keep the speed.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+from typing import Any, TypeVar
+
 import torch
 import torch.nn.functional as F
 
+Fn = TypeVar("Fn", bound=Callable[..., Any])
 
+
+def fp32(fn: Fn) -> Fn:
+    """Run ``fn`` with autocast off and its floating tensor arguments in fp32 (a no-op in fp32 training)."""
+
+    @functools.wraps(fn)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        def up(x: Any) -> Any:
+            return x.float() if isinstance(x, torch.Tensor) and x.is_floating_point() else x
+
+        device = next((a.device.type for a in args if isinstance(a, torch.Tensor)), "cpu")
+        with torch.autocast(device, enabled=False):
+            return fn(*(up(a) for a in args), **{k: up(v) for k, v in kwargs.items()})
+
+    return wrapped  # type: ignore[return-value]
+
+
+@fp32
 def critic(h1: torch.Tensor, h2: torch.Tensor, tau: float) -> torch.Tensor:
     """Log of the paper's critic ``d(h1, h2) = exp(cos(h1, h2) * tau)``: ``cos * tau``, on the last axis."""
     return F.cosine_similarity(h1, h2, dim=-1, eps=1e-8) * tau
 
 
+@fp32
 def time_contrastive(
     anchor: torch.Tensor,
     positive: torch.Tensor,
@@ -40,11 +65,13 @@ def time_contrastive(
     return (torch.logsumexp(logits, dim=1) - pos).mean()
 
 
+@fp32
 def match(h_tpv: torch.Tensor, h_fpv: torch.Tensor) -> torch.Tensor:
     """``E ||h^T - sg(h^F)||_2``: (B, D), (B, D) -> scalar mean L2 distance; FPV codes are the reference."""
     return (h_tpv - h_fpv.detach()).norm(dim=1).mean()
 
 
+@fp32
 def reconstruction(recon: torch.Tensor, target: torch.Tensor, per_pixel: bool = False) -> torch.Tensor:
     """``E_x sum (G(F(x)) - x)^2``: (B, C, H, W) x2 -> mean over B of the per-image sum of squared errors.
 
@@ -54,6 +81,7 @@ def reconstruction(recon: torch.Tensor, target: torch.Tensor, per_pixel: bool = 
     return (sse / recon[0].numel() if per_pixel else sse).mean()
 
 
+@fp32
 def permutation(recon: torch.Tensor, target: torch.Tensor, per_pixel: bool = False) -> torch.Tensor:
     """The representation permutation error ``E ||G([h_i, v_k]) - x_i||_2`` (paper: an L2 norm, not
     squared): (B, C, H, W) reconstructions from swapped codes and their targets -> scalar.
@@ -79,6 +107,7 @@ def derangement(groups: int, k: int, generator: torch.Generator | None = None) -
     return (partner + torch.arange(groups)[:, None] * k).reshape(-1)
 
 
+@fp32
 def triplet(
     anchor: torch.Tensor, positive: torch.Tensor, negative: torch.Tensor, margin: float
 ) -> torch.Tensor:
@@ -88,6 +117,7 @@ def triplet(
     return F.relu(d_pos - d_neg + margin).mean()
 
 
+@fp32
 def vmatch(v: torch.Tensor, view: torch.Tensor) -> torch.Tensor:
     """The Table II ablation ``L_vmatch = L_vsim + L_vdissim`` over all pairs of a batch of TPV codes.
 

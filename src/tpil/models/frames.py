@@ -92,7 +92,13 @@ class FrameEncoder(nn.Module):
         self.z_dim = z_dim
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x).flatten(1)  # (B, z_dim, 1, 1) -> (B, z_dim)
+        """The convolutions run in the autocast dtype (bf16 when training asks for it); the code head, the
+        7th convolution that makes ``z``, always in fp32 (a no-op in fp32)."""
+        *body, head = self.net
+        for layer in body:
+            x = layer(x)
+        with torch.autocast(x.device.type, enabled=False):
+            return head(x.float()).flatten(1)  # (B, z_dim, 1, 1) -> (B, z_dim)
 
 
 class FrameDecoder(nn.Module):
