@@ -211,6 +211,16 @@ def run_reproduce(a: argparse.Namespace) -> None:
     print(f"{cmd.out_dir}/{'fig5' if cmd.table == 'fig5' else 'table' + cmd.table}.json written")
 
 
+# --- figures -----------------------------------------------------------------------------------------
+def run_figures(cfg: object) -> None:
+    from tpil.viz.figures import FiguresConfig, make_figures
+
+    assert isinstance(cfg, FiguresConfig)
+    facts = make_figures(cfg)
+    for name, f in facts.items():
+        print(f"{name:<16} {f['path']}")
+
+
 # --- demo --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DemoConfig:
@@ -296,6 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
     from tpil.reproduce import ReproduceCommand
     from tpil.rl.config import ImitateConfig, RewardCheckConfig
     from tpil.train import TrainConfig
+    from tpil.viz.figures import FiguresConfig
 
     ap = _Parser(prog="tpil", description="Third-person imitation learning with egomotion.")
     ap.add_argument("--version", action="version", version=f"tpil {__version__}")
@@ -329,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--overwrite", **overwrite)
     r = command("reproduce", ReproduceCommand, "train and evaluate every row of a paper table")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="a tpil train field for every row")
+    command(
+        "figures", FiguresConfig, "draw the figures of a training run, an imitation run or results", ("path",)
+    )
     command("demo", DemoConfig, "run the pipeline end to end on a small built-in default")
     return ap
 
@@ -337,6 +351,18 @@ def _configured(cls: type, run: Callable[[Any], None]) -> Callable[[argparse.Nam
     from tpil.cliconfig import config_from_args
 
     return lambda a: run(config_from_args(cls, a))
+
+
+def _configured_lazy(entry: str, run: Callable[[Any], None]) -> Callable[[argparse.Namespace], None]:
+    """As :func:`_configured`, for a config class imported only when the command runs."""
+
+    def go(a: argparse.Namespace) -> None:
+        import importlib
+
+        module, _, name = entry.partition(":")
+        _configured(getattr(importlib.import_module(module), name), run)(a)
+
+    return go
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
@@ -348,6 +374,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "imitate": run_imitate,
     "reward-check": run_reward_check,
     "reproduce": run_reproduce,
+    "figures": _configured_lazy("tpil.viz.figures:FiguresConfig", run_figures),
     "demo": _configured(DemoConfig, run_demo),
 }
 

@@ -118,12 +118,14 @@ def load_demo(
         if demo == "tpv":
             if not 0 <= demo_view < traj.num_views:
                 raise TpilError(f"--demo-view must be in [0, {traj.num_views - 1}], got {demo_view}")
-            demo_h = enc.tpv(np.asarray(traj.tpv[demo_view]))
+            frames = np.asarray(traj.tpv[demo_view])
+            demo_h = enc.tpv(frames)
         else:
-            demo_h = enc.fpv(np.asarray(traj.fpv))
+            frames = np.asarray(traj.fpv)
+            demo_h = enc.fpv(frames)
         others = [np.asarray(ds[n].fpv) for n in test if n != name] or [np.asarray(traj.fpv)]
         env_id = ds.env_id
-    return {"name": name, "h": demo_h, "held_out_fpv": others, "env_id": env_id}
+    return {"name": name, "h": demo_h, "frames": frames, "held_out_fpv": others, "env_id": env_id}
 
 
 def calibrate_xi(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[np.ndarray], quantile: float) -> float:
@@ -389,7 +391,8 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         },  # fmt: skip
     }
     ckpt.write_json(out / "reward_config.json", reward_cfg)
-    save_file({"demo_h": torch.as_tensor(demo["h"])}, str(out / "demo.safetensors"))
+    demo_tensors = {"demo_h": torch.as_tensor(demo["h"]), "demo_frames": torch.as_tensor(demo["frames"])}
+    save_file(demo_tensors, str(out / "demo.safetensors"))  # the frames: figures need no dataset either
     model = _ppo(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
     cb = ImitationCallback(eval_env, cfg, bar)

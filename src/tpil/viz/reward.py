@@ -6,14 +6,13 @@ import os
 from pathlib import Path
 from typing import Any
 
+from tpil.viz.common import pyplot, save_figure
+
 
 def plot_reward_traces(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     """Per-step learned reward along the first expert and the first random episode of a reward check,
     one panel per reward kind. Written to a temporary name, then renamed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     traces = summary["traces"]
     kinds = list(summary["rewards"])
@@ -29,30 +28,13 @@ def plot_reward_traces(summary: dict[str, Any], path: str | os.PathLike[str]) ->
         ax.legend(fontsize=8)
     fig.suptitle(f"demonstration {summary['demo_traj']} ({summary['config']['demo']})", fontsize=9)
     fig.tight_layout()
-    return _save(fig, path)
-
-
-def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
-    import matplotlib.pyplot as plt
-
-    out = Path(path)
-    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}{out.suffix}")
-    try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, out)
-    finally:
-        plt.close(fig)
-        tmp.unlink(missing_ok=True)
-    return out
+    return save_figure(fig, path)
 
 
 def plot_fig5(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     """The paper's Fig. 5: third-person imitation success against the number of training trajectories,
     the mean over PPO seeds with each seed as a dot."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     pts = summary["points"]
     xs = [p["train_trajectories"] for p in pts]
@@ -66,4 +48,4 @@ def plot_fig5(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     ax.set_xticks(xs)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
