@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow lint bench clean
+.PHONY: demo test test-slow test-browser lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -25,6 +25,10 @@ test: lint
 
 test-slow: $(STAMP)
 	$(BIN)/pytest -q -n 2 -m slow || test $$? -eq 5  # 5: no slow tests collected
+
+test-browser: $(STAMP)  # headless Chromium from Debian's packages opens the report (root: apt-get)
+	command -v chromium >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium)
+	$(BIN)/pytest -q tests/test_report.py
 
 bench: $(STAMP)
 	$(BIN)/python bench/collect.py

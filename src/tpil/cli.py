@@ -221,6 +221,15 @@ def run_figures(cfg: object) -> None:
         print(f"{name:<16} {f['path']}")
 
 
+# --- report ------------------------------------------------------------------------------------------
+def run_report(cfg: object) -> None:
+    from tpil.report import ReportConfig, build_report
+
+    assert isinstance(cfg, ReportConfig)
+    r = build_report(cfg)
+    print(f"wrote {r['path']} ({r['bytes'] // 1024} KiB, {r['images']} images; {', '.join(r['sections'])})")
+
+
 # --- demo --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DemoConfig:
@@ -303,6 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     from tpil.cliconfig import add_config_args
     from tpil.data.collect import CollectConfig
     from tpil.evaluate import EvaluateConfig
+    from tpil.report import ReportConfig
     from tpil.reproduce import ReproduceCommand
     from tpil.rl.config import ImitateConfig, RewardCheckConfig
     from tpil.train import TrainConfig
@@ -343,6 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     command(
         "figures", FiguresConfig, "draw the figures of a training run, an imitation run or results", ("path",)
     )
+    command("report", ReportConfig, "write one self-contained HTML page of a results folder", ("results",))
     command("demo", DemoConfig, "run the pipeline end to end on a small built-in default")
     return ap
 
@@ -375,6 +386,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "reward-check": run_reward_check,
     "reproduce": run_reproduce,
     "figures": _configured_lazy("tpil.viz.figures:FiguresConfig", run_figures),
+    "report": _configured_lazy("tpil.report:ReportConfig", run_report),
     "demo": _configured(DemoConfig, run_demo),
 }
 

@@ -1,0 +1,226 @@
+"""``tpil report RESULTS --out report.html``: one self-contained HTML page of a reproduction: Tables I,
+II and III (ours beside the paper's, with seeds and spreads), the ladder, Fig. 5 and the reward check, every
+figure, the dataset's summary with a strip of frames from every view, the machine, the versions and the
+command behind each number. Images are embedded (base64 PNG); the page needs no network."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import os
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tpil.errors import TpilError
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    """``tpil report``. :param results: a results folder (``tpil reproduce --out``). :param out: the HTML
+    file (default RESULTS/report.html). :param data: the dataset to summarise (default: the one the
+    tables name)."""
+
+    results: str
+    out: str | None = None
+    data: str | None = None
+
+
+CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;font-size:13px}
+th{background:#f2f2f2}code,pre{background:#f6f6f6;font-size:12px}pre{padding:6px;overflow-x:auto}
+img{max-width:100%;border:1px solid #eee;margin:4px 0}h2{border-bottom:1px solid #ddd;margin-top:2em}
+.note{color:#666;font-size:13px}"""
+# every image reports whether it decoded: the browser test reads data-images-loaded="ok/total"
+LOADED_JS = """window.addEventListener('load',function(){var i=document.images,ok=0;
+for(var k=0;k<i.length;k++){if(i[k].complete&&i[k].naturalWidth>0)ok++;}
+document.body.setAttribute('data-images-loaded',ok+'/'+i.length);});"""
+
+
+def _img(png: bytes, alt: str) -> str:
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
+
+
+def _table(head: list[str], rows: list[list[Any]]) -> str:
+    th = "".join(f"<th>{html.escape(str(h))}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{th}</tr>{body}</table>"
+
+
+def _seeds(xs: list[float], digits: int) -> str:
+    return ", ".join(f"{x:.{digits}f}" for x in xs)
+
+
+def alignment_section(t: dict[str, Any]) -> str:
+    n = t["table"]
+    rows = []
+    for r in t["rows"]:
+        mean = f"{r['alignment_error_mean']:.4f} ± {r['alignment_error_std']:.4f}"
+        rows.append([r["row"], mean, _seeds(r["per_seed"], 4), f"{r['paper']:.4f}"])
+    seeds = ",".join(str(s) for s in t["seeds"])
+    cmd = f"tpil reproduce --table {n} --env {t.get('env', 'panda')} --steps {t['steps']} --seeds {seeds}"
+    what = "alignment error against v_dim and TCN" if n == "1" else "loss ablations (8-d v)"
+    note = (f"{t['steps']} training steps, dataset {html.escape(str(t['data']))}, "
+            f"{t.get('wall_seconds', 0):.0f} s wall.")  # fmt: skip
+    return (f"<h2>Table {'I' if n == '1' else 'II'}: {what}</h2>"
+            + _table(["row", "ours (mean ± std)", "per seed", "paper"], rows)
+            + f"<p class=note>{note} Command: <code>{html.escape(cmd)}</code></p>")  # fmt: skip
+
+
+def imitation_section(t: dict[str, Any]) -> str:
+    name = {
+        "3": "Table III: imitation from one demonstration",
+        "ladder": "Learnability ladder: PPO on the env's reward",
+    }
+    rows = []
+    for r in t["rows"]:
+        paper = r.get("paper")
+        succ = f"{r['success_mean']:.2f} ± {r['success_std']:.2f}"
+        cont = f"{r['continuous_reward_mean']:.1f} ± {r['continuous_reward_std']:.1f}"
+        cells = [r["row"], succ, _seeds(r["success_per_seed"], 2), cont]
+        if t["table"] == "3":
+            cells.append(f"{paper[0]:.2f} / {paper[1]:.1f}" if paper else "-")
+        rows.append(cells)
+    head = ["row", "success (mean ± std)", "per seed", "continuous reward"]
+    head += ["paper"] if t["table"] == "3" else []
+    cmd = f"tpil reproduce --table {t['table']} --env {t['env']} --steps {t['rep_steps']}"
+    cmd += f" --ppo-steps {t['ppo_steps']}"
+    note = (f"PPO {t['ppo_steps']} env steps per row and seed; representations {t['rep_steps']} steps. "
+            "The rows with a 64-64 policy add <code>--policy-width 64</code>.")  # fmt: skip
+    return (f"<h2>{name[t['table']]} ({html.escape(t['env'])})</h2>" + _table(head, rows)
+            + f"<p class=note>{note} Command: <code>{html.escape(cmd)}</code></p>")  # fmt: skip
+
+
+def fig5_section(t: dict[str, Any], png: bytes | None) -> str:
+    rows = [
+        [p["train_trajectories"], f"{p['success_mean']:.2f}", _seeds(p["success_per_seed"], 2)]
+        for p in t["points"]
+    ]
+    return ("<h2>Fig. 5: success against training trajectories</h2>"
+            + _table(["training trajectories", "success", "per seed"], rows)
+            + (_img(png, "Fig. 5") if png else ""))  # fmt: skip
+
+
+def reward_check_section(checks: dict[str, dict[str, Any]]) -> str:
+    rows = []
+    for name, c in sorted(checks.items()):
+        for kind, r in c.get("rewards", {}).items():
+            rows.append([name, kind, r.get("ordered", "-"), f"{r.get('auc_success', float('nan')):.3f}",
+                         f"{r.get('spearman_env_return', float('nan')):.3f}"])  # fmt: skip
+    return "<h2>Reward check (no PPO)</h2>" + _table(
+        ["run", "reward", "expert > noisy > random", "AUC (success)", "Spearman (env return)"], rows
+    )
+
+
+def dataset_section(path: str) -> str:
+    """The dataset's summary and one frame (the middle timestep) of every view of its first trajectory."""
+    import numpy as np
+
+    from tpil.data.dataset import open_dataset
+    from tpil.viz.common import pyplot
+
+    with open_dataset(path) as ds:
+        s = ds.summary()
+        traj = ds[ds.names[0]]
+        t = traj.length // 2
+        frames = [np.asarray(traj.fpv[t])] + [np.asarray(traj.tpv[v, t]) for v in range(traj.num_views)]
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(frames), figsize=(1.2 * len(frames), 1.5))
+    for k, (ax, f) in enumerate(zip(axes, frames, strict=True)):
+        ax.imshow(f)
+        ax.set_title("FPV" if k == 0 else f"TPV {k - 1}", fontsize=7)
+        ax.axis("off")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    rows = [[k, json.dumps(v) if isinstance(v, dict | list) else v] for k, v in s.items()]
+    return (
+        f"<h2>Dataset {html.escape(path)}</h2>"
+        + _table(["field", "value"], rows)
+        + _img(buf.getvalue(), "views")
+    )
+
+
+def machine_section() -> str:
+    import importlib.metadata as md
+
+    versions = []
+    for pkg in (
+        "tpil",
+        "torch",
+        "pybullet",
+        "gymnasium",
+        "stable-baselines3",
+        "h5py",
+        "scikit-learn",
+        "matplotlib",
+    ):
+        try:
+            versions.append([pkg, md.version(pkg)])
+        except md.PackageNotFoundError:
+            versions.append([pkg, "-"])
+    machine = [["machine", f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"],
+               ["system", platform.platform()], ["python", platform.python_version()],
+               ["written", time.strftime("%Y-%m-%d %H:%M:%S %Z")]]  # fmt: skip
+    return "<h2>Machine and versions</h2>" + _table(["", ""], machine + versions)
+
+
+def build_report(cfg: ReportConfig) -> dict[str, Any]:
+    """Write the report; returns what it holds (sections, images)."""
+    res = Path(cfg.results)
+    if not res.is_dir():
+        raise TpilError(f"{res}: no such results folder; make one with `tpil reproduce --all --out {res}`")
+    tables = {p.stem: json.loads(p.read_text()) for p in sorted(res.glob("table*.json"))}
+    fig5 = json.loads((res / "fig5.json").read_text()) if (res / "fig5.json").exists() else None
+    checks = {
+        p.parent.name: json.loads(p.read_text()) for p in sorted(res.glob("reward-check/*/reward_check.json"))
+    }
+    figures = sorted(res.glob("figures/**/*.png"))
+    if not tables and fig5 is None and not figures:
+        raise TpilError(
+            f"{res}: holds no table*.json, fig5.json or figures/*.png; make them with `tpil reproduce --all "
+            f"--out {res}` (or one table: `tpil reproduce --table 1 --out {res}`)"
+        )
+    intro = ("Shang &amp; Ryoo, IROS 2021, reproduced by tpil. Each table gives ours (mean ± std over "
+             "seeds, every seed) beside the paper's number, and the command that made it.")  # fmt: skip
+    parts = [f"<h1>tpil reproduction: {html.escape(str(res))}</h1>", f"<p class=note>{intro}</p>"]
+    sections = []
+    data = cfg.data or next(
+        (str(t["data"]) for t in tables.values() if Path(str(t.get("data", ""))).exists()), None
+    )
+    if data:
+        parts.append(dataset_section(data))
+        sections.append("dataset")
+    for name in ("table1", "table2"):
+        if name in tables:
+            parts.append(alignment_section(tables[name]))
+            sections.append(name)
+    for name in ("table3", "tableladder"):
+        if name in tables:
+            parts.append(imitation_section(tables[name]))
+            sections.append(name)
+    if fig5 is not None:
+        png = (res / "fig5.png").read_bytes() if (res / "fig5.png").exists() else None
+        parts.append(fig5_section(fig5, png))
+        sections.append("fig5")
+    if checks:
+        parts.append(reward_check_section(checks))
+        sections.append("reward-check")
+    for p in figures + sorted(res.glob("reward-check/*/reward_trace.png")):
+        parts.append(f"<h3>{html.escape(str(p.relative_to(res)))}</h3>" + _img(p.read_bytes(), p.stem))
+    parts.append(machine_section())
+    page = (f"<!doctype html><html><head><meta charset=utf-8><title>tpil report</title><style>{CSS}</style>"
+            f"<script>{LOADED_JS}</script></head><body>{''.join(parts)}</body></html>")  # fmt: skip
+    out = Path(cfg.out) if cfg.out else res / "report.html"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+        tmp.write_text(page)
+        os.replace(tmp, out)
+    except OSError as e:
+        raise TpilError(f"--out: cannot write {out} ({e.strerror}); choose another path") from None
+    return {"path": str(out), "sections": sections, "images": page.count("<img "), "bytes": len(page)}
