@@ -22,7 +22,8 @@ LAYERS: list[tuple[str, ...]] = [
     ("tpil.train",),
     ("tpil.rl",),
     ("tpil.viz",),
-    ("tpil.reproduce", "tpil.reproduce_imitation"),
+    ("tpil.reproduce", "tpil.reproduce_imitation", "tpil.report"),
+    ("tpil.reproduce_all",),
     ("tpil.cli", "tpil"),  # the package facade re-exports (lazily) from below
 ]
 

@@ -93,3 +93,8 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
     ):
         assert needle in r.stdout
     assert (tmp_path / "runs" / "dual-ae-v8" / "imitate-tpv" / "imitate.json").exists()
+    report = tmp_path / "runs" / "report.html"
+    assert f"report: {report}" in r.stdout and "success ours" in r.stdout
+    page = report.read_text()
+    assert "Demo: headline numbers" in page and "random policy: success" in page
+    assert page.count("data:image/png;base64,") >= 5  # view strip, t-SNE, permutations, alignment, imitation

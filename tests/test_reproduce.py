@@ -111,3 +111,69 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
     assert plot_fig5(summary, tmp_path / "fig5.png").stat().st_size > 5000
     with pytest.raises(TpilError, match="cannot take 9"):
         reproduce_imitation(replace(cfg, fig5_trajectories=(9,)))
+
+
+def test_progress_line_counts_only_the_rows_this_call_ran(capsys: pytest.CaptureFixture[str]) -> None:
+    from tpil.reproduce_all import Progress
+
+    p = Progress(total=4, t0=0.0)
+    import tpil.reproduce_all as ra
+
+    clock = iter([60.0, 120.0, 240.0])
+    orig = ra.time.perf_counter
+    ra.time.perf_counter = lambda: next(clock)  # type: ignore[assignment]
+    try:
+        p(True)  # read from disk at 1 min
+        p(False)  # ran: 2 min for the one row that ran
+        p(False)
+    finally:
+        ra.time.perf_counter = orig  # type: ignore[assignment]
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].endswith("row 1 of 4, elapsed 1.0 min, estimated remaining unknown")
+    assert out[1].endswith("row 2 of 4, elapsed 2.0 min, estimated remaining 4 min")  # 2 min/row x 2 left
+    assert out[2].endswith("row 3 of 4, elapsed 4.0 min, estimated remaining 2 min")  # 4 min / 2 ran x 1 left
+
+
+def test_table1_resumes_row_by_row(
+    tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = ReproduceConfig(
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+    )
+    first = reproduce(cfg)
+    marker = tmp_path / "table1" / "ours_8d_v-s0" / "model.safetensors"
+    stamp = marker.stat().st_mtime_ns
+    capsys.readouterr()
+    again = reproduce(cfg)
+    assert capsys.readouterr().out.count("(finished before)") == 5  # every row read back, none retrained
+    assert marker.stat().st_mtime_ns == stamp
+    assert [r["per_seed"] for r in again["rows"]] == [r["per_seed"] for r in first["rows"]]
+    import dataclasses
+
+    forced = reproduce(dataclasses.replace(cfg, force=True, seeds=(0,)))
+    assert marker.stat().st_mtime_ns != stamp and len(forced["rows"]) == 5
+
+
+@pytest.mark.slow
+def test_reproduce_all_end_to_end_on_a_tiny_set(tiny_dataset: Path, tmp_path: Path) -> None:
+    """Every stage of --all at toy budgets, then again: the second call runs no row."""
+    import subprocess
+    import sys
+
+    args = ["reproduce", "--all", "--data", str(tiny_dataset), "--out", str(tmp_path / "res"), "--steps", "2",
+            "--ppo-steps", "16", "--seeds", "0", "--n-envs", "2", "--eval-episodes", "1",
+            "--final-episodes", "2",
+            "--fig5-data", str(tiny_dataset), "--fig5-trajectories", "2", "--set", "k=4", "--set", "xi=2",
+            "--set", "groups=2", "--set", "h_groups=2", "--set", "h_views=2", "--set", "width=4"]  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, timeout=3000
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "row 1 of" in r.stdout and (tmp_path / "res" / "report.html").exists()
+    for f in ("table1.json", "table2.json", "table3.json", "tableladder.json", "fig5.json", "fig5.png"):
+        assert (tmp_path / "res" / f).exists(), f
+    assert list((tmp_path / "res" / "figures" / "representation").glob("*.png"))
+    again = subprocess.run(
+        [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, timeout=3000
+    )
+    assert again.returncode == 0 and "(0 run now)" in again.stdout, again.stdout[-2000:]

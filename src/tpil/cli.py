@@ -188,6 +188,13 @@ def run_reproduce(a: argparse.Namespace) -> None:
     cmd = config_from_args(ReproduceCommand, a)
     overrides = tuple(parse_override(TrainConfig, item) for item in a.set or [])
     TrainConfig(data="-", out="-", **dict(overrides))  # an out-of-range --set is refused before any work
+    if cmd.all:
+        from tpil.reproduce_all import reproduce_all
+
+        done = reproduce_all(cmd, overrides)
+        print(f"{done['rows']} rows ({done['ran']} run now) in {done['wall_seconds'] / 60:.0f} min; reports: "
+              + ", ".join(done["reports"].values()))  # fmt: skip
+        return
     if cmd.table in ("1", "2"):
         cfg = cmd.representation_table(overrides)
         summary = reproduce(cfg)
@@ -200,7 +207,8 @@ def run_reproduce(a: argparse.Namespace) -> None:
         table=cmd.table, data=cmd.data_path, out=cmd.out_dir, rep_steps=cmd.rep_steps,
         ppo_steps=cmd.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
         policy_width=cmd.policy_width, force=cmd.force, rows=cmd.rows, fig5_reward=cmd.fig5_reward,
-        overrides=overrides,
+        overrides=overrides, n_envs=cmd.n_envs, eval_episodes=cmd.eval_episodes,
+        final_episodes=cmd.final_episodes, fig5_trajectories=cmd.fig5_trajectories,
     )  # fmt: skip
     s3 = reproduce_imitation(cfg3)
     print(format_imitation_table(s3))
@@ -300,8 +308,32 @@ def run_demo(args: DemoConfig) -> None:
     rand = evaluate_random(env_id, 64, episode_length(env_id), icfg.final_episodes, icfg.seed + 20_000, icfg)
     print(format_result("random policy", rand))
     width = f", {args.policy_width}-{args.policy_width} policy" if args.policy_width else ""
-    print(format_result(f"ours (third-person, {args.reward}{width})", result))
+    ours = f"ours (third-person, {args.reward}{width})"
+    print(format_result(ours, result))
+    report = _demo_report(runs, data, rows, [("random policy", rand), (ours, result)])
     print(f"done: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")
+    print(f"report: {report} (alignment ours {rows[0][1]['alignment_error']:.3f} vs TCN "
+          f"{rows[1][1]['alignment_error']:.3f}; success ours {result['success_rate']:.2f} vs random "
+          f"{rand['success_rate']:.2f})")  # fmt: skip
+
+
+def _demo_report(runs: Path, data: str, rows: list[tuple[str, dict[str, Any]]],
+                 imitation: list[tuple[str, dict[str, Any]]]) -> str:  # fmt: skip
+    """The demo's figures (t-SNE of both models, permutations, the replayed imitation episode) and its
+    headline numbers in one HTML page, runs/demo/report.html."""
+    from tpil import checkpoint as ckpt
+    from tpil.report import ReportConfig, build_report
+    from tpil.viz.figures import FiguresConfig, make_figures
+
+    make_figures(FiguresConfig(str(runs / "dual-ae-v8"), str(runs / "figures" / "representation"),
+                               compare=str(runs / "tcn-multi")))  # fmt: skip
+    make_figures(FiguresConfig(str(runs / "dual-ae-v8" / "imitate-tpv"), str(runs / "figures" / "imitation")))
+    headline = [[f"{name}: test alignment error", f"{r['alignment_error']:.4f}"] for name, r in rows]
+    headline += [
+        [f"{name}: success", f"{r['success_rate']:.2f} ({r['episodes']} episodes)"] for name, r in imitation
+    ]
+    ckpt.write_json(runs / "demo.json", {"headline": headline})
+    return str(build_report(ReportConfig(str(runs), data=data))["path"])
 
 
 # --- entry point -------------------------------------------------------------------------------------

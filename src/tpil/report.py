@@ -180,7 +180,7 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         p.parent.name: json.loads(p.read_text()) for p in sorted(res.glob("reward-check/*/reward_check.json"))
     }
     figures = sorted(res.glob("figures/**/*.png"))
-    if not tables and fig5 is None and not figures:
+    if not tables and fig5 is None and not figures and not (res / "demo.json").exists():
         raise TpilError(
             f"{res}: holds no table*.json, fig5.json or figures/*.png; make them with `tpil reproduce --all "
             f"--out {res}` (or one table: `tpil reproduce --table 1 --out {res}`)"
@@ -189,6 +189,10 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
              "seeds, every seed) beside the paper's number, and the command that made it.")  # fmt: skip
     parts = [f"<h1>tpil reproduction: {html.escape(str(res))}</h1>", f"<p class=note>{intro}</p>"]
     sections = []
+    if (res / "demo.json").exists():
+        rows = json.loads((res / "demo.json").read_text())["headline"]
+        parts.append("<h2>Demo: headline numbers</h2>" + _table(["", ""], rows))
+        sections.append("demo")
     data = cfg.data or next(
         (str(t["data"]) for t in tables.values() if Path(str(t.get("data", ""))).exists()), None
     )

@@ -4,10 +4,11 @@ data, budget and seeds, ours next to the paper's numbers (Tables I and II, Panda
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -76,9 +77,15 @@ class ReproduceCommand:
     :param policy_width: Table 3, fig5: policy width (0: the paper's, two layers of the input's width).
     :param fig5_reward: fig5's reward (the paper's figure uses its own reward).
     :param rows: Table 3, ladder: only these row slugs, comma-separated (all when empty).
-    :param force: Table 3, ladder, fig5: rerun rows whose result exists."""
+    :param force: rerun rows whose result exists.
+    :param all: everything: collect what is missing, Tables I, II and III, Fig. 5, the figures and the
+        report (resumable; env may be both).
+    :param fig5_data: Fig. 5's dataset (Panda, 50 trajectories, 10 for test; collected when missing).
+    :param fig5_trajectories: Fig. 5's training-trajectory counts.
+    :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
+        during PPO. :param final_episodes: episodes of each row's final evaluation."""
 
-    table: str
+    table: str = ""
     env: str = "panda"
     data: str | None = None
     out: str | None = None
@@ -92,12 +99,29 @@ class ReproduceCommand:
     fig5_reward: str = "paper"
     rows: tuple[str, ...] = ()
     force: bool = False
+    all: bool = False
+    fig5_data: str = "data/panda-fig5.h5"
+    fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
+    n_envs: int = 8
+    eval_episodes: int = 40
+    final_episodes: int = 100
 
     def __post_init__(self) -> None:
+        if self.all:
+            if self.table:
+                raise TpilError("--all runs every table; drop --table")
+            if self.env not in (*ENVS, "both"):
+                raise TpilError(f"--env must be one of {', '.join(ENVS)} or both, got {self.env!r}")
+            return self._check_numbers()
+        if not self.table:
+            raise TpilError(f"--table: give one of {', '.join(TABLES)}, or --all for everything")
         if self.table not in TABLES:
             raise TpilError(f"--table must be one of {', '.join(TABLES)}, got {self.table!r}")
         if self.env not in ENVS:
             raise TpilError(f"--env must be one of {', '.join(ENVS)}, got {self.env!r}")
+        self._check_numbers()
+
+    def _check_numbers(self) -> None:
         if self.budget not in BUDGETS:
             raise TpilError(f"--budget must be one of {', '.join(BUDGETS)}, got {self.budget!r}")
         for name in ("steps", "ppo_steps"):
@@ -107,6 +131,11 @@ class ReproduceCommand:
             raise TpilError(
                 f"--seeds: expected comma-separated integers >= 0 such as 0,1,2, got {self.seeds}"
             )
+        if not self.fig5_trajectories or min(self.fig5_trajectories) < 1:
+            raise TpilError(f"--fig5-trajectories: counts must be at least 1, got {self.fig5_trajectories}")
+        for name in ("n_envs", "eval_episodes", "final_episodes"):
+            if getattr(self, name) < 1:
+                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.jobs < 1:
             raise TpilError(f"--jobs must be at least 1, got {self.jobs}")
         if self.policy_width < 0:
@@ -131,7 +160,7 @@ class ReproduceCommand:
     def representation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ReproduceConfig:
         return ReproduceConfig(
             table=self.table, data=self.data_path, out=self.out_dir, steps=self.rep_steps, seeds=self.seeds,
-            jobs=self.jobs, overrides=overrides, env=self.env,
+            jobs=self.jobs, overrides=overrides, env=self.env, force=self.force,
         )  # fmt: skip
 
 
@@ -140,7 +169,9 @@ class ReproduceConfig:
     """:param table: "1" or "2". :param data: dataset (Panda, 30 trajectories, 9 TPV). :param out: where
     runs and ``table<N>.json`` go. :param steps: optimizer steps per row (``budget`` picks a default).
     :param seeds: seeds per row. :param jobs: rows trained at once (each with ``cores / jobs`` threads).
-    :param overrides: TrainConfig fields applied to every row."""
+    :param overrides: TrainConfig fields applied to every row. :param force: retrain runs that finished
+    (by default a (row, seed) whose run holds ``train_summary.json`` with the same config is read, not
+    retrained: an interrupted table resumes)."""
 
     table: str
     data: str
@@ -150,6 +181,25 @@ class ReproduceConfig:
     jobs: int = 2
     overrides: tuple[tuple[str, Any], ...] = ()
     env: str = "panda"
+    force: bool = False
+
+
+def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
+    """The result of a finished run with exactly these TrainConfig fields (threads aside), or None."""
+    from tpil.train import TrainConfig
+
+    run = Path(kw["out"])
+    if not (run / "train_summary.json").exists() or not (run / "config.json").exists():
+        return None
+    try:
+        saved = json.loads((run / "config.json").read_text())["train"]
+        summary = json.loads((run / "train_summary.json").read_text())
+    except (json.JSONDecodeError, KeyError):
+        return None
+    want = {k: v for k, v in vars(TrainConfig(**kw)).items() if k not in ("threads", "device")}
+    if {k: saved.get(k) for k in want} != want:
+        return None
+    return {k: summary[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}
 
 
 def _run_one(job: tuple[str, int, dict[str, Any]]) -> tuple[str, int, dict[str, Any]]:
@@ -161,7 +211,8 @@ def _run_one(job: tuple[str, int, dict[str, Any]]) -> tuple[str, int, dict[str, 
     return row, seed, {k: res[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}
 
 
-def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
+def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
+    """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one."""
     rows = {
         "1": TABLE1_ROWS,
         "2": {k: (slug, {"model": "dual-ae", "v_dim": 8, **v}) for k, (slug, v) in TABLE2_ROWS.items()},
@@ -187,6 +238,18 @@ def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
             jobs.append((row, seed, {**base, **kw, "seed": seed, "out": out}))
     t0 = time.perf_counter()
     results: dict[str, dict[int, dict[str, Any]]] = {}
+    todo = []
+    for row, seed, kw in jobs:
+        old = None if cfg.force else finished_run(kw)
+        if old is None:
+            todo.append((row, seed, kw))
+        else:
+            results.setdefault(row, {})[seed] = old
+            print(
+                f"  {row:<32} seed {seed}: alignment {old['alignment_error']:.4f} (finished before)",
+                flush=True,
+            )
+    jobs = todo
     done: Iterator[tuple[str, int, dict[str, Any]]]
     if cfg.jobs <= 1:
         done = map(_run_one, jobs)
@@ -196,6 +259,8 @@ def reproduce(cfg: ReproduceConfig) -> dict[str, Any]:
     for row, seed, res in done:
         results.setdefault(row, {})[seed] = res
         print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}", flush=True)
+        if on_row:
+            on_row(False)
     if cfg.jobs > 1:
         pool.shutdown()
     paper = PAPER_TABLE1 if cfg.table == "1" else PAPER_TABLE2

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -230,7 +231,10 @@ def summarise_rows(rows: list[Row], results: dict[str, dict[int, dict[str, Any]]
     return table
 
 
-def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
+def reproduce_imitation(
+    cfg: ImitationTableConfig, on_row: Callable[[bool], None] | None = None
+) -> dict[str, Any]:
+    """Every (row, seed) of Table III, the ladder or Fig. 5; ``on_row(skipped)`` after each one."""
     if cfg.table not in ("3", "ladder", "fig5"):
         raise TpilError(f"--table must be 1, 2, 3, ladder or fig5, got {cfg.table!r}")
     if not Path(cfg.data).exists():
@@ -245,7 +249,7 @@ def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
             raise TpilError(f"--data: {cfg.data} has no test split to take a demonstration from")
     env = next((name for name, eid in ENV_IDS.items() if eid == env_id), env_id)
     if cfg.table == "fig5":
-        return _fig5(cfg, env)
+        return _fig5(cfg, env, on_row)
     rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
     if env != "panda":
         rows = [r for r in rows if r.obs != "state"]
@@ -270,8 +274,11 @@ def reproduce_imitation(cfg: ImitationTableConfig) -> dict[str, Any]:
         for seed in cfg.seeds:
             if row.rep and run is None and not _done(cfg, row, seed, folder):
                 run = representation(cfg, row.rep)  # trained only when a row still needs it
+            skipped = _done(cfg, row, seed, folder)
             res = _run_row(cfg, row, seed, folder, run)
             print(f"  {row.name} seed {seed}: success {res['success_rate']:.2f}", flush=True)
+            if on_row:
+                on_row(skipped)
             # the table holds every row's results found on disk (this call's and other calls'), so
             # reproductions of different rows running side by side keep one complete table
             summary = _summary(cfg, env, all_rows, _collect(cfg, all_rows, folder), time.perf_counter() - t0)
@@ -301,7 +308,9 @@ def _summary(
     }
 
 
-def _fig5(cfg: ImitationTableConfig, env: str) -> dict[str, Any]:
+def _fig5(
+    cfg: ImitationTableConfig, env: str, on_row: Callable[[bool], None] | None = None
+) -> dict[str, Any]:
     """Ours (third-person, paper reward) against the number of training trajectories: the dataset's
     first N training trajectories (a subset file per N), the same test split and demonstration."""
     from tpil.data.subset import write_subset
@@ -318,7 +327,12 @@ def _fig5(cfg: ImitationTableConfig, env: str) -> dict[str, Any]:
         tag += f"-w{cfg.policy_width}" if cfg.policy_width else ""
         row = Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}{tag}", "ours",
                   reward=cfg.fig5_reward, policy_width=cfg.policy_width)  # fmt: skip
-        per = {s: _run_row(cfg, row, s, folder, run) for s in cfg.seeds}  # a seed's result is kept
+        per = {}
+        for s in cfg.seeds:  # each seed's result is kept as soon as it exists
+            skipped = _done(cfg, row, s, folder)
+            per[s] = _run_row(cfg, row, s, folder, run)
+            if on_row:
+                on_row(skipped)
         succ = [r["success_rate"] for r in per.values()]
         points.append({"train_trajectories": n, "success_mean": float(np.mean(succ)),
                        "success_per_seed": succ})  # fmt: skip

@@ -1,0 +1,121 @@
+"""``tpil reproduce --all``: the whole paper in one resumable command, for one env or both.
+
+Per env: collect the datasets that are missing, Tables I and II, the learnability ladder, Table III (the
+paper's policy, plus the best reward with the 64-64 policy that the ladder showed PPO needs), Fig. 5
+(Panda), the figures of the representations and of one imitation run, then one HTML report. Every row
+writes its result as it finishes and is read back, not rerun, on the next call (``--force`` reruns).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from tpil.errors import TpilError
+from tpil.reproduce import TABLE1_ROWS, TABLE2_ROWS, ReproduceCommand, reproduce
+
+
+@dataclass
+class Progress:
+    """``row k of n, elapsed, estimated remaining``: the estimate is the mean time of the rows this call
+    actually ran (rows read back from disk take none) times the rows left."""
+
+    total: int
+    done: int = 0
+    ran: int = 0
+    t0: float = field(default_factory=time.perf_counter)
+
+    def __call__(self, skipped: bool) -> None:
+        self.done += 1
+        self.ran += not skipped
+        elapsed = time.perf_counter() - self.t0
+        left = self.total - self.done
+        eta = f"{elapsed / self.ran * left / 60:.0f} min" if self.ran else "unknown"
+        print(f"[reproduce --all] row {self.done} of {self.total}, elapsed {elapsed / 60:.1f} min, "
+              f"estimated remaining {eta}", flush=True)  # fmt: skip
+
+
+def _collect_missing(env: str, data: str, fig5: str | None) -> None:
+    from tpil.data.collect import CollectConfig, collect
+
+    wanted = [(data, CollectConfig(env=env, trajectories=30 if env == "panda" else 8,
+                                   views=9 if env == "panda" else 8, out=data))]  # fmt: skip
+    if fig5:
+        wanted.append((fig5, CollectConfig(env="panda", trajectories=50, out=fig5, seed=100)))
+    for path, cfg in wanted:
+        if not Path(path).exists():
+            print(f"[reproduce --all] collecting {path}", flush=True)
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            collect(cfg)
+
+
+def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:
+    """Rows per stage of one env (for the progress line)."""
+    from tpil.reproduce_imitation import ladder_rows, table3_rows
+
+    seeds = len(cmd.seeds)
+    n3 = len(table3_rows(cmd.best_reward, cmd.policy_width)) + 2
+    ladder = len([r for r in ladder_rows() if env == "panda" or r.obs != "state"])
+    stages = {
+        "1": len(TABLE1_ROWS) * seeds,
+        "2": len(TABLE2_ROWS) * seeds,
+        "ladder": ladder * seeds,
+        "3": n3 * seeds,
+    }
+    if env == "panda":
+        stages["fig5"] = len(cmd.fig5_trajectories)
+    return stages
+
+
+def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] = ()) -> dict[str, Any]:
+    from tpil.report import ReportConfig, build_report
+    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+
+    envs = ["panda", "blockworld"] if cmd.env == "both" else [cmd.env]
+    if cmd.data and len(envs) > 1:
+        raise TpilError("--data names one dataset; with --env both each env uses data/ENV.h5")
+    stages = {env: plan(cmd, env) for env in envs}
+    progress = Progress(sum(sum(s.values()) for s in stages.values()))
+    reports = {}
+    for env in envs:
+        one = replace(cmd, env=env, all=False, table="1")
+        _collect_missing(env, one.data_path, cmd.fig5_data if "fig5" in stages[env] else None)
+        for table in ("1", "2"):
+            reproduce(replace(one, table=table).representation_table(overrides), progress)
+        base = ImitationTableConfig(
+            table="ladder", data=one.data_path, out=one.out_dir, rep_steps=one.rep_steps,
+            ppo_steps=one.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
+            policy_width=cmd.policy_width, force=cmd.force, overrides=overrides, n_envs=cmd.n_envs,
+            eval_episodes=cmd.eval_episodes, final_episodes=cmd.final_episodes,
+        )  # fmt: skip
+        reproduce_imitation(base, progress)
+        reproduce_imitation(replace(base, table="3"), progress)
+        best = (f"ours-tpv-{cmd.best_reward}-w64", f"tcn-multi-tpv-{cmd.best_reward}-w64")
+        reproduce_imitation(replace(base, table="3", policy_width=64, rows=best), progress)
+        if "fig5" in stages[env]:
+            fig5 = replace(base, table="fig5", data=cmd.fig5_data, seeds=(0,), fig5_reward=cmd.best_reward,
+                           policy_width=64, fig5_trajectories=cmd.fig5_trajectories)  # fmt: skip
+            from tpil.viz.reward import plot_fig5
+
+            plot_fig5(reproduce_imitation(fig5, progress), Path(one.out_dir) / "fig5.png")
+        _figures(one, cmd.best_reward)
+        reports[env] = build_report(ReportConfig(one.out_dir, data=one.data_path))["path"]
+        print(f"[reproduce --all] {env}: report {reports[env]}", flush=True)
+    return {"reports": reports, "rows": progress.total, "ran": progress.ran,
+            "wall_seconds": time.perf_counter() - progress.t0}  # fmt: skip
+
+
+def _figures(cmd: ReproduceCommand, best_reward: str) -> None:
+    """The representation figures (ours beside multi-view TCN) and one imitation run's, under out/figures."""
+    from tpil.viz.figures import FiguresConfig, make_figures
+
+    out = Path(cmd.out_dir)
+    ours, tcn = out / "reps" / f"ours-{cmd.rep_steps}", out / "reps" / f"tcn-multi-{cmd.rep_steps}"
+    if ours.exists():
+        make_figures(FiguresConfig(str(ours), str(out / "figures" / "representation"),
+                                   compare=str(tcn) if tcn.exists() else None))  # fmt: skip
+    run = out / "table3" / f"ours-tpv-{best_reward}-w64-s0"
+    if (run / "imitate.json").exists():
+        make_figures(FiguresConfig(str(run), str(out / "figures" / "imitation")))
