@@ -1,0 +1,59 @@
+"""Regenerate the tables of BENCHMARKS.md between their markers from the results JSON on disk:
+
+    python scripts/fill_benchmarks.py            # LADDER_TABLE, TABLE3_TABLE, REWARD_TABLE
+
+Every figure in those tables comes from a result file; this keeps the markdown and the files in step.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+from tpil.reproduce_imitation import format_imitation_table
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+REPS = {"ours": "ours 8-d v", "tcn-multi": "multi-view TCN", "tcn-single": "single-view TCN"}
+
+
+def reward_table() -> str:
+    head = "| representation | demo | reward | expert | 30% random | 60% random | random | ordered |"
+    lines = [head + " AUC (success) | Spearman (env return) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    found = []
+    for f in (ROOT / "results" / "reward-check").glob("*/reward_check.json"):
+        env, _, rest = f.parent.name.partition("-")
+        rep, _, demo = rest.rpartition("-")
+        found.append(
+            (list(REPS).index(rep), demo != "tpv", REPS[rep], demo.upper(), json.loads(f.read_text()))
+        )
+    for *_, rep, demo, s in sorted(found, key=lambda x: (x[0], x[1])):
+        for kind, r in s["rewards"].items():
+            means = " | ".join(f"{b['learned_return_mean']:.1f}" for b in r["behaviours"].values())
+            lines.append(f"| {rep} | {demo} | {kind} | {means} | {'yes' if r['ordered'] else 'NO'} | "
+                         f"{r['auc_success']:.3f} | {r['spearman_env_return']:.3f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> None:
+    path = ROOT / "BENCHMARKS.md"
+    text = path.read_text()
+    fills = {"REWARD_TABLE": reward_table()}
+    for marker, name in (("LADDER_TABLE", "tableladder.json"), ("TABLE3_TABLE", "table3.json")):
+        f = ROOT / "results" / name
+        if f.exists():
+            fills[marker] = format_imitation_table(json.loads(f.read_text()))
+    for marker, table in fills.items():
+        pattern = re.compile(rf"(<!-- {marker} -->\n).*?(\n<!-- /{marker} -->)", re.S)
+        if not pattern.search(text):
+            sys.exit(f"BENCHMARKS.md: marker {marker} not found")
+        text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
+    path.write_text(text)
+    print("filled", ", ".join(fills))
+
+
+if __name__ == "__main__":
+    main()
