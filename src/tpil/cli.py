@@ -219,6 +219,35 @@ def run_reproduce(a: argparse.Namespace) -> None:
     print(f"{cmd.out_dir}/{'fig5' if cmd.table == 'fig5' else 'table' + cmd.table}.json written")
 
 
+# --- import / export ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ExportConfig:
+    """``tpil export``. :param format: ftpv (the only one). :param file: the dataset.
+    :param dest: a new folder for the frames (PNG, lossless)."""
+
+    format: str
+    file: str
+    dest: str
+
+    def __post_init__(self) -> None:
+        if self.format != "ftpv":
+            raise TpilError(f"format: only ftpv can be exported, got {self.format!r}")
+
+
+def run_import(cfg: object) -> None:
+    from tpil.data.importers import ImportConfig, import_dataset
+
+    assert isinstance(cfg, ImportConfig)
+    print(format_summary(import_dataset(cfg)))
+
+
+def run_export(cfg: ExportConfig) -> None:
+    from tpil.data.importers import export_ftpv
+
+    n = export_ftpv(cfg.file, cfg.dest)
+    print(f"wrote {n} frames into {cfg.dest} (ftpv layout)")
+
+
 # --- figures -----------------------------------------------------------------------------------------
 def run_figures(cfg: object) -> None:
     from tpil.viz.figures import FiguresConfig, make_figures
@@ -343,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     from tpil import __version__
     from tpil.cliconfig import add_config_args
     from tpil.data.collect import CollectConfig
+    from tpil.data.importers import ImportConfig
     from tpil.evaluate import EvaluateConfig
     from tpil.report import ReportConfig
     from tpil.reproduce import ReproduceCommand
@@ -382,9 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--overwrite", **overwrite)
     r = command("reproduce", ReproduceCommand, "train and evaluate every row of a paper table")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="a tpil train field for every row")
-    command(
-        "figures", FiguresConfig, "draw the figures of a training run, an imitation run or results", ("path",)
-    )
+    imp = command("import", ImportConfig, "read synchronized multi-view recordings into a tpil dataset",
+                  ("format", "src"), required=("out",))  # fmt: skip
+    imp.add_argument("--quiet", **quiet)
+    command("export", ExportConfig, "write a tpil dataset as folders of frames (ftpv layout)",
+            ("format", "file", "dest"))  # fmt: skip
+    what = "draw the figures of a training run, an imitation run or results"
+    command("figures", FiguresConfig, what, ("path",))
     command("report", ReportConfig, "write one self-contained HTML page of a results folder", ("results",))
     command("demo", DemoConfig, "run the pipeline end to end on a small built-in default")
     return ap
@@ -417,6 +451,8 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "imitate": run_imitate,
     "reward-check": run_reward_check,
     "reproduce": run_reproduce,
+    "import": _configured_lazy("tpil.data.importers:ImportConfig", run_import),
+    "export": _configured(ExportConfig, run_export),
     "figures": _configured_lazy("tpil.viz.figures:FiguresConfig", run_figures),
     "report": _configured_lazy("tpil.report:ReportConfig", run_report),
     "demo": _configured(DemoConfig, run_demo),

@@ -104,6 +104,11 @@ def load_demo(
     run_env = enc.config["data"].get("env_id")
     data = data or run_dataset(enc.run, enc.config)
     with open_dataset(data) as ds:
+        if ds.env_id == "import":
+            raise TpilError(
+                f"{data}: was imported from recordings and has no environment to act in; imitation and "
+                "reward-check need one (train, evaluate and figures work on imported data)"
+            )
         if run_env is not None and ds.env_id != run_env:
             raise TpilError(f"--data: {data} comes from {ds.env_id}, the run was trained on {run_env}")
         test = ds.split_names("test")
