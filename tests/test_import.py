@@ -123,3 +123,40 @@ def test_imported_data_trains_but_does_not_imitate(tmp_path: Path) -> None:
     args = ["imitate", str(run), "--steps", "8"]
     r = subprocess.run([sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True)
     assert r.returncode == 2 and "no environment" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_shards_merge_into_the_file_of_one_run(tmp_path: Path) -> None:
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.data.merge import MergeConfig, merge
+
+    base = {"trajectories": 5, "views": 2, "size": 16, "env_kwargs": {"max_steps": 4}}
+    collect(CollectConfig(**base, out=str(tmp_path / "one.h5"), workers=1), progress=False)
+    for i in range(2):
+        collect(
+            CollectConfig(**base, out=str(tmp_path / f"s{i}.h5"), shard=f"{i}/2", workers=1), progress=False
+        )
+    with open_dataset(tmp_path / "s1.h5") as s1:
+        assert s1.names == ["traj_0001", "traj_0003"] and s1.attrs["shard"] == "1/2"
+    merge(MergeConfig((str(tmp_path / "s1.h5"), str(tmp_path / "s0.h5")), str(tmp_path / "all.h5")))
+    with open_dataset(tmp_path / "one.h5") as a, open_dataset(tmp_path / "all.h5") as b:
+        assert a.names == b.names
+        for name in a.names:
+            for key in ("fpv", "tpv", "actions"):
+                np.testing.assert_array_equal(np.asarray(a[name].group[key]), np.asarray(b[name].group[key]))
+            for key in a[name].group["state"]:
+                np.testing.assert_array_equal(a[name].state(key), b[name].state(key))
+            ta, tb = a[name].attrs, b[name].attrs  # seed, split, success, cameras
+            assert ta.keys() == tb.keys() and all(np.array_equal(ta[k], tb[k]) for k in ta)
+        assert "shard" not in b.attrs and b.summary() | {"path": ""} == a.summary() | {"path": ""}
+    # shards of another collection, a repeated shard, a bad --shard
+    collect(
+        CollectConfig(**{**base, "size": 32}, out=str(tmp_path / "big.h5"), shard="0/2", workers=1),
+        progress=False,
+    )
+    with pytest.raises(TpilError, match="image_size"):
+        merge(MergeConfig((str(tmp_path / "s0.h5"), str(tmp_path / "big.h5")), str(tmp_path / "bad.h5")))
+    with pytest.raises(TpilError, match="traj_0000 is also in"):
+        merge(MergeConfig((str(tmp_path / "s0.h5"), str(tmp_path / "s0.h5")), str(tmp_path / "bad.h5")))
+    assert not (tmp_path / "bad.h5").exists()
+    with pytest.raises(TpilError, match="--shard must be i/n"):
+        CollectConfig(shard="3/2")

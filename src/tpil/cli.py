@@ -241,6 +241,13 @@ def run_import(cfg: object) -> None:
     print(format_summary(import_dataset(cfg)))
 
 
+def run_merge(cfg: object) -> None:
+    from tpil.data.merge import MergeConfig, merge
+
+    assert isinstance(cfg, MergeConfig)
+    print(format_summary(merge(cfg)))
+
+
 def run_export(cfg: ExportConfig) -> None:
     from tpil.data.importers import export_ftpv
 
@@ -373,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     from tpil.cliconfig import add_config_args
     from tpil.data.collect import CollectConfig
     from tpil.data.importers import ImportConfig
+    from tpil.data.merge import MergeConfig
     from tpil.evaluate import EvaluateConfig
     from tpil.report import ReportConfig
     from tpil.reproduce import ReproduceCommand
@@ -415,6 +423,8 @@ def build_parser() -> argparse.ArgumentParser:
     imp = command("import", ImportConfig, "read synchronized multi-view recordings into a tpil dataset",
                   ("format", "src"), required=("out",))  # fmt: skip
     imp.add_argument("--quiet", **quiet)
+    command("merge", MergeConfig, "join the shards of one collection (collect --shard i/n)", ("files",),
+            required=("out",))  # fmt: skip
     command("export", ExportConfig, "write a tpil dataset as folders of frames (ftpv layout)",
             ("format", "file", "dest"))  # fmt: skip
     what = "draw the figures of a training run, an imitation run or results"
@@ -453,6 +463,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
     "reproduce": run_reproduce,
     "import": _configured_lazy("tpil.data.importers:ImportConfig", run_import),
     "export": _configured(ExportConfig, run_export),
+    "merge": _configured_lazy("tpil.data.merge:MergeConfig", run_merge),
     "figures": _configured_lazy("tpil.viz.figures:FiguresConfig", run_figures),
     "report": _configured_lazy("tpil.report:ReportConfig", run_report),
     "demo": _configured(DemoConfig, run_demo),

@@ -37,6 +37,8 @@ class CollectConfig:
     :param env_kwargs: extra keyword arguments for the environment.
     :param rig: the third-person rig of an env with fixed cameras: ``train`` (the one models train on)
         or ``unseen`` (other poses, to measure generalisation; Panda).
+    :param shard: ``i/n``: record only trajectories i, i+n, i+2n, ... of the full run (the same names,
+        seeds and split); ``tpil merge`` joins the shards into the file one run would have written.
     :param after_success: frames kept after the expert's first successful frame (0: the trajectory ends on
         it; negative: the full episode; ``None``: the env's ``demo_after_success`` default).
     """
@@ -53,6 +55,7 @@ class CollectConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     after_success: int | None = None
     rig: str = "train"
+    shard: str = ""
 
     def __post_init__(self) -> None:
         """The checks that need no env (the env name and the number of views are checked by
@@ -69,6 +72,21 @@ class CollectConfig:
             raise TpilError(f"--seed must be 0 or more, got {self.seed}")
         if self.workers < 0:
             raise TpilError(f"--workers must be 0 (all cores) or more, got {self.workers}")
+        self.shard_of()  # checks the form
+
+    def shard_of(self) -> tuple[int, int]:
+        """``(i, n)`` of ``--shard i/n``; ``(0, 1)`` for a whole run."""
+        if not self.shard:
+            return 0, 1
+        a, sep, b = self.shard.partition("/")
+        if not (sep and a.isdigit() and b.isdigit() and 0 <= int(a) < int(b)):
+            raise TpilError(f"--shard must be i/n with 0 <= i < n (such as 0/2), got {self.shard!r}")
+        return int(a), int(b)
+
+    def indices(self) -> list[int]:
+        """The trajectory indices this run records."""
+        i, n = self.shard_of()
+        return list(range(i, self.trajectories, n))
 
 
 def resolve_env_id(name: str) -> str:
@@ -180,9 +198,9 @@ def _worker_rollout(args: tuple[int, int, int | None]) -> dict[str, Any]:
 
 
 def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Iterator[dict[str, Any]]:
-    jobs = [(cfg.seed + i, cfg.views, after) for i in range(cfg.trajectories)]
+    jobs = [(cfg.seed + i, cfg.views, after) for i in cfg.indices()]
     workers = cfg.workers or mp.cpu_count() or 1
-    workers = max(1, min(workers, cfg.trajectories))
+    workers = max(1, min(workers, len(jobs)))
     if workers == 1:
         env = make_env(env_id, cfg.size, env_kwargs_of(cfg))
         expert = make_expert(env)
@@ -228,13 +246,16 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     after = after_success_frames(probe, cfg.after_success)
     probe.close()
     config = {**asdict(cfg), "env_id": env_id, "after_success": -1 if after is None else after}
+    config.pop("shard")  # a shard's file describes the run it is part of; its attrs say which shard
     attrs = {"tpv_rig": rig_kind, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction, "rig": cfg.rig}
     if rig_kind == "fixed":
         attrs["tpv_cameras"] = rig
+    if cfg.shard:
+        attrs["shard"] = cfg.shard
     with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs) as writer:
-        bar = tqdm(total=cfg.trajectories, desc=f"collect {cfg.env}", unit="traj", disable=not progress)
+        bar = tqdm(total=len(cfg.indices()), desc=f"collect {cfg.env}", unit="traj", disable=not progress)
         n_frames = 0
-        for i, r in enumerate(_rollouts(cfg, env_id, after)):
+        for i, r in zip(cfg.indices(), _rollouts(cfg, env_id, after), strict=True):
             writer.write_trajectory(
                 names[i],
                 r["fpv"],
