@@ -211,18 +211,19 @@ def _run_one(job: tuple[str, int, dict[str, Any]]) -> tuple[str, int, dict[str, 
     return row, seed, {k: res[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}
 
 
-def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
-    """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one."""
-    rows = {
-        "1": TABLE1_ROWS,
-        "2": {k: (slug, {"model": "dual-ae", "v_dim": 8, **v}) for k, (slug, v) in TABLE2_ROWS.items()},
-    }
-    if cfg.table not in rows:
-        raise TpilError(f"--table must be 1 or 2 for representation tables, got {cfg.table!r}")
-    if not Path(cfg.data).exists():
-        raise TpilError(
-            f"--data: {cfg.data} does not exist; collect it with `tpil collect panda --out {cfg.data}`"
-        )
+Job = tuple[str, int, dict[str, Any]]  # (row, seed, TrainConfig fields)
+
+
+def _table_rows(table: str) -> dict[str, tuple[str, dict[str, Any]]]:
+    if table == "1":
+        return TABLE1_ROWS
+    if table == "2":
+        return {k: (slug, {"model": "dual-ae", "v_dim": 8, **v}) for k, (slug, v) in TABLE2_ROWS.items()}
+    raise TpilError(f"--table must be 1 or 2 for representation tables, got {table!r}")
+
+
+def _jobs(cfg: ReproduceConfig) -> list[Job]:
+    """Every (row, seed) of the table, with the TrainConfig fields of its run."""
     threads = max(1, (os.cpu_count() or 1) // max(1, cfg.jobs))
     base = {
         "data": cfg.data,
@@ -232,51 +233,63 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
         **dict(cfg.overrides),
     }
     jobs = []
-    for row, (slug, kw) in rows[cfg.table].items():
+    for row, (slug, kw) in _table_rows(cfg.table).items():
         for seed in cfg.seeds:
             out = str(Path(cfg.out) / f"table{cfg.table}" / f"{slug}-s{seed}")
             jobs.append((row, seed, {**base, **kw, "seed": seed, "out": out}))
-    t0 = time.perf_counter()
-    results: dict[str, dict[int, dict[str, Any]]] = {}
+    return jobs
+
+
+def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], results: dict[str, dict[int, dict[str, Any]]],
+              on_row: Callable[[bool], None] | None) -> None:  # fmt: skip
+    """Read finished runs back, train the others (``cfg.jobs`` at once), into ``results``."""
     todo = []
     for row, seed, kw in jobs:
         old = None if cfg.force else finished_run(kw)
         if old is None:
             todo.append((row, seed, kw))
-        else:
-            results.setdefault(row, {})[seed] = old
-            print(
-                f"  {row:<32} seed {seed}: alignment {old['alignment_error']:.4f} (finished before)",
-                flush=True,
-            )
-    jobs = todo
-    done: Iterator[tuple[str, int, dict[str, Any]]]
+            continue
+        results.setdefault(row, {})[seed] = old
+        print(
+            f"  {row:<32} seed {seed}: alignment {old['alignment_error']:.4f} (finished before)", flush=True
+        )
+        if on_row:
+            on_row(True)
+    done: Iterator[Job]
+    pool = None
     if cfg.jobs <= 1:
-        done = map(_run_one, jobs)
+        done = map(_run_one, todo)
     else:  # spawn, not fork: forking a process that has run torch's thread pools can deadlock
         pool = ProcessPoolExecutor(max_workers=cfg.jobs, mp_context=multiprocessing.get_context("spawn"))
-        done = pool.map(_run_one, jobs)
+        done = pool.map(_run_one, todo)
     for row, seed, res in done:
         results.setdefault(row, {})[seed] = res
         print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}", flush=True)
         if on_row:
             on_row(False)
-    if cfg.jobs > 1:
+    if pool is not None:
         pool.shutdown()
+
+
+def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
+    """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one."""
+    rows = _table_rows(cfg.table)
+    if not Path(cfg.data).exists():
+        raise TpilError(
+            f"--data: {cfg.data} does not exist; collect it with `tpil collect panda --out {cfg.data}`"
+        )
+    t0 = time.perf_counter()
+    results: dict[str, dict[int, dict[str, Any]]] = {}
+    _run_jobs(cfg, _jobs(cfg), results, on_row)
     paper = PAPER_TABLE1 if cfg.table == "1" else PAPER_TABLE2
     table = []
-    for row in rows[cfg.table]:
+    for row in rows:
         errs = [results[row][s]["alignment_error"] for s in cfg.seeds]
         ref = paper[row]
-        table.append(
-            {
-                "row": row,
-                "alignment_error_mean": float(np.mean(errs)),
-                "alignment_error_std": float(np.std(errs)),
-                "per_seed": errs,
-                "paper": (ref[0] if cfg.env == "blockworld" else ref[1]) if isinstance(ref, tuple) else ref,
-            }
-        )
+        col = ref if not isinstance(ref, tuple) else ref[0] if cfg.env == "blockworld" else ref[1]
+        mean, std = float(np.mean(errs)), float(np.std(errs))
+        table.append({"row": row, "alignment_error_mean": mean, "alignment_error_std": std, "per_seed": errs,
+                      "paper": col})  # fmt: skip
     summary = {
         "table": cfg.table,
         "env": cfg.env,

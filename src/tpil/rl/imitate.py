@@ -359,9 +359,8 @@ def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
     )
 
 
-def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
-    """PPO from one demonstration; writes the reward, the demonstration's codes, the best policy and
-    ``imitate.json`` into the output directory (:func:`load_imitation` reads them back)."""
+def _encoders_and_demo(cfg: ImitateConfig) -> tuple[Encoders, dict[str, Any]]:
+    """The run's frozen encoders and the demonstration's codes, with the checks that need them."""
     enc = Encoders(cfg.run, cfg.device)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
@@ -370,15 +369,13 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         raise TpilError(
             f"--obs state: only tpil/PandaPick-v0 has a privileged observation, not {demo['env_id']}"
         )
-    out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
-    inputs = [cfg.run, run_dataset(cfg.run, enc.config)]
-    check_output_dir(out_arg, "imitate", inputs, overwrite)
-    torch.set_num_threads(cfg.threads)
-    reward, xi_r = _reward_of(cfg, enc, demo)
-    T = episode_length(demo["env_id"], cfg.episode_length)
-    out = prepare_output_dir(out_arg, "imitate", inputs, overwrite)
-    train_env, eval_env = build_envs(cfg, enc, demo, reward, T)
-    reward_cfg = {
+    return enc, demo
+
+
+def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None, T: int, train_env: VecEnv
+                   ) -> dict[str, Any]:  # fmt: skip
+    """``reward_config.json``: everything needed to rebuild the reward and the policy without the data."""
+    return {
         "run": str(Path(cfg.run).resolve()),
         "demo": cfg.demo,
         "demo_traj": demo["name"],
@@ -395,6 +392,21 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
             "action_space": _action_space_json(train_env.action_space),
         },  # fmt: skip
     }
+
+
+def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
+    """PPO from one demonstration; writes the reward, the demonstration's codes, the best policy and
+    ``imitate.json`` into the output directory (:func:`load_imitation` reads them back)."""
+    enc, demo = _encoders_and_demo(cfg)
+    out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
+    inputs = [cfg.run, run_dataset(cfg.run, enc.config)]
+    check_output_dir(out_arg, "imitate", inputs, overwrite)
+    torch.set_num_threads(cfg.threads)
+    reward, xi_r = _reward_of(cfg, enc, demo)
+    T = episode_length(demo["env_id"], cfg.episode_length)
+    out = prepare_output_dir(out_arg, "imitate", inputs, overwrite)
+    train_env, eval_env = build_envs(cfg, enc, demo, reward, T)
+    reward_cfg = _reward_config(cfg, demo, xi_r, T, train_env)
     ckpt.write_json(out / "reward_config.json", reward_cfg)
     demo_tensors = {"demo_h": torch.as_tensor(demo["h"]), "demo_frames": torch.as_tensor(demo["frames"])}
     save_file(demo_tensors, str(out / "demo.safetensors"))  # the frames: figures need no dataset either
