@@ -470,16 +470,28 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
 }
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, unwinding like Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM (a batch system stopping the job) unwinds like Ctrl-C, so temporary files are removed."""
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    import signal
+
     args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         COMMANDS[args.command](args)
     except TpilError as e:
         print(f"tpil {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         print(f"tpil {args.command}: interrupted; nothing half-written was kept", file=sys.stderr)
-        return 130
+        return 143 if isinstance(e, Terminated) else 130
     return 0
 
 

@@ -28,7 +28,7 @@ class CollectConfig:
     :param env: short name (``panda``) or Gymnasium id (``tpil/PandaPick-v0``).
     :param trajectories: number of expert trajectories.
     :param views: number of third-person views (the first ``views`` cameras of the env's rig).
-    :param size: image side in pixels (>= 16).
+    :param size: image side in pixels (16..512; the models take 16, 32, 64, 128 or 256).
     :param out: output ``.h5`` path.
     :param seed: trajectory ``i`` uses ``seed + i``; the train/test split is seeded with ``seed`` too.
     :param test_fraction: share of trajectories kept for test (the paper keeps 20%).
@@ -64,8 +64,8 @@ class CollectConfig:
             raise TpilError(f"--trajectories must be at least 1, got {self.trajectories}")
         if self.views < 1:
             raise TpilError(f"--views must be at least 1, got {self.views}")
-        if self.size < 16:
-            raise TpilError(f"--size must be at least 16 pixels, got {self.size}")
+        if not 16 <= self.size <= 512:
+            raise TpilError(f"--size must be between 16 and 512 pixels, got {self.size}")
         if not 0.0 <= self.test_fraction < 1.0:  # False for NaN too
             raise TpilError(f"--test-fraction must be in [0, 1), got {self.test_fraction}")
         if self.seed < 0:

@@ -53,6 +53,24 @@ def _is_tpil_dataset(path: Path) -> bool:
         return False
 
 
+def remove_stale_temps(path: Path) -> list[Path]:
+    """Delete ``path.tmp-<pid>`` files left by writers that were killed (their pid is gone): a kill -9
+    cannot clean up after itself, the next write to the same path does."""
+    removed = []
+    for tmp in path.parent.glob(f"{path.name}.tmp-*"):
+        pid = tmp.name.rsplit("-", 1)[-1]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+        except PermissionError:  # alive, someone else's
+            pass
+    return removed
+
+
 class DatasetWriter:
     """Writes trajectories into ``path`` via ``path + '.tmp-<pid>'``; renamed on a clean ``close``.
 
@@ -84,9 +102,14 @@ class DatasetWriter:
                 f"--out: {self.path} is not a tpil dataset; --overwrite only replaces tpil's own files: "
                 "remove it yourself or pick another name"
             )
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
-        self.file = h5py.File(self.tmp, "w")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            remove_stale_temps(self.path)
+            self.file = h5py.File(self.tmp, "w")
+        except OSError as e:
+            reason = getattr(e, "strerror", None) or str(e).split("(")[0].strip()
+            raise TpilError(f"--out: cannot write {self.path} ({reason}); choose a writable folder") from None
         from tpil._version import __version__
 
         root = self.file.attrs
@@ -303,11 +326,53 @@ def open_dataset(path: str | os.PathLike[str]) -> Dataset:
     except OSError:
         raise DatasetError(f"{p}: not an HDF5 file; give a dataset written by `tpil collect`") from None
     fmt = f.attrs.get("format")
-    if fmt != FORMAT or "trajectories" not in f:
+    if fmt != FORMAT:
         f.close()
         raise DatasetError(f"{p}: not a tpil dataset (attribute format={fmt!r}, expected {FORMAT!r})")
+    if "trajectories" not in f:
+        f.close()
+        raise DatasetError(f"{p}: has the tpil format attribute but no trajectories group; it is damaged or "
+                           "was not finished: collect or import it again")  # fmt: skip
     version = int(f.attrs.get("format_version", 0))
     if version > FORMAT_VERSION:
         f.close()
         raise DatasetError(f"{p}: format_version {version} is newer than this tpil reads ({FORMAT_VERSION})")
+    try:
+        check_layout(p, f)
+    except DatasetError:
+        f.close()
+        raise
     return Dataset(p, f)
+
+
+def check_layout(path: Path, f: h5py.File) -> None:
+    """The structure every reader relies on, checked from metadata only (no frame is read): the root's
+    ``env_id`` and integer ``image_size``, and per trajectory uint8 ``fpv`` (T, S, S, 3) and ``tpv``
+    (V, T, S, S, 3) of the same T and S, and a ``split``. The message names the trajectory and field."""
+    env = f.attrs.get("env_id")
+    if not isinstance(env, str | bytes):
+        raise DatasetError(
+            f"{path}: root attribute env_id is missing or not a string; re-collect or re-import"
+        )
+    size = f.attrs.get("image_size")
+    if isinstance(size, str | bytes) or not np.issubdtype(np.asarray(size).dtype, np.integer):
+        raise DatasetError(f"{path}: root attribute image_size must be an integer, got {size!r}")
+    s = int(size)
+    for name, g in f["trajectories"].items():
+        where = f"{path}: trajectory {name}"
+        for key in ("fpv", "tpv"):
+            if key not in g:
+                raise DatasetError(f"{where} has no {key!r} array")
+            if g[key].dtype != np.uint8:
+                raise DatasetError(f"{where}: {key} is {g[key].dtype}, expected uint8 images")
+        fpv, tpv = g["fpv"].shape, g["tpv"].shape
+        if len(fpv) != 4 or fpv[1:] != (s, s, 3):
+            raise DatasetError(f"{where}: fpv has shape {fpv}, expected (T, {s}, {s}, 3)")
+        if len(tpv) != 5 or tpv[1] != fpv[0] or tpv[2:] != (s, s, 3):
+            raise DatasetError(
+                f"{where}: tpv has shape {tpv}, expected (V, {fpv[0]}, {s}, {s}, 3) like its fpv"
+            )
+        if g.attrs.get("split") not in SPLITS:
+            raise DatasetError(
+                f"{where}: attribute split is {g.attrs.get('split')!r}, expected train or test"
+            )

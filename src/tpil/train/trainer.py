@@ -146,6 +146,9 @@ def train(
         ckpt.load_weights(run, model)
         meta = ckpt.load_trainer(run, optimizer, gen)
         sampler.set_state(meta["sampler"])
+        if int(meta["step"]) > cfg.steps:
+            raise TpilError(f"--steps {cfg.steps}: {run} has already trained {meta['step']} steps; "
+                            "--resume continues to a larger --steps")  # fmt: skip
         state = _State(int(meta["step"]), list(meta.get("history", [])),
                        [float(x) for x in meta.get("loss_history", [])])  # fmt: skip
     data_info = {**dataset_paths(cfg.data, run), "env_id": data.env_id, "image_size": data.size}

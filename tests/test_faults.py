@@ -1,0 +1,129 @@
+"""Attacks on tpil's promises: damaged files give one line and exit 2, kill -9 and SIGTERM leave nothing
+that looks complete (and the next run cleans up), metadata never claims what the weights are not."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from tpil.data.dataset import open_dataset
+from tpil.errors import DatasetError
+
+TPIL = [sys.executable, "-m", "tpil.cli"]
+
+
+def tpil(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*TPIL, *args], capture_output=True, text=True, cwd=cwd)
+
+
+def _del(key: str) -> Callable[[h5py.File], None]:
+    return lambda f: f["trajectories"][sorted(f["trajectories"])[0]].__delitem__(key)
+
+
+def _replace_tpv(fn: Callable[[np.ndarray], np.ndarray]) -> Callable[[h5py.File], None]:
+    def go(f: h5py.File) -> None:
+        g = f["trajectories"][sorted(f["trajectories"])[0]]
+        t = fn(g["tpv"][:])
+        del g["tpv"]
+        g["tpv"] = t
+
+    return go
+
+
+DAMAGE = {
+    "no tpv": (_del("tpv"), "has no 'tpv' array"),
+    "no fpv": (_del("fpv"), "has no 'fpv' array"),
+    "no split": (lambda f: f["trajectories"]["traj_0000"].attrs.__delitem__("split"), "attribute split"),
+    "no env_id": (lambda f: f.attrs.__delitem__("env_id"), "env_id"),
+    "image_size as a string": (
+        lambda f: f.attrs.__setitem__("image_size", "32"),
+        "image_size must be an integer",
+    ),
+    "tpv shorter than fpv": (_replace_tpv(lambda t: t[:, :3]), "like its fpv"),
+    "float tpv": (_replace_tpv(lambda t: t.astype(np.float32)), "expected uint8"),
+    "no trajectories group": (lambda f: f.__delitem__("trajectories"), "no trajectories group"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGE))
+def test_a_damaged_dataset_is_one_line(tiny_dataset: Path, tmp_path: Path, case: str) -> None:
+    damage, needle = DAMAGE[case]
+    bad = tmp_path / "bad.h5"
+    shutil.copy(tiny_dataset, bad)
+    with h5py.File(bad, "r+") as f:
+        damage(f)
+    with pytest.raises(DatasetError, match=needle):
+        open_dataset(bad)
+    r = tpil("train", "--data", str(bad), "--out", str(tmp_path / "run"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [(["--out", "/proc/tpil-x.h5"], "cannot write"), (["--size", "100000", "--out", "x.h5"], "--size")],
+)
+def test_collect_to_an_unwritable_place_or_an_absurd_size(
+    tmp_path: Path, args: list[str], needle: str
+) -> None:
+    r = tpil("collect", "panda", "--trajectories", "1", *args, cwd=tmp_path)
+    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def _start_collect(out: Path) -> subprocess.Popen[str]:
+    args = [*TPIL, "collect", "panda", "--trajectories", "40", "--views", "2", "--size", "16",
+            "--workers", "1", "--quiet", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list(out.parent.glob(f"{out.name}.tmp-*")):
+        assert proc.poll() is None and time.time() < deadline, "collect ended before writing"
+        time.sleep(0.05)
+    return proc
+
+
+def test_kill_9_leaves_only_a_temp_file_which_the_next_run_removes(tmp_path: Path) -> None:
+    out = tmp_path / "d.h5"
+    proc = _start_collect(out)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    left = list(tmp_path.glob("d.h5.tmp-*"))
+    assert len(left) == 1 and not out.exists()  # nothing that looks complete
+    r = tpil("collect", "panda", "--trajectories", "1", "--views", "1", "--size", "16", "--workers", "1",
+             "--quiet", "--out", str(out))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert out.exists() and not list(tmp_path.glob("d.h5.tmp-*"))  # the dead writer's temp file is gone
+
+
+def test_sigterm_cleans_up_and_exits_143(tmp_path: Path) -> None:
+    out = tmp_path / "d.h5"
+    proc = _start_collect(out)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and "interrupted" in err and "Traceback" not in err, err
+    assert not out.exists() and not list(tmp_path.glob("d.h5.tmp-*"))
+
+
+def test_resume_to_fewer_steps_is_refused_and_changes_nothing(tiny_dataset: Path, tmp_path: Path) -> None:
+    from tpil.errors import TpilError
+    from tpil.train import TrainConfig, train
+
+    cfg = TrainConfig(data=str(tiny_dataset), out=str(tmp_path / "r"), steps=4, k=4, xi=2, groups=1,
+                      h_groups=1, h_views=2, width=4, ckpt_every=2)  # fmt: skip
+    train(cfg, progress=False)
+    before = (tmp_path / "r" / "config.json").read_text()
+    import dataclasses
+
+    with pytest.raises(TpilError, match="already trained 4 steps"):
+        train(dataclasses.replace(cfg, steps=2), resume=True, progress=False)
+    assert (tmp_path / "r" / "config.json").read_text() == before
+    assert json.loads(before)["train"]["steps"] == 4
