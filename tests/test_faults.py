@@ -127,3 +127,60 @@ def test_resume_to_fewer_steps_is_refused_and_changes_nothing(tiny_dataset: Path
         train(dataclasses.replace(cfg, steps=2), resume=True, progress=False)
     assert (tmp_path / "r" / "config.json").read_text() == before
     assert json.loads(before)["train"]["steps"] == 4
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path_factory.mktemp("faults") / "run"
+    cfg = TrainConfig(data=str(tiny_dataset), out=str(run), steps=1, k=4, xi=2, groups=1, h_groups=1,
+                      h_views=2, width=4)  # fmt: skip
+    train(cfg, progress=False)
+    return run
+
+
+def _width_32(c: dict) -> dict:  # type: ignore[type-arg]
+    return {**c, "model": {**c["model"], "width": 32}}
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (lambda c: [1], "not a tpil run config"),
+        (lambda c: None, "not a tpil run config"),
+        (_width_32, "weights do not fit the model"),
+    ],  # fmt: skip
+    ids=["a list", "null", "sizes unlike the weights"],
+)
+def test_a_damaged_run_config_is_one_line(
+    tiny_run: Path, tmp_path: Path, edit: Callable, needle: str
+) -> None:  # type: ignore[type-arg]
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps(edit(config)))
+    r = tpil("evaluate", str(run), "--no-probes")
+    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_weights_are_readable_by_others_and_runs_stay_with_their_env(tiny_run: Path, tmp_path: Path) -> None:
+    import os
+
+    assert os.stat(tiny_run / "model.safetensors").st_mode & 0o777 == 0o666 & ~_umask()
+    from tpil.data.collect import CollectConfig, collect
+
+    other = tmp_path / "bw.h5"
+    collect(CollectConfig(env="blockworld", trajectories=2, views=2, size=32, out=str(other), workers=1,
+                          env_kwargs={"max_steps": 6}), progress=False)  # fmt: skip
+    r = tpil("evaluate", str(tiny_run), "--data", str(other), "--no-probes")
+    assert r.returncode == 2 and "trained on tpil/PandaPick-v0" in r.stderr
+    assert not list(tiny_run.glob("eval-*bw*.json"))
+
+
+def _umask() -> int:
+    import os
+
+    m = os.umask(0)
+    os.umask(m)
+    return m

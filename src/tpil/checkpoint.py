@@ -23,10 +23,19 @@ TRAINER = "trainer.safetensors"
 TRAINER_JSON = "trainer.json"
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic(path: Path, write: Any) -> None:
+    """Write through a temporary name, then rename; the file gets the usual permissions (0644 under the
+    common umask: safetensors alone creates 0600 files)."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -95,9 +104,13 @@ def read_config(run: str | os.PathLike[str]) -> dict[str, Any]:
             f"{r}: not a run directory: it has no {CONFIG} and {WEIGHTS} (train it with `tpil train`)"
         )
     try:
-        return dict(json.loads((r / CONFIG).read_text()))
+        config = json.loads((r / CONFIG).read_text())
     except json.JSONDecodeError as e:
         raise TpilError(f"{r / CONFIG}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
+        raise TpilError(f"{r / CONFIG}: not a tpil run config (a JSON object with a model section); "
+                        "retrain the run or restore the file")  # fmt: skip
+    return config
 
 
 def load_weights(run: Path, model: torch.nn.Module) -> None:
@@ -105,7 +118,13 @@ def load_weights(run: Path, model: torch.nn.Module) -> None:
         state = load_file(str(run / WEIGHTS))
     except Exception as e:  # safetensors raises its own error types
         raise TpilError(f"{run / WEIGHTS}: not a readable safetensors file ({e})") from None
-    missing, unexpected = model.load_state_dict(state, strict=False)
+    try:
+        missing, unexpected = model.load_state_dict(state, strict=False)
+    except RuntimeError as e:  # a tensor of another shape
+        first = str(e).split("size mismatch for ", 1)[-1].split("\n")[0][:160]
+        raise TpilError(
+            f"{run / WEIGHTS}: weights do not fit the model {CONFIG} describes ({first})"
+        ) from None
     if missing or unexpected:
         raise TpilError(
             f"{run / WEIGHTS}: weights do not match the model in {CONFIG} "

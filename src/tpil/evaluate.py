@@ -130,6 +130,10 @@ def evaluate_run(
     model, config = load(run, resolve_device(device))
     path = data or run_dataset(run, config)
     with open_dataset(path) as ds:
+        trained_on = config.get("data", {}).get("env_id")
+        if trained_on and "import" not in (trained_on, ds.env_id) and ds.env_id != trained_on:
+            raise TpilError(f"--data: {path} comes from {ds.env_id}, but {run} was trained on {trained_on} "
+                            "data; evaluate it on data of its own environment")  # fmt: skip
         if ds.image_size != config["model"]["image_size"]:
             raise TpilError(
                 f"{path}: images are {ds.image_size}x{ds.image_size} but {run} was trained on "
