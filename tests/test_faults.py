@@ -184,3 +184,35 @@ def _umask() -> int:
     m = os.umask(0)
     os.umask(m)
     return m
+
+
+def test_ctrl_c_to_a_parallel_collect_stops_cleanly(tmp_path: Path) -> None:
+    """Ctrl-C in a terminal reaches the whole process group: the workers ignore it, the parent unwinds."""
+    import os
+
+    out = tmp_path / "d.h5"
+    args = [*TPIL, "collect", "panda", "--trajectories", "40", "--views", "2", "--size", "16",
+            "--workers", "2", "--quiet", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    deadline = time.time() + 180
+    while not list(tmp_path.glob("d.h5.tmp-*")):
+        assert proc.poll() is None and time.time() < deadline
+        time.sleep(0.05)
+    time.sleep(1.0)  # the workers are recording
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=90)
+    assert proc.returncode == 130 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists() and not list(tmp_path.glob("d.h5.tmp-*"))
+
+
+def test_json_never_holds_nan(tmp_path: Path) -> None:
+    from tpil import checkpoint as ckpt
+
+    ckpt.write_json(
+        tmp_path / "x.json", {"a": float("nan"), "b": [1.0, float("inf")], "c": np.float64("nan")}
+    )
+    assert json.loads((tmp_path / "x.json").read_text(), parse_constant=lambda c: pytest.fail(c)) == {
+        "a": None, "b": [1.0, None], "c": None
+    }  # fmt: skip

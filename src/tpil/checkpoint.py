@@ -8,6 +8,7 @@ name and renamed, so a run killed mid-save keeps its previous checkpoint.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -41,8 +42,21 @@ def _atomic(path: Path, write: Any) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def _finite(obj: Any) -> Any:
+    """NaN and infinities become null: JSON has no such numbers (Python would write invalid JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def write_json(path: Path, obj: Any) -> None:
-    _atomic(path, lambda p: Path(p).write_text(json.dumps(obj, indent=2, sort_keys=True)))
+    """Valid JSON (non-finite numbers as null), written atomically."""
+    text = json.dumps(_finite(obj), indent=2, sort_keys=True, allow_nan=False)
+    _atomic(path, lambda p: Path(p).write_text(text))
 
 
 def read_json(path: str | os.PathLike[str]) -> Any:

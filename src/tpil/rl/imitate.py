@@ -52,8 +52,13 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
 
 def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any]) -> Any:
     def make() -> Any:
+        import multiprocessing
+        import signal
+
         import gymnasium as gym
 
+        if multiprocessing.parent_process() is not None:  # a SubprocVecEnv worker: the parent handles Ctrl-C
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         import tpil.envs  # noqa: F401  (registers the ids in a spawned worker)
 
         env = gym.make(env_id, image_size=size, max_steps=max_steps, **kwargs)
