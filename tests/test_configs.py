@@ -156,3 +156,55 @@ def test_bad_flags_exit_2_with_one_line(args: list[str], tmp_path: Any) -> None:
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
     assert not list(tmp_path.iterdir())  # nothing written
+
+
+FUZZ = ["-1", "0", "nan", "inf", "-inf", "1e999", "abc", "", "1,2", "0/0", "\x00", "9" * 40, "-0.5", "true"]
+
+
+def _command_configs() -> dict[str, type]:
+    from tpil.data.importers import ImportConfig
+    from tpil.data.merge import MergeConfig
+    from tpil.report import ReportConfig
+    from tpil.viz.figures import FiguresConfig
+
+    return {"collect": CollectConfig, "train": TrainConfig, "evaluate": EvaluateConfig,
+            "imitate": ImitateConfig, "reward-check": RewardCheckConfig, "reproduce": ReproduceCommand,
+            "demo": DemoConfig, "export-video": ExportVideoConfig, "import": ImportConfig,
+            "figures": FiguresConfig, "report": ReportConfig, "merge": MergeConfig}  # fmt: skip
+
+
+@pytest.mark.parametrize("command", sorted(_command_configs()))
+def test_fuzzed_flags_give_a_config_or_one_clean_refusal(command: str) -> None:
+    """Every flag of the command, each fuzz value: parsing and building the config either succeeds or
+    refuses with TpilError / argparse's exit 2, never another exception (which would be a traceback)."""
+    import argparse
+    import contextlib
+    import io
+
+    from tpil import cli
+
+    ap = cli.build_parser()
+    sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
+    valid = {"import": ["ftpv", "src"], "reproduce": ["--table", "1"], "collect": ["panda"]}
+    positional = [a for a in sub._actions if not a.option_strings and a.dest != "help"]
+    base = valid.get(command, ["x"] * len(positional))
+    required = [a for a in sub._actions if a.option_strings and a.required]
+    for a in required:
+        base += [a.option_strings[0], "x.h5"]
+    flags = [a for a in sub._actions if a.option_strings and a.nargs is None and a.dest != "help"]
+    config_from_args_ok = 0
+    for action in flags:
+        for value in FUZZ:
+            argv = [command, *base, action.option_strings[0], value]
+            try:
+                with contextlib.redirect_stderr(io.StringIO()):
+                    ns = ap.parse_args(argv)
+                from tpil.cliconfig import config_from_args
+
+                config_from_args(_command_configs()[command], ns)
+                config_from_args_ok += 1
+            except SystemExit as e:
+                assert e.code == 2, (argv, e.code)
+            except TpilError as e:
+                assert "\n" not in str(e), argv
+    assert config_from_args_ok > 0  # the fixed arguments are valid: the fuzzed flag is what gets refused
