@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -112,6 +113,20 @@ def run_export_video(cfg: ExportVideoConfig) -> None:
 
 
 # --- train / evaluate --------------------------------------------------------------------------------
+def _torchrun(nproc: int) -> None:
+    """Run this same ``tpil train`` command under torchrun with ``nproc`` processes on this machine."""
+    import subprocess
+
+    argv = sys.argv[1:]
+    i = argv.index("--nproc")
+    argv = argv[:i] + argv[i + 2 :]
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}",
+           "-m", "tpil.cli", *argv]  # fmt: skip
+    code = subprocess.run(cmd).returncode
+    if code:
+        raise SystemExit(code)
+
+
 def run_train(a: argparse.Namespace) -> None:
     from tpil.cliconfig import config_from_args
     from tpil.evaluate import format_table
@@ -120,7 +135,20 @@ def run_train(a: argparse.Namespace) -> None:
     preset = {"recon": False, "permute": "none"} if a.tc_only else {}
     a.__dict__.update(preset)
     cfg = config_from_args(TrainConfig, a)
+    if a.nproc < 1:
+        raise TpilError(f"--nproc must be at least 1, got {a.nproc}")
+    if a.nproc > 1 and "WORLD_SIZE" not in os.environ:
+        from tpil.train import uses_h_groups
+
+        h_groups = cfg.h_groups if uses_h_groups(cfg) else 0
+        if cfg.groups % a.nproc or h_groups % a.nproc:
+            raise TpilError(f"--groups {cfg.groups} and --h-groups {h_groups} must be multiples of {a.nproc} "
+                            "(--nproc): each process trains an equal slice of the global batch")  # fmt: skip
+        _torchrun(a.nproc)
+        return
     result = train(cfg, resume=a.resume, overwrite=a.overwrite, progress=not a.quiet)
+    if not result:  # a rank other than 0 of a distributed run: rank 0 reports
+        return
     print(format_table([(cfg.out, result)]))
     print(f"run saved in {cfg.out} ({result['train_seconds']:.0f} s)")
 
@@ -407,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
         "export-video", ExportVideoConfig, "write an mp4/GIF grid of all views of one trajectory", ("file",)
     )
     t = command("train", TrainConfig, "train a representation (dual AE or TCN) on a dataset's train split")
+    t.add_argument("--nproc", type=int, default=1, help="processes (torchrun on this machine; default 1)")
     t.add_argument("--tc-only", action="store_true", help="L_tc alone (Table II): --no-recon --permute none")
     t.add_argument("--resume", action="store_true", help="continue the run in --out up to --steps")
     t.add_argument("--overwrite", **overwrite)

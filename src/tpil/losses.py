@@ -107,6 +107,18 @@ def derangement(groups: int, k: int, generator: torch.Generator | None = None) -
     return (partner + torch.arange(groups)[:, None] * k).reshape(-1)
 
 
+def derangement_rows(
+    groups_total: int, k: int, generator: torch.Generator | None, rows: torch.Tensor | None
+) -> torch.Tensor:
+    """:func:`derangement` drawn for all ``groups_total`` groups, restricted to ``rows`` (None: all) and
+    re-indexed to those rows' items: a slice of a global batch gets the permutation the whole batch would."""
+    full = derangement(groups_total, k, generator)
+    if rows is None:
+        return full
+    local = full.reshape(groups_total, k)[rows] - (rows * k)[:, None]
+    return (local + torch.arange(len(rows))[:, None] * k).reshape(-1)
+
+
 @fp32
 def triplet(
     anchor: torch.Tensor, positive: torch.Tensor, negative: torch.Tensor, margin: float

@@ -57,6 +57,9 @@ class Batch:
     pair partner, ``1..pos_window`` steps away; on trajectories too short for K/2 disjoint pairs the last
     items are paired as drawn);
     h_tpv: (G2, M, H, W, 3) one timestep, M views; h_view: (G2, M).
+    rows, h_rows: which groups of the global batch these are (a rank of a distributed run holds a slice;
+    None: all of them), of ``groups_total`` and ``h_groups_total``: the objectives draw their permutations
+    for the whole global batch and keep their rows, so any number of ranks trains on the same numbers.
     """
 
     fpv: np.ndarray
@@ -68,6 +71,19 @@ class Batch:
     positive: np.ndarray
     h_tpv: np.ndarray
     h_view: np.ndarray
+    rows: np.ndarray | None = None
+    groups_total: int = 0
+    h_rows: np.ndarray | None = None
+    h_groups_total: int = 0
+
+    def shard(self, rank: int, world: int) -> Batch:
+        """This rank's groups (``rank, rank + world, ...``) of the global batch."""
+        g, g2 = self.fpv.shape[0], self.h_tpv.shape[0]
+        if g % world or g2 % world:
+            raise ValueError(f"groups {g} and h_groups {g2} must divide among {world} ranks")
+        r, r2 = np.arange(rank, g, world), np.arange(rank, g2, world)
+        return Batch(self.fpv[r], self.tpv[r], self.t[r], self.view[r], self.traj[r], self.neg_mask[r],
+                     self.positive[r], self.h_tpv[r2], self.h_view[r2], r, g, r2, g2)  # fmt: skip
 
 
 def shift_image(frames: np.ndarray, dy: int, dx: int) -> np.ndarray:

@@ -57,11 +57,17 @@ def dual_ae_objective(
         recons += [model.decode(h_f, v_f, "fpv"), model.decode(h_t, v_t, "tpv")]
         targets += [x_f, x_t]
     if model.v_dim > 0 and cfg.permute == "permute":
-        perm_v = losses.derangement(g, k, gen).to(dev)  # same TPV, other timestep
+        rows = None if b.rows is None else torch.from_numpy(b.rows)
+        perm_v = losses.derangement_rows(b.groups_total or g, k, gen, rows).to(
+            dev
+        )  # same TPV, other timestep
         r_v = model.decode(h_t, v_t[perm_v], "tpv")
         l_v = losses.permutation(r_v, x_t, per_pixel)
         g2, mv = b.h_tpv.shape[:2]
-        perm_h = losses.derangement(g2, mv, gen).to(dev)  # same timestep, other TPV
+        h_rows = None if b.h_rows is None else torch.from_numpy(b.h_rows)
+        perm_h = losses.derangement_rows(b.h_groups_total or g2, mv, gen, h_rows).to(
+            dev
+        )  # same timestep, other TPV
         r_h = model.decode(h_h[perm_h], v_h, "tpv")
         l_h = losses.permutation(r_h, x_h, per_pixel)
         l_perm = l_v + l_h

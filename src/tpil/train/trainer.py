@@ -26,7 +26,18 @@ from tpil.evaluate import evaluate_model
 from tpil.models import build, resolve_device
 from tpil.outputs import prepare_output_dir
 from tpil.train.config import TrainConfig, uses_h_groups
+from tpil.train.distributed import World
 from tpil.train.objectives import OBJECTIVES
+
+
+class _NoWriter:
+    """TensorBoard on the ranks that do not log."""
+
+    def add_scalar(self, *a: Any, **k: Any) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
 
 
 class TrainingDiverged(TpilError):
@@ -132,10 +143,19 @@ def train(
 ) -> dict[str, Any]:
     """Train one representation; returns the final test-split evaluation summary."""
     data = _load_data(cfg)
-    run = prepare_run(cfg, resume, overwrite)
-    torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
-    gen = seed_everything(cfg.seed)
     device = resolve_device(cfg.device)
+    world = World.from_env(device)
+    if world.size > 1:
+        if device.type == "cuda":
+            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        h_groups = cfg.h_groups if uses_h_groups(cfg) else 0
+        if cfg.groups % world.size or h_groups % world.size:
+            raise TpilError(f"--groups {cfg.groups} and --h-groups {h_groups} must be multiples of "
+                            f"the {world.size} processes (equal slices of the global batch)")  # fmt: skip
+    run = prepare_run(cfg, resume, overwrite) if world.main else Path(cfg.out)
+    world.barrier()  # the run directory exists before any rank reads it
+    torch.set_num_threads(cfg.threads or max(1, (os.cpu_count() or 1) // world.size))
+    gen = seed_everything(cfg.seed)
     model = build(cfg.model_spec(data.size)).to(device)  # initialised on the CPU: the same weights anywhere
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
@@ -153,14 +173,19 @@ def train(
                        [float(x) for x in meta.get("loss_history", [])])  # fmt: skip
     data_info = {**dataset_paths(cfg.data, run), "env_id": data.env_id, "image_size": data.size}
     config = {"train": asdict(cfg), "data": data_info, "model": cfg.model_spec(data.size).to_json()}
-    ckpt.write_json(run / ckpt.CONFIG, config)
+    if world.main:
+        ckpt.write_json(run / ckpt.CONFIG, config)
     t0 = time.perf_counter()
-    _loop(cfg, run, model, optimizer, gen, sampler, data.test, state, progress, device)
+    _loop(cfg, run, model, optimizer, gen, sampler, data.test, state, progress and world.main, device, world)
+    if not world.main:
+        world.close()
+        return {}
     final = evaluate_model(model, data.test)
     final["steps"] = cfg.steps
     final["train_seconds"] = time.perf_counter() - t0
     summary = {**final, "history": state.history, "loss_history": state.loss_history}
     ckpt.write_json(run / "train_summary.json", summary)
+    world.close()
     return final
 
 
@@ -175,11 +200,14 @@ def _loop(
     state: _State,
     progress: bool,
     device: torch.device,
+    world: World,
 ) -> None:
     """Steps ``state.start .. cfg.steps``: sample, objective, NaN guard, Adam, log, evaluate, checkpoint."""
     from torch.utils.tensorboard import SummaryWriter
 
-    writer = SummaryWriter(str(run / "tb"), purge_step=state.start if state.start else None)
+    writer: Any = (
+        SummaryWriter(str(run / "tb"), purge_step=state.start or None) if world.main else _NoWriter()
+    )
     objective = OBJECTIVES[cfg.model]
     good_step = state.start
 
@@ -195,13 +223,16 @@ def _loop(
     try:
         for step in bar:
             batch = sampler.sample()
+            local = batch if world.size == 1 else batch.shard(world.rank, world.size)
             model.train()
             with autocast(cfg, device):
-                loss, metrics = objective(model, batch, cfg, gen)
+                loss, metrics = objective(model, local, cfg, gen)
             _check_finite(loss, metrics, step, good_step, run)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            world.average_gradients(model)
             optimizer.step()
+            metrics = world.mean(metrics)
             state.loss_history.append(metrics["loss/total"])
             n_images += (
                 batch.fpv.shape[0] * batch.fpv.shape[1] * 2 + batch.h_tpv.shape[0] * batch.h_tpv.shape[1]
@@ -212,12 +243,12 @@ def _loop(
                     writer.add_scalar(key, val, done)
                 writer.add_scalar("speed/images_per_s", n_images / (time.perf_counter() - t0), done)
                 bar.set_postfix(loss=f"{metrics['loss/total']:.3g}")
-            if done % cfg.eval_every == 0 or done == cfg.steps:
+            if world.main and (done % cfg.eval_every == 0 or done == cfg.steps):
                 ev = evaluate_model(model, test)
                 for key in ("alignment_error", "cycle_error", "kendall_tau"):
                     writer.add_scalar(f"eval/{key}", ev[key], done)
                 state.history.append({"step": done, "alignment_error": ev["alignment_error"]})
-            if done % cfg.ckpt_every == 0 or done == cfg.steps:
+            if world.main and (done % cfg.ckpt_every == 0 or done == cfg.steps):
                 save(done)
                 good_step = done
     finally:
