@@ -275,3 +275,27 @@ def test_cli_train_evaluate_and_bad_runs(tiny_dataset: Path, tmp_path: Path) -> 
         assert r.returncode == 2, (args, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_lazy_frames_read_what_numpy_indexing_gives(tiny_dataset: Path) -> None:
+    from tpil.data.samplers import LazyFrames
+
+    with open_dataset(tiny_dataset) as ds:
+        traj = ds[ds.names[0]]
+        fpv, tpv = np.asarray(traj.fpv), np.asarray(traj.tpv)
+        lf, lt = LazyFrames(traj.fpv), LazyFrames(traj.tpv)
+        t = np.array([7, 2, 9, 2, 0])  # unsorted, with a repeat
+        np.testing.assert_array_equal(lf[t], fpv[t])
+        np.testing.assert_array_equal(lt[1, t], tpv[1, t])
+        np.testing.assert_array_equal(lt[np.array([2, 0]), 5], tpv[[2, 0], 5])
+        assert lt.shape == tpv.shape
+
+
+def test_streamed_training_gives_the_in_memory_numbers(tiny_dataset: Path, tmp_path: Path) -> None:
+    runs = {}
+    for mode in ("off", "on"):
+        cfg = dataclasses.replace(tiny_cfg(tiny_dataset, tmp_path / mode, steps=6), stream=mode, threads=1)
+        train(cfg, progress=False)
+        runs[mode] = json.loads((tmp_path / mode / "train_summary.json").read_text())
+    assert runs["on"]["loss_history"] == runs["off"]["loss_history"]
+    assert runs["on"]["alignment_error"] == runs["off"]["alignment_error"]

@@ -196,7 +196,7 @@ def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
         summary = json.loads((run / "train_summary.json").read_text())
     except (json.JSONDecodeError, KeyError):
         return None
-    want = {k: v for k, v in vars(TrainConfig(**kw)).items() if k not in ("threads", "device")}
+    want = {k: v for k, v in vars(TrainConfig(**kw)).items() if k not in ("threads", "device", "stream")}
     if {k: saved.get(k) for k in want} != want:
         return None
     return {k: summary[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}

@@ -22,13 +22,53 @@ from tpil.data.dataset import Dataset
 from tpil.errors import DatasetError
 
 
+class LazyFrames:
+    """An HDF5 frame array read on demand: ``frames[t_array]``, ``frames[view, t_array]`` and
+    ``frames[view_array, t]`` read only those frames (h5py wants sorted unique indices: the reads are
+    sorted and the result put back in the order asked)."""
+
+    def __init__(self, data: Any) -> None:
+        self.data = data
+        self.shape: tuple[int, ...] = tuple(data.shape)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        key = key if isinstance(key, tuple) else (key,)
+        arrays = [i for i, k in enumerate(key) if isinstance(k, np.ndarray | list)]
+        if not arrays:
+            return np.asarray(self.data[key])
+        if len(arrays) > 1:
+            raise IndexError("one index array per read")
+        axis = arrays[0]
+        uniq, inverse = np.unique(np.asarray(key[axis]), return_inverse=True)
+        read = list(key)
+        read[axis] = uniq.tolist()
+        block = np.asarray(self.data[tuple(read)])
+        out_axis = sum(1 for k in key[:axis] if not isinstance(k, int | np.integer))
+        return np.take(block, inverse.reshape(-1), axis=out_axis)
+
+
 @dataclass
 class FrameStore:
-    """The frames of one split, in memory. ``fpv[i]``: (T_i, H, W, 3); ``tpv[i]``: (V, T_i, H, W, 3)."""
+    """The frames of one split: ``fpv[i]``: (T_i, H, W, 3); ``tpv[i]``: (V, T_i, H, W, 3); in memory
+    (:meth:`load`) or read from the file as they are sampled (:meth:`stream`: for splits larger than
+    memory; the dataset must stay open)."""
 
     names: list[str]
-    fpv: list[np.ndarray]
-    tpv: list[np.ndarray]
+    fpv: list[Any]
+    tpv: list[Any]
+
+    @classmethod
+    def stream(cls, ds: Dataset, split: str) -> FrameStore:
+        names = list(ds.names) if split == "all" else ds.split_names(split)
+        if not names:
+            raise DatasetError(f"{ds.path}: the {split!r} split is empty; collect more trajectories")
+        return cls(names, [LazyFrames(ds[n].fpv) for n in names], [LazyFrames(ds[n].tpv) for n in names])
+
+    def nbytes(self) -> int:
+        return int(sum(np.prod(f.shape) + np.prod(t.shape) for f, t in zip(self.fpv, self.tpv, strict=True)))
 
     @classmethod
     def load(cls, ds: Dataset, split: str) -> FrameStore:

@@ -50,6 +50,9 @@ class TrainConfig:
     :param precision: ``fp32`` or ``bf16`` (CPU autocast).
     :param channels_last: NHWC memory format for the convolutions.
     :param threads: torch threads (0: all cores).
+    :param stream: read training frames from the file as they are sampled instead of loading the train
+        split: ``auto`` (when the split is larger than half the memory available), ``on`` or ``off``.
+        The same frames, the same numbers; for datasets larger than memory.
     :param device: auto (CUDA when torch sees a GPU), cpu or cuda; the CPU path is what tests and CI run.
     """
 
@@ -82,6 +85,7 @@ class TrainConfig:
     channels_last: bool = False
     threads: int = 0
     device: str = "auto"
+    stream: str = "auto"
 
     def __post_init__(self) -> None:
         """Every field that can be out of range is refused here, naming it (CLI, ``--set`` and Python)."""
@@ -97,6 +101,8 @@ class TrainConfig:
             raise TpilError(f"--permute must be one of {', '.join(PERMUTE_MODES)}, got {self.permute!r}")
         if self.pixel_scale not in ("image", "pixel"):
             raise TpilError(f"--pixel-scale must be image or pixel, got {self.pixel_scale!r}")
+        if self.stream not in ("auto", "on", "off"):
+            raise TpilError(f"--stream must be auto, on or off, got {self.stream!r}")
         resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
         if self.precision not in ("fp32", "bf16"):
             raise TpilError(f"--precision must be fp32 or bf16, got {self.precision!r}")

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 from tqdm import tqdm
@@ -65,7 +66,8 @@ def prepare_run(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
         changed = [
             f.name
             for f in fields(cfg)
-            if f.name not in ("steps", "out", "device") and getattr(old, f.name) != getattr(cfg, f.name)
+            if f.name not in ("steps", "out", "device", "stream")
+            and getattr(old, f.name) != getattr(cfg, f.name)
         ]
         if changed:
             raise TpilError(
@@ -91,14 +93,52 @@ class _Data:
     test: FrameStore
     env_id: str
     size: int
+    streamed: Any = None  # the open dataset a streamed train split reads from
+
+    def close(self) -> None:
+        if self.streamed is not None:
+            self.streamed.close()
+            self.streamed = None
+
+
+def available_memory() -> int:
+    """Bytes of memory available now (Linux: MemAvailable), or a large number where unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 1 << 62
+
+
+def _split_bytes(ds: Any, split: str) -> int:
+    return int(sum(np.prod(ds[n].fpv.shape) + np.prod(ds[n].tpv.shape) for n in ds.split_names(split)))
 
 
 def _load_data(cfg: TrainConfig) -> _Data:
-    with open_dataset(cfg.data) as ds:
+    ds = open_dataset(cfg.data)
+    try:
         size = ds.image_size
         if not ds.split_names("test"):
             raise DatasetError(f"{cfg.data}: has no test split; re-collect with --test-fraction > 0")
-        data = _Data(FrameStore.load(ds, "train"), FrameStore.load(ds, "test"), ds.env_id, size)
+        stream = cfg.stream == "on" or (
+            cfg.stream == "auto" and _split_bytes(ds, "train") > available_memory() // 2
+        )
+        train = FrameStore.stream(ds, "train") if stream else FrameStore.load(ds, "train")
+        data = _Data(train, FrameStore.load(ds, "test"), ds.env_id, size, ds if stream else None)
+    finally:
+        if not stream:
+            ds.close()
+    try:
+        _check_data(cfg, data)
+    except TpilError:
+        data.close()
+        raise
+    return data
+
+
+def _check_data(cfg: TrainConfig, data: _Data) -> None:
     if cfg.model != "tcn-single" and data.train.num_views < 1:
         raise DatasetError(f"{cfg.data}: --model {cfg.model} needs TPV views; the data has none")
     if uses_h_groups(cfg) and data.train.num_views < 2:
@@ -111,8 +151,7 @@ def _load_data(cfg: TrainConfig) -> _Data:
             f"--xi: {cfg.xi} steps is not shorter than the shortest training trajectory "
             f"({data.train.min_length} frames of {cfg.data}), so no frame would have a negative; lower it"
         )
-    cfg.model_spec(size)  # checks the image size before anything is written
-    return data
+    cfg.model_spec(data.size)  # checks the image size before anything is written
 
 
 @dataclass
@@ -143,6 +182,13 @@ def train(
 ) -> dict[str, Any]:
     """Train one representation; returns the final test-split evaluation summary."""
     data = _load_data(cfg)
+    try:
+        return _train(cfg, data, resume, overwrite, progress)
+    finally:
+        data.close()
+
+
+def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progress: bool) -> dict[str, Any]:
     device = resolve_device(cfg.device)
     world = World.from_env(device)
     if world.size > 1:
