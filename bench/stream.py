@@ -30,6 +30,8 @@ def make_big(source: str, copies: int, out: Path) -> int:
         n = 0
         for c in range(copies):
             for name in sorted(src["trajectories"]):
+                if c and src["trajectories"][name].attrs["split"] == "test":
+                    continue  # one copy of the test split: the benchmark is about the train split
                 src.copy(src["trajectories"][name], g, name=f"c{c:02d}_{name}")
                 n += 1
         dst.attrs["num_trajectories"] = n
@@ -44,8 +46,9 @@ t0 = time.perf_counter()
 cfg = TrainConfig(data={str(data)!r}, out={tmp + "/run-" + mode!r}, steps={steps}, eval_every={steps},
                   ckpt_every={steps}, stream={mode!r}, threads=0)
 r = train(cfg, progress=False)
-images = {steps} * (4 * 16 * 2 + 4 * 4)   # groups x k x (FPV + TPV) + h_groups x h_views
-print(json.dumps({{"images_per_s": images / r["train_seconds"], "wall_s": time.perf_counter() - t0,
+from tpil.viz.representation import read_scalars
+speed = read_scalars({tmp + "/run-" + mode!r} + "/tb")["speed/images_per_s"][-1][1]  # training steps only
+print(json.dumps({{"images_per_s": speed, "wall_s": time.perf_counter() - t0,
                   "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20}}))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
