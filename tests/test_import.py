@@ -160,3 +160,21 @@ def test_shards_merge_into_the_file_of_one_run(tmp_path: Path) -> None:
     assert not (tmp_path / "bad.h5").exists()
     with pytest.raises(TpilError, match="--shard must be i/n"):
         CollectConfig(shard="3/2")
+
+
+def test_compression_and_chunking_keep_the_frames(tmp_path: Path) -> None:
+    from tpil.data.collect import CollectConfig, collect
+
+    base = {"trajectories": 2, "views": 2, "size": 16, "workers": 1, "env_kwargs": {"max_steps": 4}}
+    collect(CollectConfig(**base, out=str(tmp_path / "lzf.h5")), progress=False)
+    collect(
+        CollectConfig(**base, out=str(tmp_path / "gz.h5"), compression="gzip", chunk_frames=1), progress=False
+    )
+    with open_dataset(tmp_path / "lzf.h5") as a, open_dataset(tmp_path / "gz.h5") as b:
+        g = b[b.names[0]].group
+        assert g["fpv"].compression == "gzip" and g["fpv"].chunks[0] == 1 and g["tpv"].chunks[:2] == (1, 1)
+        assert a[a.names[0]].group["fpv"].compression == "lzf"
+        for name in a.names:
+            np.testing.assert_array_equal(np.asarray(a[name].tpv), np.asarray(b[name].tpv))
+    with pytest.raises(TpilError, match="--compression"):
+        CollectConfig(compression="zip")

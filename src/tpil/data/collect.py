@@ -39,6 +39,8 @@ class CollectConfig:
         or ``unseen`` (other poses, to measure generalisation; Panda).
     :param shard: ``i/n``: record only trajectories i, i+n, i+2n, ... of the full run (the same names,
         seeds and split); ``tpil merge`` joins the shards into the file one run would have written.
+    :param compression: image compression in the file: lzf (fast), gzip (smaller) or none.
+    :param chunk_frames: frames per HDF5 chunk (1: cheapest random reads, for streaming large datasets).
     :param after_success: frames kept after the expert's first successful frame (0: the trajectory ends on
         it; negative: the full episode; ``None``: the env's ``demo_after_success`` default).
     """
@@ -56,6 +58,8 @@ class CollectConfig:
     after_success: int | None = None
     rig: str = "train"
     shard: str = ""
+    compression: str = "lzf"
+    chunk_frames: int = 16
 
     def __post_init__(self) -> None:
         """The checks that need no env (the env name and the number of views are checked by
@@ -73,6 +77,10 @@ class CollectConfig:
         if self.workers < 0:
             raise TpilError(f"--workers must be 0 (all cores) or more, got {self.workers}")
         self.shard_of()  # checks the form
+        if self.compression not in ("lzf", "gzip", "none"):
+            raise TpilError(f"--compression must be lzf, gzip or none, got {self.compression!r}")
+        if self.chunk_frames < 1:
+            raise TpilError(f"--chunk-frames must be at least 1, got {self.chunk_frames}")
 
     def shard_of(self) -> tuple[int, int]:
         """``(i, n)`` of ``--shard i/n``; ``(0, 1)`` for a whole run."""
@@ -255,7 +263,8 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
         attrs["tpv_cameras"] = rig
     if cfg.shard:
         attrs["shard"] = cfg.shard
-    with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs) as writer:
+    with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs, cfg.compression,
+                       cfg.chunk_frames) as writer:  # fmt: skip
         bar = tqdm(total=len(cfg.indices()), desc=f"collect {cfg.env}", unit="traj", disable=not progress)
         n_frames = 0
         for i, r in zip(cfg.indices(), _rollouts(cfg, env_id, after), strict=True):

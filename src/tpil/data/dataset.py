@@ -22,6 +22,7 @@ from tpil.errors import DatasetError, TpilError
 FORMAT = "tpil-multiview"
 FORMAT_VERSION = 1
 SPLITS = ("train", "test")
+COMPRESSIONS = ("lzf", "gzip", "none")
 
 
 def assign_split(names: list[str], test_fraction: float = 0.2, seed: int = 0) -> dict[str, str]:
@@ -80,6 +81,9 @@ class DatasetWriter:
     :param fps: frames per second of the recordings.
     :param config: JSON-serialisable description of how the data was made.
     :param overwrite: replace an existing ``path``; otherwise an existing file is refused.
+    :param compression: ``lzf`` (fast, the default), ``gzip`` (smaller, slower) or ``none``.
+    :param chunk_frames: frames per HDF5 chunk of each view (16; 1 makes random reads of single frames
+        cheapest, for streaming large datasets).
     """
 
     def __init__(
@@ -91,7 +95,15 @@ class DatasetWriter:
         config: Mapping[str, Any],
         overwrite: bool = False,
         attrs: Mapping[str, Any] | None = None,
+        compression: str = "lzf",
+        chunk_frames: int = 16,
     ) -> None:
+        if compression not in COMPRESSIONS:
+            raise TpilError(f"--compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}")
+        if chunk_frames < 1:
+            raise TpilError(f"--chunk-frames must be at least 1, got {chunk_frames}")
+        self.compression = None if compression == "none" else compression
+        self.chunk_frames = int(chunk_frames)
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise TpilError(f"--out: {self.path} already exists; pass --overwrite to replace it")
@@ -151,8 +163,9 @@ class DatasetWriter:
             raise ValueError("attrs['split'] must be 'train' or 'test'")
         g = self.group.create_group(name)
         h, w = fpv.shape[1:3]
-        g.create_dataset("fpv", data=fpv.astype(np.uint8), chunks=(min(T, 16), h, w, 3), compression="lzf")
-        g.create_dataset("tpv", data=tpv.astype(np.uint8), chunks=(1, min(T, 16), h, w, 3), compression="lzf")
+        c, z = min(T, self.chunk_frames), self.compression
+        g.create_dataset("fpv", data=fpv.astype(np.uint8), chunks=(c, h, w, 3), compression=z)
+        g.create_dataset("tpv", data=tpv.astype(np.uint8), chunks=(1, c, h, w, 3), compression=z)
         g.create_dataset("actions", data=actions)
         sg = g.create_group("state")
         for key, arr in states.items():
