@@ -22,7 +22,30 @@ from pathlib import Path
 import h5py
 
 
-def make_big(source: str, copies: int, out: Path) -> int:
+def _copy(src: h5py.Group, dst: h5py.Group, name: str, chunk: int, compression: str) -> None:
+    """One trajectory, re-chunked to ``chunk`` frames per chunk (0: as in the source)."""
+    if not chunk:
+        src.file.copy(src, dst, name=name)
+        return
+    g = dst.create_group(name)
+    for k, v in src.attrs.items():
+        g.attrs[k] = v
+    for key in src:
+        if key in ("fpv", "tpv"):
+            a = src[key][:]
+            chunks = (
+                (min(chunk, a.shape[0]), *a.shape[1:])
+                if key == "fpv"
+                else (1, min(chunk, a.shape[1]), *a.shape[2:])
+            )
+            g.create_dataset(
+                key, data=a, chunks=chunks, compression=None if compression == "none" else compression
+            )
+        else:
+            src.file.copy(src[key], g, name=key)
+
+
+def make_big(source: str, copies: int, out: Path, chunk: int = 0, compression: str = "lzf") -> int:
     with h5py.File(source, "r") as src, h5py.File(out, "w") as dst:
         for k, v in src.attrs.items():
             dst.attrs[k] = v
@@ -32,7 +55,7 @@ def make_big(source: str, copies: int, out: Path) -> int:
             for name in sorted(src["trajectories"]):
                 if c and src["trajectories"][name].attrs["split"] == "test":
                     continue  # one copy of the test split: the benchmark is about the train split
-                src.copy(src["trajectories"][name], g, name=f"c{c:02d}_{name}")
+                _copy(src["trajectories"][name], g, f"c{c:02d}_{name}", chunk, compression)
                 n += 1
         dst.attrs["num_trajectories"] = n
     return n
@@ -61,13 +84,20 @@ def main() -> None:
     ap.add_argument("--copies", type=int, default=10)
     ap.add_argument("--steps", type=int, default=40)
     ap.add_argument("--out", default="bench/stream.json")
+    ap.add_argument(
+        "--chunk-frames", type=int, default=0, help="re-chunk the copies (0: the source's chunks)"
+    )
+    ap.add_argument("--compression", default="lzf", help="with --chunk-frames: lzf | gzip | none")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(dir=Path(a.out).parent) as tmp:
         big = Path(tmp) / "big.h5"
         t0 = time.perf_counter()
-        n = make_big(a.source, a.copies, big)
+        n = make_big(a.source, a.copies, big, a.chunk_frames, a.compression)
         mib = big.stat().st_size / 2**20
-        print(f"{n} trajectories, {mib:.0f} MiB on disk ({time.perf_counter() - t0:.0f} s)")
+        layout = (
+            f"chunks of {a.chunk_frames} frames, {a.compression}" if a.chunk_frames else "the source's chunks"
+        )
+        print(f"{n} trajectories, {mib:.0f} MiB on disk, {layout} ({time.perf_counter() - t0:.0f} s)")
         rows = {mode: run_mode(big, mode, a.steps, tmp) for mode in ("off", "on")}
     base = rows["off"]["images_per_s"]
     print(f"{'train split':<12}{'images/s':>10}{'vs memory':>11}{'peak RSS GB':>13}{'wall s':>8}")

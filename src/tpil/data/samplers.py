@@ -42,12 +42,16 @@ class LazyFrames:
         if len(arrays) > 1:
             raise IndexError("one index array per read")
         axis = arrays[0]
-        uniq, inverse = np.unique(np.asarray(key[axis]), return_inverse=True)
-        read = list(key)
-        read[axis] = uniq.tolist()
-        block = np.asarray(self.data[tuple(read)])
+        idx = np.asarray(key[axis])
         out_axis = sum(1 for k in key[:axis] if not isinstance(k, int | np.integer))
-        return np.take(block, inverse.reshape(-1), axis=out_axis)
+        lo, hi = int(idx.min()), int(idx.max()) + 1
+        read = list(key)
+        if hi - lo <= 4 * len(idx):  # one contiguous slice and a numpy take: h5py's point lists are slow
+            read[axis] = slice(lo, hi)
+            return np.take(np.asarray(self.data[tuple(read)]), idx - lo, axis=out_axis)
+        uniq, inverse = np.unique(idx, return_inverse=True)
+        read[axis] = uniq.tolist()
+        return np.take(np.asarray(self.data[tuple(read)]), inverse.reshape(-1), axis=out_axis)
 
 
 @dataclass

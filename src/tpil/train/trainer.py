@@ -31,6 +31,47 @@ from tpil.train.distributed import World
 from tpil.train.objectives import OBJECTIVES
 
 
+class Prefetch:
+    """Draws the next batches on a background thread while the current step computes (a streamed split's
+    reads overlap the convolutions). Exactly ``count`` batches, in the sampler's order, each with the
+    sampler's state after its draw, which the checkpoint saves: the numbers are those of drawing inline."""
+
+    def __init__(self, sampler: MultiViewSampler, count: int, depth: int = 2) -> None:
+        import queue
+        import threading
+
+        self.queue: queue.Queue[Any] = queue.Queue(maxsize=depth)
+        self.halt = threading.Event()
+
+        def produce() -> None:
+            try:
+                for _ in range(count):
+                    item = (sampler.sample(), sampler.state())
+                    while not self.halt.is_set():
+                        try:
+                            self.queue.put(item, timeout=0.1)
+                            break
+                        except queue.Full:
+                            continue
+                    if self.halt.is_set():
+                        return
+            except BaseException as e:  # handed to the training thread
+                self.queue.put(e)
+
+        self.thread = threading.Thread(target=produce, name="tpil-prefetch", daemon=True)
+        self.thread.start()
+
+    def next(self) -> tuple[Any, dict[str, Any]]:
+        item = self.queue.get()
+        if isinstance(item, BaseException):
+            raise item
+        return item
+
+    def stop(self) -> None:
+        self.halt.set()
+        self.thread.join(timeout=5)
+
+
 class _NoWriter:
     """TensorBoard on the ranks that do not log."""
 
@@ -257,9 +298,12 @@ def _loop(
     objective = OBJECTIVES[cfg.model]
     good_step = state.start
 
+    batches = Prefetch(sampler, cfg.steps - state.start)
+    drawn = sampler.state()  # the sampler's state after the batches consumed so far
+
     def save(step: int) -> None:
         ckpt.save_weights(run, model)
-        meta = {"step": step, "sampler": sampler.state(), "history": state.history,
+        meta = {"step": step, "sampler": drawn, "history": state.history,
                 "loss_history": state.loss_history}  # fmt: skip
         ckpt.save_trainer(run, optimizer, gen, meta)
 
@@ -268,7 +312,7 @@ def _loop(
     t0, n_images = time.perf_counter(), 0
     try:
         for step in bar:
-            batch = sampler.sample()
+            batch, drawn = batches.next()
             local = batch if world.size == 1 else batch.shard(world.rank, world.size)
             model.train()
             with autocast(cfg, device):
@@ -298,6 +342,7 @@ def _loop(
                 save(done)
                 good_step = done
     finally:
+        batches.stop()
         bar.close()
         writer.close()
 
