@@ -159,6 +159,7 @@ def _split_bytes(ds: Any, split: str) -> int:
 
 def _load_data(cfg: TrainConfig) -> _Data:
     ds = open_dataset(cfg.data)
+    stream = False
     try:
         size = ds.image_size
         if not ds.split_names("test"):
