@@ -499,6 +499,17 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
 }
 
 
+_default_unraisable = sys.unraisablehook
+
+
+def _quiet_unraisable(u: Any) -> None:
+    """An interrupt that lands inside PyBullet's client constructor leaves a half-built client whose
+    ``__del__`` fails at exit; that is not an error of the run, so it prints nothing (others still do)."""
+    if "BulletClient.__del__" in repr(getattr(u, "object", "")):
+        return
+    _default_unraisable(u)
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, unwinding like Ctrl-C."""
 
@@ -513,6 +524,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
+    sys.unraisablehook = _quiet_unraisable
     try:
         COMMANDS[args.command](args)
     except TpilError as e:

@@ -7,7 +7,7 @@ processes made it. Workers each own one environment; the parent writes the HDF5 
 from __future__ import annotations
 
 import multiprocessing as mp
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -208,7 +208,7 @@ def _worker_rollout(args: tuple[int, int, int | None]) -> dict[str, Any]:
     return rollout(_WORKER["env"], _WORKER["expert"], seed, views, after)
 
 
-def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Iterator[dict[str, Any]]:
+def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Generator[dict[str, Any], None, None]:
     jobs = [(cfg.seed + i, cfg.views, after) for i in cfg.indices()]
     workers = cfg.workers or mp.cpu_count() or 1
     workers = max(1, min(workers, len(jobs)))
@@ -267,26 +267,31 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
                        cfg.chunk_frames) as writer:  # fmt: skip
         bar = tqdm(total=len(cfg.indices()), desc=f"collect {cfg.env}", unit="traj", disable=not progress)
         n_frames = 0
-        for i, r in zip(cfg.indices(), _rollouts(cfg, env_id, after), strict=True):
-            writer.write_trajectory(
-                names[i],
-                r["fpv"],
-                r["tpv"],
-                r["actions"],
-                r["states"],
-                {
-                    "seed": cfg.seed + i,
-                    "split": split[names[i]],
-                    "success": r["success"],
-                    "final_continuous_reward": r["final_continuous_reward"],
-                    "tpv_view_matrices": r["tpv_view_matrices"],
-                    "tpv_projection_matrices": r["tpv_projection_matrices"],
-                    "tpv_cameras": r["tpv_cameras"],
-                },
-            )
-            n_frames += r["fpv"].shape[0] * (1 + r["tpv"].shape[0])
-            bar.update(1)
-            bar.set_postfix(frames=n_frames)
+        rollouts = _rollouts(cfg, env_id, after)
+        try:
+            for i, r in zip(cfg.indices(), rollouts, strict=True):
+                writer.write_trajectory(
+                    names[i],
+                    r["fpv"],
+                    r["tpv"],
+                    r["actions"],
+                    r["states"],
+                    {
+                        "seed": cfg.seed + i,
+                        "split": split[names[i]],
+                        "success": r["success"],
+                        "final_continuous_reward": r["final_continuous_reward"],
+                        "tpv_view_matrices": r["tpv_view_matrices"],
+                        "tpv_projection_matrices": r["tpv_projection_matrices"],
+                        "tpv_cameras": r["tpv_cameras"],
+                    },
+                )
+                n_frames += r["fpv"].shape[0] * (1 + r["tpv"].shape[0])
+                bar.update(1)
+                bar.set_postfix(frames=n_frames)
+
+        finally:
+            rollouts.close()  # an interrupt stops the worker pool here, not at garbage collection
         bar.close()
     from tpil.data.dataset import open_dataset
 
