@@ -197,3 +197,18 @@ def test_trajectories_end_at_the_first_success(tmp_path: Path) -> None:
                 else:
                     assert t.length == default_max_steps("tpil/BlockWorldReach-v0") == 60
     assert [n + 3 for n in lengths[None]] == lengths[3]
+
+
+def test_privileged_state_observation_is_the_pillar_in_the_players_frame() -> None:
+    """--obs state in the block world: a pillar straight ahead at 3 m reads (ahead 3, left 0); after a
+    90-degree turn to the left it lies to the right (left -3); the trees follow as cell centres."""
+    env = BlockWorldReachEnv(image_size=16, observation="state", terminate_on_success=True)
+    assert env.observation_space.shape == (9 + 2 * len(env.trees),)
+    env.pillar = np.array([8, 5])  # centre (8.5, 5.5)
+    env.pos, env.yaw = np.array([5.5, 5.5]), 0.0
+    obs = env._obs()
+    np.testing.assert_allclose(obs[:9], [5.5, 5.5, 1, 0, 8.5, 5.5, 3.0, 0.0, 2.5], atol=1e-5)
+    np.testing.assert_allclose(obs[9:11], np.asarray(env.trees[0]) + 0.5)
+    env.yaw = 90.0
+    np.testing.assert_allclose(env._obs()[6:8], [0.0, -3.0], atol=1e-5)
+    env.close()

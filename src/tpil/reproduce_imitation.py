@@ -251,8 +251,6 @@ def reproduce_imitation(
     if cfg.table == "fig5":
         return _fig5(cfg, env, on_row)
     rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
-    if env != "panda":
-        rows = [r for r in rows if r.obs != "state"]
     all_rows = rows
     if cfg.table == "3":  # the table shows every variant measured so far: both policies, both extra rewards
         seen: dict[str, Row] = {}

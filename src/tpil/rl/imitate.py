@@ -281,8 +281,8 @@ def env_kwargs(env_id: str, cfg: ImitateConfig | None = None, observation: str =
     auto_grasp = True if cfg is None else cfg.auto_grasp
     if env_id == "tpil/PandaPick-v0":
         kw["auto_grasp"] = auto_grasp
-        if observation == "state":
-            kw["observation"] = "state"
+    if observation == "state":
+        kw["observation"] = "state"
     if cfg is not None and cfg.terminate_on_success:
         kw["terminate_on_success"] = True
     return kw
@@ -370,10 +370,6 @@ def _encoders_and_demo(cfg: ImitateConfig) -> tuple[Encoders, dict[str, Any]]:
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
     demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view)
-    if cfg.obs == "state" and demo["env_id"] != "tpil/PandaPick-v0":
-        raise TpilError(
-            f"--obs state: only tpil/PandaPick-v0 has a privileged observation, not {demo['env_id']}"
-        )
     return enc, demo
 
 

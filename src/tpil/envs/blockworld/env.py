@@ -83,6 +83,8 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
 
     :param image_size: image side (>= 16). :param max_steps: episode length.
     :param terminate_on_success: end the episode when the pillar is reached.
+    :param observation: ``"fpv"`` (the player's camera image) or ``"state"``: the privileged vector of
+        :func:`privileged_vector` and no rendering; for the PPO ceiling only.
     :param render_mode: ``"rgb_array"``: :meth:`render` returns a fixed overview camera.
     """
 
@@ -97,11 +99,17 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
         image_size: int = 64,
         max_steps: int = 60,
         terminate_on_success: bool = False,
+        observation: str = "fpv",
         render_mode: str | None = None,
         render_size: int = 256,
     ) -> None:
         self._init_common(image_size, max_steps, terminate_on_success, render_mode, render_size)
+        if observation not in ("fpv", "state"):
+            raise ValueError(f"observation must be 'fpv' or 'state', got {observation!r}")
+        self.observation = observation
         self.observation_space = spaces.Box(0, 255, (self.image_size, self.image_size, 3), dtype=np.uint8)
+        if observation == "state":
+            self.observation_space = spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float32)
         self.action_space = spaces.Discrete(len(ACTIONS))
         self.sim = Sim(timestep=1.0 / 240.0, substeps=1)
         self._fpv_projection = tuple(p.computeProjectionMatrixFOV(70.0, 1.0, 0.05, 40.0))
@@ -222,7 +230,7 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
         self._steps = 0
         self._start_progress(self._distance())
         self._continuous = self._progress(self._distance())
-        return self.render_fpv(), self._info(self.state())
+        return self._obs(), self._info(self.state())
 
     def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = int(action)
@@ -244,7 +252,7 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
         s = self.state()
         reward = -0.1 * s.distance + 10.0 * float(s.is_success)
         terminated = bool(self.terminate_on_success and s.is_success)
-        return self.render_fpv(), float(reward), terminated, self._steps >= self.max_steps, self._info(s)
+        return self._obs(), float(reward), terminated, self._steps >= self.max_steps, self._info(s)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -289,6 +297,11 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
         return self.sim.render(view, self._fpv_projection, size or self.image_size)
 
     # --- state -------------------------------------------------------------------------------------
+    def _obs(self) -> np.ndarray:
+        if self.observation == "state":
+            return privileged_vector(self.state(), self.trees)
+        return self.render_fpv()
+
     def state(self) -> BlockState:
         d = self._distance()
         i, j = self.pillar
@@ -311,3 +324,18 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
             "continuous_reward": s.continuous_reward,
             "proprio": proprio.astype(np.float32),  # the player's own position and heading
         }
+
+
+STATE_DIM = 9 + 2 * N_TREES
+
+
+def privileged_vector(s: BlockState, trees: list[tuple[int, int]]) -> np.ndarray:
+    """The player's position, heading (cos, sin) and the pillar's centre, the pillar's offset in the
+    player's own frame (ahead, left), its distance, and the tree cells' centres: what the oracle expert
+    plans with (float32, ``STATE_DIM``)."""
+    th = math.radians(s.player_yaw)
+    d = s.pillar_position[:2] - s.player_position[:2]
+    ahead, left = d[0] * math.cos(th) + d[1] * math.sin(th), -d[0] * math.sin(th) + d[1] * math.cos(th)
+    parts = [s.player_position[:2], [math.cos(th), math.sin(th)], s.pillar_position[:2], [ahead, left],
+             [s.distance], np.asarray(trees, dtype=np.float64).reshape(-1) + 0.5]  # fmt: skip
+    return np.concatenate(parts).astype(np.float32)
