@@ -121,9 +121,10 @@ def read_config(run: str | os.PathLike[str]) -> dict[str, Any]:
         config = json.loads((r / CONFIG).read_text())
     except json.JSONDecodeError as e:
         raise TpilError(f"{r / CONFIG}: not valid JSON ({e.msg} at line {e.lineno})") from None
-    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
-        raise TpilError(f"{r / CONFIG}: not a tpil run config (a JSON object with a model section); "
-                        "retrain the run or restore the file")  # fmt: skip
+    sections = ("model", "train", "data")
+    if not isinstance(config, dict) or not all(isinstance(config.get(k), dict) for k in sections):
+        raise TpilError(f"{r / CONFIG}: not a tpil run config (a JSON object with model, train and data "
+                        "sections); retrain the run or restore the file")  # fmt: skip
     return config
 
 

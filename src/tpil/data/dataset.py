@@ -57,18 +57,11 @@ def _is_tpil_dataset(path: Path) -> bool:
 def remove_stale_temps(path: Path) -> list[Path]:
     """Delete ``path.tmp-<pid>`` files left by writers that were killed (their pid is gone): a kill -9
     cannot clean up after itself, the next write to the same path does."""
-    removed = []
-    for tmp in path.parent.glob(f"{path.name}.tmp-*"):
-        pid = tmp.name.rsplit("-", 1)[-1]
-        if not pid.isdigit() or int(pid) == os.getpid():
-            continue
-        try:
-            os.kill(int(pid), 0)
-        except ProcessLookupError:
-            tmp.unlink(missing_ok=True)
-            removed.append(tmp)
-        except PermissionError:  # alive, someone else's
-            pass
+    from tpil.outputs import stale_temps
+
+    removed = stale_temps(path.parent, f"{path.name}.tmp-*")
+    for tmp in removed:
+        tmp.unlink(missing_ok=True)
     return removed
 
 
@@ -336,8 +329,8 @@ def open_dataset(path: str | os.PathLike[str]) -> Dataset:
         raise DatasetError(f"{p}: is a directory, not a tpil dataset (.h5 file)")
     try:
         f = h5py.File(p, "r")
-    except OSError:
-        raise DatasetError(f"{p}: not an HDF5 file; give a dataset written by `tpil collect`") from None
+    except OSError as e:
+        raise DatasetError(_unreadable(p, e)) from None
     fmt = f.attrs.get("format")
     if fmt != FORMAT:
         f.close()
@@ -358,10 +351,36 @@ def open_dataset(path: str | os.PathLike[str]) -> Dataset:
     return Dataset(p, f)
 
 
+def _unreadable(p: Path, e: OSError) -> str:
+    """Why h5py could not open ``p``, in words that point at the fix (an empty or cut-short file is not
+    "not HDF5": it was not finished)."""
+    size = p.stat().st_size
+    if size == 0:
+        return f"{p}: is empty (0 bytes); it was never written: collect or import it again"
+    if "truncated file" in str(e):
+        return (f"{p}: is a truncated HDF5 file ({size} bytes, fewer than its header records); it was cut "
+                "short while copying or writing: copy, collect or import it again")  # fmt: skip
+    return f"{p}: not an HDF5 file; give a dataset written by `tpil collect`"
+
+
+def _check_actions(where: str, g: h5py.Group, steps: int) -> None:
+    """``actions``: one row per frame, numbers, all finite (a NaN would pass silently into training)."""
+    if "actions" not in g:
+        raise DatasetError(f"{where} has no 'actions' array")
+    act = g["actions"]
+    if not act.shape or act.shape[0] != steps:
+        raise DatasetError(f"{where}: actions has shape {act.shape}, expected {steps} rows like its fpv")
+    if not np.issubdtype(act.dtype, np.number):
+        raise DatasetError(f"{where}: actions is {act.dtype}, expected numbers")
+    if np.issubdtype(act.dtype, np.floating) and not np.isfinite(act[()]).all():
+        raise DatasetError(f"{where}: actions holds NaN or infinite values")
+
+
 def check_layout(path: Path, f: h5py.File) -> None:
     """The structure every reader relies on, checked from metadata only (no frame is read): the root's
     ``env_id`` and integer ``image_size``, and per trajectory uint8 ``fpv`` (T, S, S, 3) and ``tpv``
-    (V, T, S, S, 3) of the same T and S, and a ``split``. The message names the trajectory and field."""
+    (V, T, S, S, 3) of the same T and S, finite numeric ``actions`` with T rows, and a ``split``. The message
+    names the trajectory and field. Only the small ``actions`` arrays are read, never a frame."""
     env = f.attrs.get("env_id")
     if not isinstance(env, str | bytes):
         raise DatasetError(
@@ -385,6 +404,7 @@ def check_layout(path: Path, f: h5py.File) -> None:
             raise DatasetError(
                 f"{where}: tpv has shape {tpv}, expected (V, {fpv[0]}, {s}, {s}, 3) like its fpv"
             )
+        _check_actions(where, g, fpv[0])
         if g.attrs.get("split") not in SPLITS:
             raise DatasetError(
                 f"{where}: attribute split is {g.attrs.get('split')!r}, expected train or test"

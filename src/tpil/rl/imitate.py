@@ -34,7 +34,7 @@ from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, run_dataset
 from tpil.models import load, resolve_device
-from tpil.outputs import check_output_dir, prepare_output_dir
+from tpil.outputs import check_output_dir, staged_output_dir
 from tpil.rl.config import THRESHOLDED, ImitateConfig
 from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
 
@@ -397,18 +397,31 @@ def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None,
 
 def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
     """PPO from one demonstration; writes the reward, the demonstration's codes, the best policy and
-    ``imitate.json`` into the output directory (:func:`load_imitation` reads them back)."""
+    ``imitate.json`` into the output directory (:func:`load_imitation` reads them back).
+
+    The directory is built under a temporary sibling name and moved into place only when ``imitate.json``
+    is written (:func:`tpil.outputs.staged_output_dir`): Ctrl-C, SIGTERM or an error leave no output
+    directory, a kill -9's leftover is removed by the next run, and an unfinished directory of tpil's
+    (no ``imitate.json``) is replaced without ``--overwrite``."""
     enc, demo = _encoders_and_demo(cfg)
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, run_dataset(cfg.run, enc.config)]
-    check_output_dir(out_arg, "imitate", inputs, overwrite)
+    check_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json")
     torch.set_num_threads(cfg.threads)
     reward, xi_r = _reward_of(cfg, enc, demo)
     T = episode_length(demo["env_id"], cfg.episode_length)
-    out = prepare_output_dir(out_arg, "imitate", inputs, overwrite)
+    with staged_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json") as out:
+        result = _train_policy(cfg, enc, demo, reward, xi_r, T, out, progress)
+        ckpt.write_json(out / "imitate.json", result)
+    return result
+
+
+def _train_policy(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: DemoReward | None,
+                  xi_r: float | None, T: int, out: Path, progress: bool) -> dict[str, Any]:  # fmt: skip
+    """PPO with the evaluation callback, then the best policy's final evaluation; writes the reward config,
+    the demonstration and the policy into ``out``; returns ``imitate.json``'s content."""
     train_env, eval_env = build_envs(cfg, enc, demo, reward, T)
-    reward_cfg = _reward_config(cfg, demo, xi_r, T, train_env)
-    ckpt.write_json(out / "reward_config.json", reward_cfg)
+    ckpt.write_json(out / "reward_config.json", _reward_config(cfg, demo, xi_r, T, train_env))
     demo_tensors = {"demo_h": torch.as_tensor(demo["h"]), "demo_frames": torch.as_tensor(demo["frames"])}
     save_file(demo_tensors, str(out / "demo.safetensors"))  # the frames: figures need no dataset either
     model = _ppo(cfg, train_env, out)
@@ -419,15 +432,16 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         model.learn(total_timesteps=cfg.steps, callback=cb, tb_log_name="ppo")
         train_seconds = time.perf_counter() - t0
         cb.evaluate()
+        assert cb.snapshot is not None
+        cb.snapshot.restore(model, eval_env)
+        final = run_episodes(eval_env, cfg.final_episodes, model, cfg.seed + 20_000)
     finally:
         bar.close()
+        model.logger.close()  # TensorBoard's files are complete before the directory moves
         train_env.close()
-    assert cb.snapshot is not None
-    cb.snapshot.restore(model, eval_env)
-    final = run_episodes(eval_env, cfg.final_episodes, model, cfg.seed + 20_000)
-    eval_env.close()
+        eval_env.close()
     save_file(cb.snapshot.tensors(), str(out / "policy.safetensors"))
-    result = {
+    return {
         **final,
         "best_step": cb.best_step,
         "steps": cfg.steps,
@@ -438,8 +452,6 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         "config": asdict(cfg),
         "history": cb.history,
     }
-    ckpt.write_json(out / "imitate.json", result)
-    return result
 
 
 class ImitationPolicy:

@@ -18,9 +18,11 @@ def pyplot() -> Any:
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 100) -> Path:
-    """Write ``fig`` to ``path`` through a temporary name and close it."""
+    """Write ``fig`` to ``path`` through a temporary name and close it; the folder is made here, so a
+    command that is refused before its first figure leaves no folder behind."""
     plt = pyplot()
     out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}{out.suffix}")
     try:
         fig.savefig(tmp, dpi=dpi)

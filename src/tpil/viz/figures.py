@@ -42,13 +42,15 @@ def kind_of(path: str | os.PathLike[str]) -> str:
 
 
 def _writable(out: Path) -> Path:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise TpilError(f"--out: cannot write to {out} ({e.strerror}); choose another folder") from None
+    """Refuse an ``--out`` that could not be created or written, creating nothing: each figure makes the
+    folder when it is saved (:func:`tpil.viz.common.save_figure`), after every input has been read."""
+    probe = out
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise TpilError(f"--out: {probe} is a file; give a folder for the figures")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise TpilError(f"--out: cannot write to {probe} (permission denied); choose another folder")
     return out
 
 
