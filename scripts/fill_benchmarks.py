@@ -1,6 +1,6 @@
 """Regenerate the tables of BENCHMARKS.md between their markers from the results JSON on disk:
 
-    python scripts/fill_benchmarks.py            # LADDER_TABLE, TABLE3_TABLE, REWARD_TABLE
+    python scripts/fill_benchmarks.py    # LADDER_, TABLE3_, REWARD_TABLE and the BW_ block-world ones
 
 Every figure in those tables comes from a result file; this keeps the markdown and the files in step.
 """
@@ -20,12 +20,14 @@ ROOT = Path(__file__).resolve().parents[1]
 REPS = {"ours": "ours 8-d v", "tcn-multi": "multi-view TCN", "tcn-single": "single-view TCN"}
 
 
-def reward_table() -> str:
+def reward_table(env_prefix: str = "panda") -> str:
     head = "| representation | demo | reward | expert | 30% random | 60% random | random | ordered |"
     lines = [head + " AUC (success) | Spearman (env return) |", "|---|---|---|---|---|---|---|---|---|---|"]
     found = []
     for f in (ROOT / "results" / "reward-check").glob("*/reward_check.json"):
         env, _, rest = f.parent.name.partition("-")
+        if env != env_prefix:
+            continue
         rep, _, demo = rest.rpartition("-")
         found.append(
             (list(REPS).index(rep), demo != "tpv", REPS[rep], demo.upper(), json.loads(f.read_text()))
@@ -41,14 +43,21 @@ def reward_table() -> str:
 def main() -> None:
     path = ROOT / "BENCHMARKS.md"
     text = path.read_text()
-    fills = {"REWARD_TABLE": reward_table()}
-    for marker, name in (("LADDER_TABLE", "tableladder.json"), ("TABLE3_TABLE", "table3.json")):
+    fills = {"REWARD_TABLE": reward_table(), "BW_REWARD_TABLE": reward_table("blockworld")}
+    for marker, name in (
+        ("LADDER_TABLE", "tableladder.json"),
+        ("TABLE3_TABLE", "table3.json"),
+        ("BW_LADDER_TABLE", "blockworld/tableladder.json"),
+        ("BW_TABLE3_TABLE", "blockworld/table3.json"),
+    ):
         f = ROOT / "results" / name
-        if f.exists():
+        if f.exists() and "rows" in json.loads(f.read_text()):
             fills[marker] = format_imitation_table(json.loads(f.read_text()))
     for marker, table in fills.items():
         pattern = re.compile(rf"(<!-- {marker} -->\n).*?(\n<!-- /{marker} -->)", re.S)
         if not pattern.search(text):
+            if marker.startswith("BW_"):  # the block-world sections come when their runs do
+                continue
             sys.exit(f"BENCHMARKS.md: marker {marker} not found")
         text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
     path.write_text(text)
