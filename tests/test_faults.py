@@ -15,6 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from cli_harness import assert_refused, cli, snapshot, train_tiny
 
 from tpil.data.dataset import open_dataset
 from tpil.errors import DatasetError
@@ -131,13 +132,7 @@ def test_resume_to_fewer_steps_is_refused_and_changes_nothing(tiny_dataset: Path
 
 @pytest.fixture(scope="module")
 def tiny_run(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from tpil.train import TrainConfig, train
-
-    run = tmp_path_factory.mktemp("faults") / "run"
-    cfg = TrainConfig(data=str(tiny_dataset), out=str(run), steps=1, k=4, xi=2, groups=1, h_groups=1,
-                      h_views=2, width=4)  # fmt: skip
-    train(cfg, progress=False)
-    return run
+    return train_tiny(tiny_dataset, tmp_path_factory.mktemp("faults") / "run")
 
 
 def _width_32(c: dict) -> dict:  # type: ignore[type-arg]
@@ -216,3 +211,52 @@ def test_json_never_holds_nan(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "x.json").read_text(), parse_constant=lambda c: pytest.fail(c)) == {
         "a": None, "b": [1.0, None], "c": None
     }  # fmt: skip
+
+
+def _no_test_split(src: Path, dst: Path) -> Path:
+    shutil.copy(src, dst)
+    with h5py.File(dst, "r+") as f:
+        for g in f["trajectories"].values():
+            g.attrs["split"] = "train"
+    return dst
+
+
+# (argv with {data} {run} {tmp}, what the one line must say)
+SMALL_CASES = [
+    (["train", "--data", "{data}", "--out", "{tmp}/r", "--xi", "1000", "--quiet"], "--xi"),
+    (["train", "--data", "{data}", "--out", "{tmp}/r", "--margin", "nan", "--quiet"], "--margin"),
+    (["train", "--data", "{data}", "--out", "{tmp}/r", "--seed", "-1", "--quiet"], "--seed"),
+    (["collect", "panda", "--seed", "-1", "--out", "{tmp}/d.h5"], "--seed"),
+    (["imitate", "{run}", "--vec", "bogus", "--out", "{tmp}/im"], "--vec"),
+    (["export-video", "{data}", "--traj", "traj_0000", "--fps", "-1", "--out", "{tmp}/v.gif"], "--fps"),
+    (["reproduce", "--table", "1", "--set", "h_groups=two", "--data", "{data}", "--out", "{tmp}/t"], "int"),
+    (["reproduce", "--table", "3", "--data", "{tmp}/train-only.h5", "--out", "{tmp}/t3"], "test split"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("args", "needle"), SMALL_CASES, ids=[f"{a[0]} {n}" for a, n in SMALL_CASES])
+def test_small_bad_inputs_are_one_line(
+    tiny_dataset: Path, tiny_run: Path, tmp_path: Path, args: list[str], needle: str
+) -> None:
+    _no_test_split(tiny_dataset, tmp_path / "train-only.h5")
+    before = snapshot(tmp_path)
+    r = cli(*[a.format(data=tiny_dataset, run=tiny_run, tmp=tmp_path) for a in args])
+    assert_refused(r, needle)
+    assert snapshot(tmp_path) == before
+
+
+def test_a_run_moved_with_its_data_is_evaluated_from_another_cwd(
+    tiny_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """config.json keeps the dataset's path from the run: move both, delete the original, cd elsewhere."""
+    first = tmp_path / "first"
+    (first / "data").mkdir(parents=True)
+    shutil.copy(tiny_dataset, first / "data" / "d.h5")
+    train_tiny(first / "data" / "d.h5", first / "runs" / "r")
+    shutil.move(first, tmp_path / "moved")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    r = cli("evaluate", tmp_path / "moved" / "runs" / "r", "--no-probes")
+    assert r.code == 0 and "alignment" in r.out, r.err
+    assert (tmp_path / "moved" / "runs" / "r" / "eval.json").exists() and not list(elsewhere.iterdir())
