@@ -6,6 +6,7 @@ directories x 3 commands, a fraction of a second each."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -135,6 +136,12 @@ def _config(text: str) -> Callable[[Path, Path], None]:
     return lambda run, good_run: (run / "config.json").write_text(text)
 
 
+def _wrong_types(run: Path, good_run: Path) -> None:
+    """A valid model section, but train and data sections that are not objects."""
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**config, "train": [], "data": 1}))
+
+
 def _truncate_weights(run: Path, good_run: Path) -> None:
     w = run / "model.safetensors"
     w.write_bytes(w.read_bytes()[: w.stat().st_size // 2])
@@ -144,11 +151,7 @@ def _truncate_weights(run: Path, good_run: Path) -> None:
 RUNS: dict[str, tuple[Callable[[Path, Path], None], str, str]] = {
     "config.json missing": (lambda run, good_run: (run / "config.json").unlink(), "run", "config.json"),
     "config.json not JSON": (_config("{model: 1"), "config.json", "not valid JSON"),
-    "config.json of wrong types": (
-        _config('{"model": {"name": 5}, "train": [], "data": 1}'),
-        "config.json",
-        "not a tpil run config",
-    ),  # fmt: skip
+    "config.json of wrong types": (_wrong_types, "config.json", "not a tpil run config"),
     "weights empty": (
         lambda run, good_run: (run / "model.safetensors").write_bytes(b""),
         "model.safetensors",
