@@ -68,3 +68,10 @@ def point_run_at(run: Path, data: Path) -> None:
     config["data"] = {**config["data"], "path": str(data.resolve())}
     config["data"].pop("path_from_run", None)
     (run / "config.json").write_text(json.dumps(config))
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for a child that a test Ctrl-Cs: a job started in the background by a non-interactive
+    shell inherits SIGINT ignored (POSIX), and Python then installs no Ctrl-C handler; restore the default
+    that a terminal's foreground job has."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -15,7 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from cli_harness import assert_refused, cli, snapshot, train_tiny
+from cli_harness import assert_refused, cli, default_sigint, snapshot, train_tiny
 
 from tpil.data.dataset import open_dataset
 from tpil.errors import DatasetError
@@ -189,7 +189,12 @@ def test_ctrl_c_to_a_parallel_collect_stops_cleanly(tmp_path: Path) -> None:
     args = [*TPIL, "collect", "panda", "--trajectories", "40", "--views", "2", "--size", "16",
             "--workers", "2", "--quiet", "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(
-        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=default_sigint,
     )
     deadline = time.time() + 180
     while not list(tmp_path.glob("d.h5.tmp-*")):

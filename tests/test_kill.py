@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from cli_harness import default_sigint
 from safetensors.numpy import load_file
 
 pytestmark = pytest.mark.slow
@@ -34,7 +35,7 @@ def interrupt(args: list[str | Path], started: Callable[[], bool], delay: float,
     """Start ``tpil ARGS``, wait until ``started()`` (or the process ends), ``delay`` seconds more, then send
     ``sig`` to its whole process group (as a terminal's Ctrl-C or a batch system's kill would)."""
     proc = subprocess.Popen([*TPIL, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True, preexec_fn=_default_sigint)  # fmt: skip
+                            text=True, start_new_session=True, preexec_fn=default_sigint)  # fmt: skip
     deadline = time.time() + 300
     while not started() and proc.poll() is None:
         assert time.time() < deadline, "never started"
@@ -44,12 +45,6 @@ def interrupt(args: list[str | Path], started: Callable[[], bool], delay: float,
         os.killpg(proc.pid, sig)
     out, err = proc.communicate(timeout=120)
     return subprocess.CompletedProcess(args, proc.returncode, out, err)
-
-
-def _default_sigint() -> None:
-    """A job started in the background by a non-interactive shell inherits SIGINT ignored (POSIX), and
-    Python then installs no Ctrl-C handler: restore the default, as a terminal's foreground job has it."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _killed(r: subprocess.CompletedProcess[str]) -> bool:
