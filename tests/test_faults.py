@@ -130,6 +130,32 @@ def test_resume_to_fewer_steps_is_refused_and_changes_nothing(tiny_dataset: Path
     assert json.loads(before)["train"]["steps"] == 4
 
 
+@pytest.mark.parametrize(
+    ("damage", "name"),
+    [("not json", "trainer.json"), ("", "trainer.safetensors"), (None, "trainer.json")],
+    ids=["invalid json", "empty tensors", "missing"],
+)
+def test_resume_from_a_damaged_trainer_checkpoint_is_one_line(
+    tiny_dataset: Path, tmp_path: Path, damage: str | None, name: str
+) -> None:
+    """--resume reads the optimiser and RNG state: a missing or damaged checkpoint names the run and says
+    to train again, and leaves the run's files as they were."""
+    import dataclasses
+
+    from tpil.errors import TpilError
+    from tpil.train import TrainConfig, train
+
+    cfg = TrainConfig(data=str(tiny_dataset), out=str(tmp_path / "r"), steps=2, k=4, xi=2, groups=1,
+                      h_groups=1, h_views=2, width=4, ckpt_every=2)  # fmt: skip
+    train(cfg, progress=False)
+    f = tmp_path / "r" / name
+    f.unlink() if damage is None else f.write_text(damage)
+    before = {p.name: p.read_bytes() for p in (tmp_path / "r").iterdir() if p.is_file()}
+    with pytest.raises(TpilError, match="trainer checkpoint .* missing or damaged.*without --resume"):
+        train(dataclasses.replace(cfg, steps=4), resume=True, progress=False)
+    assert {p.name: p.read_bytes() for p in (tmp_path / "r").iterdir() if p.is_file()} == before
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return train_tiny(tiny_dataset, tmp_path_factory.mktemp("faults") / "run")

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from tpil.errors import TpilError
@@ -94,8 +95,24 @@ def save_trainer(
 
 
 def load_trainer(run: Path, optimizer: torch.optim.Optimizer, generator: torch.Generator) -> dict[str, Any]:
-    meta = json.loads((run / TRAINER_JSON).read_text())
-    tensors = load_file(str(run / TRAINER))
+    """The optimiser, RNG and sampler state of ``--resume``; a missing or damaged checkpoint is one line."""
+    try:
+        meta = json.loads((run / TRAINER_JSON).read_text())
+        tensors = load_file(str(run / TRAINER))
+        if not isinstance(meta, dict) or not isinstance(meta.get("param_groups"), list):
+            raise ValueError("no param_groups")
+        return _restore(meta, tensors, optimizer, generator)
+    except (OSError, ValueError, KeyError, TypeError, RuntimeError, SafetensorError) as e:
+        raise TpilError(
+            f"{run}: its trainer checkpoint ({TRAINER_JSON}, {TRAINER}) is missing or damaged ({e}); "
+            "train again without --resume"
+        ) from None
+
+
+def _restore(
+    meta: dict[str, Any], tensors: dict[str, torch.Tensor], optimizer: torch.optim.Optimizer,
+    generator: torch.Generator,
+) -> dict[str, Any]:  # fmt: skip
     state: dict[int, dict[str, Any]] = {}
     for name, val in tensors.items():
         if name.startswith("optim."):
