@@ -207,8 +207,12 @@ def _umask() -> int:
     return m
 
 
-def test_ctrl_c_to_a_parallel_collect_stops_cleanly(tmp_path: Path) -> None:
-    """Ctrl-C in a terminal reaches the whole process group: the workers ignore it, the parent unwinds."""
+@pytest.mark.parametrize(
+    "wait", [1.0, *(pytest.param(w, marks=pytest.mark.slow) for w in (0.1, 0.4, 2.0, 3.5))]
+)
+def test_ctrl_c_to_a_parallel_collect_stops_cleanly(tmp_path: Path, wait: float) -> None:
+    """Ctrl-C in a terminal reaches the whole process group: the workers ignore it, the parent unwinds.
+    The hang seen once in 5 tries depended on the moment: 5 moments (4 of them slow), each must end."""
     import os
 
     out = tmp_path / "d.h5"
@@ -226,7 +230,7 @@ def test_ctrl_c_to_a_parallel_collect_stops_cleanly(tmp_path: Path) -> None:
     while not list(tmp_path.glob("d.h5.tmp-*")):
         assert proc.poll() is None and time.time() < deadline
         time.sleep(0.05)
-    time.sleep(1.0)  # the workers are recording
+    time.sleep(wait)  # the workers are starting or recording
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=90)
     assert proc.returncode == 130 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
