@@ -351,3 +351,14 @@ def test_absorbing_success_pays_the_remaining_steps() -> None:
     _, r, d, _ = env.step(act)  # env 1 is truncated by the time limit at t = 3: no bonus either
     assert d.tolist() == [False, True]
     np.testing.assert_allclose(r[1], 400 / np.sqrt(1000 * 200), rtol=1e-6)
+
+
+def test_evaluation_is_greedy_for_continuous_actions_and_sampled_for_discrete() -> None:
+    """Panda's Box actions take the Gaussian's mean; the block world's six moves are sampled (an argmax can
+    repeat a blocked move for the rest of the episode)."""
+    from gymnasium import spaces
+
+    from tpil.rl.imitate import greedy
+
+    assert greedy(spaces.Box(-1.0, 1.0, (4,)))
+    assert not greedy(spaces.Discrete(6))

@@ -149,10 +149,18 @@ def calibrate_xi(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[np.ndarra
     return float(np.quantile(np.concatenate(cos), quantile))
 
 
+def greedy(action_space: spaces.Space[Any]) -> bool:
+    """Whether evaluation takes the policy's most likely action: yes for continuous actions (the Gaussian's
+    mean), no for discrete ones, which are sampled: an argmax over a few discrete moves can repeat one
+    that is blocked forever (measured in the block world: the argmax policy 0.60, its own samples 0.91)."""
+    return isinstance(action_space, spaces.Box)
+
+
 def run_episodes(venv: VecEnv, episodes: int, policy: Any | None, seed: int) -> dict[str, Any]:
     """Roll out ``episodes`` episodes, a fixed share per env (so short, successful episodes are not
     over-counted); success if the task was solved at any step; the continuous reward of the final step (a
-    running best). ``policy=None`` acts uniformly at random."""
+    running best). ``policy=None`` acts uniformly at random; a policy acts as :func:`greedy` says."""
+    deterministic = greedy(venv.action_space)
     venv.seed(seed)
     venv.action_space.seed(seed)
     obs = venv.reset()
@@ -168,7 +176,7 @@ def run_episodes(venv: VecEnv, episodes: int, policy: Any | None, seed: int) -> 
         if policy is None:
             actions = np.stack([venv.action_space.sample() for _ in range(n)])
         else:
-            actions, _ = policy.predict(obs, deterministic=True)
+            actions, _ = policy.predict(obs, deterministic=deterministic)
         obs, rewards, dones, infos = venv.step(actions)
         ret_sum += rewards
         for i, info in enumerate(infos):
@@ -498,8 +506,11 @@ class ImitationPolicy:
         z = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / np.sqrt(self.obs_var + 1e-8)
         return np.clip(z, -10.0, 10.0).astype(np.float32)
 
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Actions for a batch of raw observations (B, obs_dim)."""
+    def act(self, obs: np.ndarray, deterministic: bool | None = None) -> np.ndarray:
+        """Actions for a batch of raw observations (B, obs_dim); by default as the evaluation acts
+        (:func:`greedy`)."""
+        if deterministic is None:
+            deterministic = greedy(self.policy.action_space)
         actions, _ = self.policy.predict(self.normalise(obs), deterministic=deterministic)
         return np.asarray(actions)
 

@@ -14,8 +14,8 @@ from tpil.rl.reward import EmbeddingReward
 
 
 def replay_episode(out: str | Path, seed: int = 30_000) -> dict[str, Any]:
-    """One episode of the run's best policy (deterministic): per step the learned reward, the cosine to
-    the demonstration's frame of that step, the env's reward and success."""
+    """One episode of the run's best policy (acting as its evaluation did): per step the learned reward,
+    the cosine to the demonstration's frame of that step, the env's reward and success."""
     pol = load_imitation(out)
     rc = pol.reward_config
     cfg = ImitateConfig(**ckpt.read_json(Path(out) / "imitate.json")["config"])
