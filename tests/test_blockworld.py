@@ -195,7 +195,7 @@ def test_trajectories_end_at_the_first_success(tmp_path: Path) -> None:
                 elif after == 3:
                     assert first == t.length - 4 and success[first:].all()
                 else:
-                    assert t.length == default_max_steps("tpil/BlockWorldReach-v0") == 60
+                    assert t.length == default_max_steps("tpil/BlockWorldReach-v0") == 100
     assert [n + 3 for n in lengths[None]] == lengths[3]
 
 

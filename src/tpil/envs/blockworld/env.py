@@ -97,7 +97,7 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
     def __init__(
         self,
         image_size: int = 64,
-        max_steps: int = 60,
+        max_steps: int = 100,
         terminate_on_success: bool = False,
         observation: str = "fpv",
         render_mode: str | None = None,
@@ -336,6 +336,11 @@ def privileged_vector(s: BlockState, trees: list[tuple[int, int]]) -> np.ndarray
     th = math.radians(s.player_yaw)
     d = s.pillar_position[:2] - s.player_position[:2]
     ahead, left = d[0] * math.cos(th) + d[1] * math.sin(th), -d[0] * math.sin(th) + d[1] * math.cos(th)
-    parts = [s.player_position[:2], [math.cos(th), math.sin(th)], s.pillar_position[:2], [ahead, left],
-             [s.distance], np.asarray(trees, dtype=np.float64).reshape(-1) + 0.5]  # fmt: skip
+    parts: list[np.ndarray] = [
+        np.asarray(s.player_position[:2], dtype=np.float64),
+        np.array([math.cos(th), math.sin(th)]),
+        np.asarray(s.pillar_position[:2], dtype=np.float64),
+        np.array([ahead, left, s.distance]),
+        np.asarray(trees, dtype=np.float64).reshape(-1) + 0.5,
+    ]
     return np.concatenate(parts).astype(np.float32)
