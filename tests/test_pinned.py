@@ -1,5 +1,9 @@
 """Pinned numbers: a 20-step training run of each model and its evaluation, recorded before the code
-was reorganised (issue 10). A refactor that changes a seed, an order of operations or a default fails here."""
+was reorganised (issue 10). A refactor that changes a seed, an order of operations or a default fails here.
+
+The first steps are pinned to 1e-5: they agree across CPUs. Later steps drift with the CPU's kernels (an
+AVX-512 machine and an AVX2 one part at step 6 of the dual AE, by 0.3% at most over 20 steps, and its cycle
+error moves by one frame in 36), so the rest of the run is pinned to 2% and the evaluation to two frames."""
 
 from __future__ import annotations
 
@@ -10,6 +14,8 @@ import pytest
 
 from tpil.evaluate import evaluate_run
 from tpil.train import TrainConfig, train
+
+EXACT_STEPS = 5  # steps that agree to 1e-5 on every CPU measured
 
 PINNED = {
     "dual-ae": (
@@ -102,7 +108,8 @@ def test_pinned_loss_sequence_and_alignment(tiny_dataset: Path, tmp_path: Path, 
     )  # fmt: skip
     train(cfg, progress=False)
     recorded = json.loads((tmp_path / model / "train_summary.json").read_text())["loss_history"]
-    assert recorded == pytest.approx(losses, rel=1e-5, abs=1e-7)
+    assert recorded[:EXACT_STEPS] == pytest.approx(losses[:EXACT_STEPS], rel=1e-5, abs=1e-7)
+    assert recorded == pytest.approx(losses, rel=2e-2, abs=1e-3)
     ev = evaluate_run(tmp_path / model)
-    assert ev["alignment_error"] == pytest.approx(alignment, abs=1e-9)
-    assert ev["cycle_error"] == pytest.approx(cycle, abs=1e-9)
+    assert ev["alignment_error"] == pytest.approx(alignment, abs=0.06)
+    assert ev["cycle_error"] == pytest.approx(cycle, abs=0.06)

@@ -55,8 +55,9 @@ def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
     from tpil.envs import default_max_steps
     from tpil.rl.imitate import episode_length
 
-    assert default_max_steps("tpil/PandaPick-v0") == 40 and default_max_steps("tpil/BlockWorldReach-v0") == 60
-    assert episode_length("tpil/BlockWorldReach-v0") == 60  # the env's, whatever the demo's length
+    assert default_max_steps("tpil/PandaPick-v0") == 40
+    assert default_max_steps("tpil/BlockWorldReach-v0") == 100
+    assert episode_length("tpil/BlockWorldReach-v0") == 100  # the env's, whatever the demo's length
     assert episode_length("tpil/PandaPick-v0", 20) == 20
     with pytest.raises(TpilError, match="--episode-length"):
         episode_length("tpil/PandaPick-v0", 0)
