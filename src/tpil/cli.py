@@ -536,5 +536,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def entry() -> None:
+    """The ``tpil`` command. After an interrupt every command has already removed what it had half-written
+    (its ``finally`` blocks ran before ``main`` returned), so the process ends at once with 130 (or 143):
+    CPython keeps a flag when a KeyboardInterrupt passes through certain C-level calls (measured: 1 in 5
+    Ctrl-Cs landing 0.6-0.85 s into ``imitate``) and then ends the process by SIGINT after the exception
+    was handled, whatever ``main`` returned."""
+    import os
+
+    code = main()
+    if code in (130, 143):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
