@@ -178,3 +178,17 @@ def test_reproduce_all_end_to_end_on_a_tiny_set(tiny_dataset: Path, tmp_path: Pa
         [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, timeout=3000
     )
     assert again.returncode == 0 and "(0 run now)" in again.stdout, again.stdout[-2000:]
+
+
+def test_ladder_table_reads_its_curve_at_fifths_of_the_budget() -> None:
+    from tpil.reproduce_imitation import format_imitation_table
+
+    row = {"row": "(a) privileged state", "success_mean": 0.89, "success_std": 0.01,
+           "success_per_seed": [0.89, 0.9, 0.88], "curve": {"10000": 0.11, "20000": 0.74, "30000": 0.875,
+           "40000": 0.88, "50000": 0.87, "60000": 0.5}}  # fmt: skip
+    bw = format_imitation_table({"table": "ladder", "ppo_steps": 50_000, "rows": [row]}).splitlines()
+    assert "at 10k / 20k / 30k / 40k / 50k steps" in bw[0]
+    assert bw[2].endswith("| 0.11 / 0.74 / 0.88 / 0.88 / 0.87 |")  # 60k lies past the budget: not shown
+    panda = format_imitation_table({"table": "ladder", "ppo_steps": 100_000, "rows": [row]}).splitlines()
+    assert "at 20k / 40k / 60k / 80k / 100k steps" in panda[0]
+    assert panda[2].endswith("| 0.74 / 0.88 / 0.50 / - / - |")

@@ -356,11 +356,14 @@ def format_imitation_table(summary: dict[str, Any]) -> str:
                          f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} |")  # fmt: skip
         return "\n".join(lines)
     if summary["table"] == "ladder":
-        head = "| row | final success (mean +- std over its seeds) | per seed | evaluation success at 20k / "
-        lines = [head + "40k / 60k / 80k / 100k steps (mean over seeds) |", "|---|---|---|---|"]
+        every = int(summary.get("ppo_steps", 100_000)) // 5  # five points along the budget
+        marks = [every * i for i in range(1, 6)]
+        head = "| row | final success (mean +- std over its seeds) | per seed | evaluation success at "
+        head += " / ".join(f"{m // 1000}k" for m in marks) + " steps (mean over seeds) |"
+        lines = [head, "|---|---|---|---|"]
         for r in summary["rows"]:
             curve = {int(k): v for k, v in r["curve"].items()}
-            pts = " / ".join(f"{curve[k]:.2f}" if k in curve else "-" for k in range(20_000, 100_001, 20_000))
+            pts = " / ".join(f"{curve[k]:.2f}" if k in curve else "-" for k in marks)
             lines.append(f"| {r['row']} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | "
                          f"{', '.join(f'{s:.2f}' for s in r['success_per_seed'])} | {pts} |")  # fmt: skip
         return "\n".join(lines)
