@@ -1,6 +1,6 @@
 """Regenerate the tables of BENCHMARKS.md between their markers from the results JSON on disk:
 
-    python scripts/fill_benchmarks.py    # LADDER_, TABLE3_, REWARD_TABLE and the BW_ block-world ones
+    python scripts/fill_benchmarks.py    # LADDER_, TABLE3_, REWARD_, FIG5_TABLE and the BW_ block-world ones
 
 Every figure in those tables comes from a result file; this keeps the markdown and the files in step.
 """
@@ -49,14 +49,15 @@ def main() -> None:
         ("TABLE3_TABLE", "table3.json"),
         ("BW_LADDER_TABLE", "blockworld/tableladder.json"),
         ("BW_TABLE3_TABLE", "blockworld/table3.json"),
+        ("FIG5_TABLE", "fig5.json"),
     ):
         f = ROOT / "results" / name
-        if f.exists() and "rows" in json.loads(f.read_text()):
+        if f.exists() and {"rows", "points"} & set(json.loads(f.read_text())):
             fills[marker] = format_imitation_table(json.loads(f.read_text()))
     for marker, table in fills.items():
         pattern = re.compile(rf"(<!-- {marker} -->\n).*?(\n<!-- /{marker} -->)", re.S)
         if not pattern.search(text):
-            if marker.startswith("BW_"):  # the block-world sections come when their runs do
+            if marker.startswith(("BW_", "FIG5")):  # these sections come when their runs do
                 continue
             sys.exit(f"BENCHMARKS.md: marker {marker} not found")
         text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
