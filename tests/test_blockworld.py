@@ -147,6 +147,7 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     )
     r = imitate(cfg, progress=False)
     assert r["episodes"] == 2 and r["success_rate"] in (0.0, 0.5, 1.0)
+    assert r["config"]["gamma"] == 0.99  # the block world's discount, not Panda's 0.95
     from safetensors.numpy import load_file
 
     policy = load_file(str(run / "imitate-tpv" / "policy.safetensors"))

@@ -209,3 +209,17 @@ def test_fuzzed_flags_give_a_config_or_one_clean_refusal(command: str) -> None:
             except TpilError as e:
                 assert "\n" not in str(e), argv
     assert config_from_args_ok > 0  # the fixed arguments are valid: the fuzzed flag is what gets refused
+
+
+def test_ppo_discount_follows_the_envs_episode_length_unless_given() -> None:
+    from tpil.rl.config import ImitateConfig, RewardCheckConfig, env_gamma
+
+    assert env_gamma("tpil/PandaPick-v0") == 0.95  # 40-step episodes
+    assert env_gamma("tpil/BlockWorldReach-v0") == 0.99  # 100-step episodes
+    assert env_gamma("tpil/BlockWorldReach-v0", 0.9) == 0.9  # --gamma wins
+    assert ImitateConfig(run="r").gamma is None and RewardCheckConfig(run="r").gamma is None
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(TpilError, match="--gamma"):
+            ImitateConfig(run="r", gamma=bad)
+        with pytest.raises(TpilError, match="--gamma"):
+            RewardCheckConfig(run="r", gamma=bad)

@@ -14,6 +14,22 @@ LEARNED_REWARDS = ("paper", "cosine", "progress")
 THRESHOLDED = ("paper", "progress")  # the rewards that use the calibrated xi_r
 OBSERVATIONS = ("h", "h+proprio", "state")
 
+# PPO's discount per env, matched to its episode length: Panda's 40-step episodes learn with 0.95 (the
+# ladder's setting); the block world's 100-step episodes, where the expert needs up to 59 steps, with 0.99
+# (PPO on the privileged state, 3 seeds, 5e4 steps: 0.89 +- 0.01 with 0.95, 0.92 +- 0.04 with 0.99).
+ENV_GAMMA = {"tpil/PandaPick-v0": 0.95, "tpil/BlockWorldReach-v0": 0.99}
+DEFAULT_GAMMA = 0.95
+
+
+def env_gamma(env_id: str, requested: float | None = None) -> float:
+    """``requested`` when given, else the env's discount (:data:`ENV_GAMMA`)."""
+    return float(requested) if requested is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)
+
+
+def _check_gamma(gamma: float | None) -> None:
+    if gamma is not None and not (math.isfinite(gamma) and 0 < gamma <= 1):
+        raise TpilError(f"--gamma is out of range: {gamma} (a discount in (0, 1])")
+
 
 @dataclass(frozen=True)
 class ImitateConfig:
@@ -43,7 +59,7 @@ class ImitateConfig:
     :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
     :param n_steps: PPO rollout steps per env. :param batch_size: PPO minibatch.
     :param n_epochs: PPO epochs per rollout. :param learning_rate: Adam learning rate.
-    :param gamma: discount. :param ent_coef: entropy bonus.
+    :param gamma: discount (default: the env's, see :data:`ENV_GAMMA`). :param ent_coef: entropy bonus.
     :param episode_length: PPO episode length (default: the env's own; past the demonstration's end the
         time-indexed rewards compare with its last frame).
     :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
@@ -77,7 +93,7 @@ class ImitateConfig:
     batch_size: int = 256
     n_epochs: int = 10
     learning_rate: float = 3e-4
-    gamma: float = 0.95
+    gamma: float | None = None
     ent_coef: float = 0.0
     auto_grasp: bool = True
     device: str = "auto"
@@ -119,12 +135,9 @@ class ImitateConfig:
             raise TpilError(f"--log-std-init must be a number, got {self.log_std_init}")
         if self.vec not in ("subproc", "dummy"):
             raise TpilError(f"--vec must be subproc or dummy, got {self.vec!r}")
-        for name in ("learning_rate", "gamma"):
-            if not (
-                math.isfinite(getattr(self, name))
-                and 0 < getattr(self, name) <= (1 if name == "gamma" else 10)
-            ):
-                raise TpilError(f"--{name.replace('_', '-')} is out of range: {getattr(self, name)}")
+        if not (math.isfinite(self.learning_rate) and 0 < self.learning_rate <= 10):
+            raise TpilError(f"--learning-rate is out of range: {self.learning_rate}")
+        _check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
         if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
@@ -147,7 +160,7 @@ class RewardCheckConfig:
     :param episode_length: steps per episode (default: the env's).
     :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
-    :param gamma: the discount of that absorbing payment (``tpil imitate``'s).
+    :param gamma: the discount of that absorbing payment (default: ``tpil imitate``'s for the env).
     :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
     :param device: where the encoders run: auto (CUDA when torch sees a GPU), cpu or cuda.
     """
@@ -164,7 +177,7 @@ class RewardCheckConfig:
     xi_quantile: float = 0.2
     episode_length: int | None = None
     terminate_on_success: bool = True
-    gamma: float = 0.95
+    gamma: float | None = None
     out: str | None = None
     device: str = "auto"
 
@@ -184,8 +197,7 @@ class RewardCheckConfig:
             raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
         if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
             raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
-        if not (math.isfinite(self.gamma) and 0 < self.gamma <= 1):
-            raise TpilError(f"--gamma must be in (0, 1], got {self.gamma}")
+        _check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +35,7 @@ from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, run_dataset
 from tpil.models import load, resolve_device
 from tpil.outputs import check_output_dir, staged_output_dir
-from tpil.rl.config import THRESHOLDED, ImitateConfig
+from tpil.rl.config import THRESHOLDED, ImitateConfig, env_gamma
 from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
 
 
@@ -303,15 +303,16 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
     env_id = demo["env_id"]
     observation = "state" if cfg.obs == "state" else "fpv"
     kw = env_kwargs(env_id, cfg, observation)
+    gamma = env_gamma(env_id, cfg.gamma)
 
     def wrap(venv: VecEnv, training: bool) -> VecEnv:
         if cfg.obs != "state":
-            absorbing = (cfg.gamma, T) if cfg.terminate_on_success else None
+            absorbing = (gamma, T) if cfg.terminate_on_success else None
             venv = EmbeddingReward(
                 venv, enc.fpv, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
             )
         if cfg.normalize:
-            venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=training, gamma=cfg.gamma)
+            venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=training, gamma=gamma)
         return venv
 
     train_env = wrap(make_vec_env(env_id, enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw), True)
@@ -349,7 +350,7 @@ def _action_space_json(space: spaces.Space[Any]) -> dict[str, Any]:
     return {"type": "discrete", "n": int(space.n)}
 
 
-def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
+def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path, env_id: str) -> PPO:
     obs_shape = train_env.observation_space.shape
     assert obs_shape is not None
     continuous = isinstance(train_env.action_space, spaces.Box)
@@ -362,7 +363,7 @@ def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
         batch_size=min(cfg.batch_size, n_steps * cfg.n_envs),
         n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate,
-        gamma=cfg.gamma,
+        gamma=env_gamma(env_id, cfg.gamma),
         ent_coef=cfg.ent_coef,
         policy_kwargs=policy_kwargs(cfg, int(obs_shape[0]), continuous),
         tensorboard_log=str(out / "tb"),
@@ -412,6 +413,7 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     directory, a kill -9's leftover is removed by the next run, and an unfinished directory of tpil's
     (no ``imitate.json``) is replaced without ``--overwrite``."""
     enc, demo = _encoders_and_demo(cfg)
+    cfg = replace(cfg, gamma=env_gamma(demo["env_id"], cfg.gamma))  # the env's discount unless given
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, run_dataset(cfg.run, enc.config)]
     check_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json")
@@ -432,7 +434,7 @@ def _train_policy(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], rewar
     ckpt.write_json(out / "reward_config.json", _reward_config(cfg, demo, xi_r, T, train_env))
     demo_tensors = {"demo_h": torch.as_tensor(demo["h"]), "demo_frames": torch.as_tensor(demo["frames"])}
     save_file(demo_tensors, str(out / "demo.safetensors"))  # the frames: figures need no dataset either
-    model = _ppo(cfg, train_env, out)
+    model = _ppo(cfg, train_env, out, demo["env_id"])
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
     cb = ImitationCallback(eval_env, cfg, bar)
     t0 = time.perf_counter()

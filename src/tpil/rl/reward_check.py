@@ -10,12 +10,12 @@ correlation).
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
 
-from tpil.rl.config import THRESHOLDED, RewardCheckConfig
+from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
 from tpil.rl.imitate import Encoders, calibrate_xi, env_kwargs, episode_length, load_demo
 from tpil.rl.reward import DemoReward, absorbing_bonus
 
@@ -103,6 +103,8 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
     demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
     env_id = demo["env_id"]
     T = episode_length(env_id, cfg.episode_length)
+    gamma = env_gamma(env_id, cfg.gamma)
+    cfg = replace(cfg, gamma=gamma)  # recorded in reward_check.json as used
     xi_r = cfg.xi_r
     if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
@@ -126,7 +128,7 @@ def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
                 probe_split.append(np.full(len(h), i % 2 == 0))  # even episodes fit, odd ones test
                 per_step = {k: r.episode(h) for k, r in rewards.items()}
                 bonus = {
-                    k: absorbing_bonus(float(v[-1]), len(v), T, cfg.gamma) if ep["terminated"] else 0.0
+                    k: absorbing_bonus(float(v[-1]), len(v), T, gamma) if ep["terminated"] else 0.0
                     for k, v in per_step.items()
                 }
                 if i == 0 and name in ("expert", "random"):
