@@ -96,7 +96,7 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
     from dataclasses import replace
 
     from tpil.data.dataset import open_dataset
-    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
     from tpil.viz.reward import plot_fig5
 
     cfg = ImitationTableConfig(
@@ -104,8 +104,19 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
         fig5_trajectories=(2, 4), n_envs=2, vec="dummy", eval_every=32, eval_episodes=2, final_episodes=2,
         overrides=TINY,
     )  # fmt: skip
-    summary = reproduce_imitation(cfg)
+    first = reproduce_imitation(replace(cfg, fig5_trajectories=(4,)))
+    assert [p["train_trajectories"] for p in first["points"]] == [4]
+    summary = reproduce_imitation(cfg)  # 4 is read back, 2 is run: the file holds both, in order
     assert [p["train_trajectories"] for p in summary["points"]] == [2, 4]
+    assert summary["points"][1] == first["points"][0]
+    assert json.loads((tmp_path / "fig5.json").read_text())["points"] == summary["points"]
+    lines = format_imitation_table(summary).splitlines()
+    c = summary["points"][0]["continuous_reward_mean"]
+    assert (
+        lines[2]
+        == f"| 2 | {summary['points'][0]['success_mean']:.2f} | "
+        + f"{summary['points'][0]['success_per_seed'][0]:.2f} | {c:.1f} |"
+    )
     with open_dataset(tiny_dataset) as full, open_dataset(tmp_path / "fig5" / "data" / "train2.h5") as sub:
         assert sub.split_names("train") == full.split_names("train")[:2]
         assert sub.split_names("test") == full.split_names("test")

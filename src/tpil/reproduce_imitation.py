@@ -309,51 +309,71 @@ def _summary(
 def _fig5(
     cfg: ImitationTableConfig, env: str, on_row: Callable[[bool], None] | None = None
 ) -> dict[str, Any]:
-    """Ours (third-person, paper reward) against the number of training trajectories: the dataset's
-    first N training trajectories (a subset file per N), the same test split and demonstration."""
+    """Ours (third-person) against the number of training trajectories: the dataset's first N training
+    trajectories (a subset file per N), the same test split and demonstration. ``fig5.json`` holds every
+    count whose runs exist in the folder, whichever call made them (one count per call resumes)."""
     from tpil.data.subset import write_subset
 
     folder = Path(cfg.out) / "fig5"
     t0 = time.perf_counter()
-    points = []
+    tag = "" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}"
+    tag += f"-w{cfg.policy_width}" if cfg.policy_width else ""
+    summary: dict[str, Any] = {}
     for n in cfg.fig5_trajectories:
         data = folder / "data" / f"train{n}.h5"
         if not data.exists():
             write_subset(cfg.data, data, n)
         run = representation(replace(cfg, out=str(folder)), "ours", str(data), tag=f"-n{n}")
-        tag = "" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}"
-        tag += f"-w{cfg.policy_width}" if cfg.policy_width else ""
         row = Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}{tag}", "ours",
                   reward=cfg.fig5_reward, policy_width=cfg.policy_width)  # fmt: skip
-        per = {}
         for s in cfg.seeds:  # each seed's result is kept as soon as it exists
             skipped = _done(cfg, row, s, folder)
-            per[s] = _run_row(cfg, row, s, folder, run)
+            res = _run_row(cfg, row, s, folder, run)
             if on_row:
                 on_row(skipped)
-        succ = [r["success_rate"] for r in per.values()]
-        points.append({"train_trajectories": n, "success_mean": float(np.mean(succ)),
-                       "success_per_seed": succ})  # fmt: skip
-        print(f"  {n} training trajectories: success {np.mean(succ):.2f}", flush=True)
+        print(f"  {n} training trajectories, seed {s}: success {res['success_rate']:.2f}", flush=True)
         summary = {
             "table": "fig5",
             "env": env,
             "data": cfg.data,
+            "reward": cfg.fig5_reward,
+            "policy_width": cfg.policy_width,
             "ppo_steps": cfg.ppo_steps,
-            "seeds": list(cfg.seeds),
-            "points": points,
+            "points": _fig5_points(folder, tag),
             "wall_seconds_this_call": time.perf_counter() - t0,
         }
         ckpt.write_json(Path(cfg.out) / "fig5.json", summary)  # fmt: skip
     return summary
 
 
+def _fig5_points(folder: Path, tag: str) -> list[dict[str, Any]]:
+    """One point per training-trajectory count with a finished run in ``folder``: success and continuous
+    reward per seed."""
+    found: dict[int, dict[int, dict[str, Any]]] = {}
+    for f in folder.glob(f"ours-tpv-n*{tag}-s*/imitate.json"):
+        n, _, seed = f.parent.name.removeprefix("ours-tpv-n").partition(f"{tag}-s")
+        if n.isdigit() and seed.isdigit():
+            found.setdefault(int(n), {})[int(seed)] = json.loads(f.read_text())
+    points = []
+    for count, per in sorted(found.items()):
+        runs = [per[k] for k in sorted(per)]
+        succ = [r["success_rate"] for r in runs]
+        reward = float(np.mean([r["continuous_reward_mean"] for r in runs]))
+        points.append({"train_trajectories": count, "seeds": sorted(per),
+                       "success_mean": float(np.mean(succ)), "success_per_seed": succ,
+                       "continuous_reward_mean": reward})  # fmt: skip
+    return points
+
+
 def format_imitation_table(summary: dict[str, Any]) -> str:
     if summary["table"] == "fig5":
-        lines = ["| training trajectories | success (mean over seeds) | per seed |", "|---|---|---|"]
+        head = "| training trajectories | success (mean over seeds) | per seed | continuous reward |"
+        lines = [head, "|---|---|---|---|"]
         for p in summary["points"]:
+            reward = p.get("continuous_reward_mean")
             lines.append(f"| {p['train_trajectories']} | {p['success_mean']:.2f} | "
-                         f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} |")  # fmt: skip
+                         f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} | "
+                         f"{'-' if reward is None else f'{reward:.1f}'} |")  # fmt: skip
         return "\n".join(lines)
     if summary["table"] == "ladder":
         every = int(summary.get("ppo_steps", 100_000)) // 5  # five points along the budget
