@@ -542,10 +542,15 @@ def entry() -> None:
     CPython keeps a flag when a KeyboardInterrupt passes through certain C-level calls (measured: 1 in 5
     Ctrl-Cs landing 0.6-0.85 s into ``imitate``) and then ends the process by SIGINT after the exception
     was handled, whatever ``main`` returned."""
+    import atexit
     import os
 
     code = main()
     if code in (130, 143):
+        try:  # what a normal exit would run: multiprocessing joins its workers and frees its semaphores
+            atexit._run_exitfuncs()
+        except KeyboardInterrupt:
+            pass
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

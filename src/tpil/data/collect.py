@@ -7,6 +7,7 @@ processes made it. Workers each own one environment; the parent writes the HDF5 
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from collections.abc import Generator
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -222,7 +223,15 @@ def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Generator[d
             env.close()
         return
     ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_worker_init, initargs=(env_id, cfg.size, env_kwargs_of(cfg))) as pool:
+    # The workers are started with SIGINT ignored, a disposition that survives exec: Python then installs
+    # no KeyboardInterrupt handler in them, so a Ctrl-C that lands while a worker is still importing does
+    # not print its traceback. A Ctrl-C during the few milliseconds of the start itself is lost.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        pool = ctx.Pool(workers, initializer=_worker_init, initargs=(env_id, cfg.size, env_kwargs_of(cfg)))
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    with pool:
         yield from pool.imap(_worker_rollout, jobs)
 
 
