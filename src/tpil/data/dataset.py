@@ -107,6 +107,8 @@ class DatasetWriter:
                 f"--out: {self.path} is not a tpil dataset; --overwrite only replaces tpil's own files: "
                 "remove it yourself or pick another name"
             )
+        from tpil._version import __version__
+
         self.tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -115,20 +117,22 @@ class DatasetWriter:
         except OSError as e:
             reason = getattr(e, "strerror", None) or str(e).split("(")[0].strip()
             raise TpilError(f"--out: cannot write {self.path} ({reason}); choose a writable folder") from None
-        from tpil._version import __version__
-
-        root = self.file.attrs
-        root["format"] = FORMAT
-        root["format_version"] = FORMAT_VERSION
-        root["env_id"] = env_id
-        root["image_size"] = int(image_size)
-        root["fps"] = float(fps)
-        root["config"] = json.dumps(dict(config))
-        root["created_by"] = f"tpil {__version__}"
-        for k, v in (attrs or {}).items():
-            root[k] = _attr_value(v)
-        self.group = self.file.create_group("trajectories")
         self._closed = False
+        try:  # an interrupt before the caller's ``with`` took over must not leave the temporary file
+            root = self.file.attrs
+            root["format"] = FORMAT
+            root["format_version"] = FORMAT_VERSION
+            root["env_id"] = env_id
+            root["image_size"] = int(image_size)
+            root["fps"] = float(fps)
+            root["config"] = json.dumps(dict(config))
+            root["created_by"] = f"tpil {__version__}"
+            for k, v in (attrs or {}).items():
+                root[k] = _attr_value(v)
+            self.group = self.file.create_group("trajectories")
+        except BaseException:
+            self.abort()
+            raise
 
     def write_trajectory(
         self,
