@@ -203,3 +203,19 @@ def test_ladder_table_reads_its_curve_at_fifths_of_the_budget() -> None:
     panda = format_imitation_table({"table": "ladder", "ppo_steps": 100_000, "rows": [row]}).splitlines()
     assert "at 20k / 40k / 60k / 80k / 100k steps" in panda[0]
     assert panda[2].endswith("| 0.74 / 0.88 / 0.50 / - / - |")
+
+
+def test_wider_policy_rows_sit_beside_the_papers_row_of_the_same_name() -> None:
+    from tpil.reproduce_imitation import ImitationTableConfig, _summary, table3_rows
+
+    rows = table3_rows("progress", 64)
+    one = {"success_rate": 0.4, "continuous_reward_mean": 50.0}
+    results = {r.slug: {0: one} for r in rows}
+    cfg = ImitationTableConfig(table="3", data="-")
+    by_slug = {r["slug"]: r["paper"] for r in _summary(cfg, "blockworld", rows, results, 0.0)["rows"]}
+    assert by_slug["ours-tpv-w64"] == [0.52, 21.9, 10.5]  # the Minecraft column
+    assert by_slug["tcn-single-fpv-w64"] == [0.12, 12.6, 8.33]
+    assert by_slug["random"] == [0.0, 10.3, 9.47]
+    assert by_slug["ours-tpv-progress-w64"] is None  # not a row of the paper
+    panda = {r["slug"]: r["paper"] for r in _summary(cfg, "panda", rows, results, 0.0)["rows"]}
+    assert panda["ours-tpv-w64"] == [0.44, 71.2, 7.01]

@@ -15,6 +15,7 @@ reproduction loses at most the row in progress. The table's JSON is rewritten af
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -289,8 +290,8 @@ def _summary(
 ) -> dict[str, Any]:
     table = summarise_rows(rows, results)
     col = 0 if env == "blockworld" else 1
-    for r in table:
-        paper = PAPER_TABLE3.get(r["row"])
+    for r in table:  # a wider-policy row sits beside the paper's row of the same name
+        paper = PAPER_TABLE3.get(re.sub(r", \d+-\d+ policy$", "", r["row"]))
         r["paper"] = list(paper[col]) if paper and cfg.table == "3" else None
     return {
         "table": cfg.table,
