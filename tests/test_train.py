@@ -299,3 +299,25 @@ def test_streamed_training_gives_the_in_memory_numbers(tiny_dataset: Path, tmp_p
         runs[mode] = json.loads((tmp_path / mode / "train_summary.json").read_text())
     assert runs["on"]["loss_history"] == runs["off"]["loss_history"]
     assert runs["on"]["alignment_error"] == runs["off"]["alignment_error"]
+
+
+def test_a_kill_between_the_checkpoints_files_resumes_from_the_last_whole_one(
+    tiny_dataset: Path, tmp_path: Path
+) -> None:
+    """A kill -9 after model.safetensors and trainer.json of step 4 were written but before
+    trainer.safetensors was: resuming must continue from step 2's whole checkpoint and end bit for bit
+    where an uninterrupted run ends (it used to take step 4's step counter with step 2's optimizer)."""
+    import shutil
+
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    train(tiny_cfg(tiny_dataset, whole, steps=6, ckpt_every=2), progress=False)
+    train(tiny_cfg(tiny_dataset, cut, steps=2, ckpt_every=2), progress=False)
+    step2 = tmp_path / "trainer-step2.safetensors"
+    shutil.copy(cut / "trainer.safetensors", step2)
+    train(tiny_cfg(tiny_dataset, cut, steps=4, ckpt_every=2), resume=True, progress=False)
+    assert json.loads((cut / "trainer.json").read_text())["step"] == 4
+    shutil.copy(step2, cut / "trainer.safetensors")  # the kill: only this file is still step 2's
+    train(tiny_cfg(tiny_dataset, cut, steps=6, ckpt_every=2), resume=True, progress=False)
+    a, b = (load_file(str(p / "model.safetensors")) for p in (whole, cut))
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)

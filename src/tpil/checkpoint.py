@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from tpil.errors import TpilError
@@ -77,10 +77,13 @@ def save_weights(run: Path, model: torch.nn.Module) -> None:
 
 
 def save_trainer(
-    run: Path, optimizer: torch.optim.Optimizer, generator: torch.Generator, meta: dict[str, Any]
-) -> None:
-    """Optimizer tensors and the torch generator into safetensors; hyper-parameters, step and the
-    sampler's numpy state into JSON."""
+    run: Path, optimizer: torch.optim.Optimizer, generator: torch.Generator, meta: dict[str, Any],
+    model: torch.nn.Module | None = None,
+) -> None:  # fmt: skip
+    """Optimizer tensors, the torch generator and (given ``model``) the weights into safetensors, with the
+    hyper-parameters, step and the sampler's numpy state in its metadata; ``trainer.json`` mirrors that
+    metadata for people. ``trainer.safetensors`` is written last and alone decides what ``--resume`` reads,
+    so a kill -9 between the checkpoint's files leaves the previous checkpoint whole."""
     sd = optimizer.state_dict()
     tensors: dict[str, torch.Tensor] = {"rng.torch": generator.get_state()}
     scalars: dict[str, dict[str, Any]] = {}
@@ -90,17 +93,33 @@ def save_trainer(
                 tensors[f"optim.{idx}.{key}"] = val.detach().contiguous().cpu()
             else:
                 scalars.setdefault(str(idx), {})[key] = val
-    _atomic(run / TRAINER, lambda p: save_file(tensors, str(p)))
-    write_json(run / TRAINER_JSON, {**meta, "param_groups": sd["param_groups"], "optim_scalars": scalars})
+    if model is not None:
+        for k, v in model.state_dict().items():
+            tensors[f"model.{k}"] = v.detach().contiguous().cpu()
+    full = {**meta, "param_groups": sd["param_groups"], "optim_scalars": scalars}
+    write_json(run / TRAINER_JSON, full)
+    text = json.dumps(_finite(full), allow_nan=False)
+    _atomic(run / TRAINER, lambda p: save_file(tensors, str(p), metadata={"tpil_trainer": text}))
 
 
-def load_trainer(run: Path, optimizer: torch.optim.Optimizer, generator: torch.Generator) -> dict[str, Any]:
+def load_trainer(
+    run: Path,
+    optimizer: torch.optim.Optimizer,
+    generator: torch.Generator,
+    model: torch.nn.Module | None = None,
+) -> dict[str, Any]:
     """The optimiser, RNG and sampler state of ``--resume``; a missing or damaged checkpoint is one line."""
     try:
         meta = json.loads((run / TRAINER_JSON).read_text())
         tensors = load_file(str(run / TRAINER))
+        with safe_open(str(run / TRAINER), "pt") as f:
+            inside = (f.metadata() or {}).get("tpil_trainer")
+        if inside is not None:  # the state that was saved with these tensors (trainer.json may be newer)
+            meta = json.loads(inside)
         if not isinstance(meta, dict) or not isinstance(meta.get("param_groups"), list):
             raise ValueError("no param_groups")
+        if model is not None and any(k.startswith("model.") for k in tensors):
+            model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
         return _restore(meta, tensors, optimizer, generator)
     except (OSError, ValueError, KeyError, TypeError, RuntimeError, SafetensorError) as e:
         raise TpilError(

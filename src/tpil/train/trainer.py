@@ -252,7 +252,7 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
     state = _State()
     if resume:
         ckpt.load_weights(run, model)
-        meta = ckpt.load_trainer(run, optimizer, gen)
+        meta = ckpt.load_trainer(run, optimizer, gen, model)  # its weights: saved with the optimizer
         sampler.set_state(meta["sampler"])
         if int(meta["step"]) > cfg.steps:
             raise TpilError(f"--steps {cfg.steps}: {run} has already trained {meta['step']} steps; "
@@ -306,7 +306,7 @@ def _loop(
         ckpt.save_weights(run, model)
         meta = {"step": step, "sampler": drawn, "history": state.history,
                 "loss_history": state.loss_history}  # fmt: skip
-        ckpt.save_trainer(run, optimizer, gen, meta)
+        ckpt.save_trainer(run, optimizer, gen, meta, model)
 
     bar = tqdm(range(state.start, cfg.steps), desc=f"train {cfg.model}", unit="step", disable=not progress,
                initial=state.start, total=cfg.steps)  # fmt: skip
