@@ -92,6 +92,41 @@ def test_imitation_tables_resume_row_by_row(tiny_dataset: Path, tmp_path: Path) 
         reproduce_imitation(replace(cfg, rows=("bogus",)))
 
 
+def test_imitation_table_keeps_seeds_whose_run_folders_are_gone(tiny_dataset: Path, tmp_path: Path) -> None:
+    """A table carried to a machine without its run folders: seed 1 runs there, seed 0 stays the JSON's
+    record (not rerun), and a row of an older table without per-seed records is carried over as it was."""
+    import shutil
+    from dataclasses import replace
+
+    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+
+    cfg = ImitationTableConfig(
+        table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0,),
+        rows=("random", "ours-tpv"), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
+        overrides=TINY,
+    )  # fmt: skip
+    first = {r["slug"]: r for r in reproduce_imitation(cfg)["rows"]}
+    seed0 = first["ours-tpv"]["seed_results"]["0"]
+    assert seed0["success_rate"] == first["ours-tpv"]["success_per_seed"][0]
+    assert list(seed0["curve"]) == ["64"]  # one evaluation at 64 steps; the final entry is not a point
+    table = tmp_path / "table3.json"
+    old = json.loads(table.read_text())
+    legacy = next(r for r in old["rows"] if r["slug"] == "random")
+    del legacy["seed_results"]  # as a table written before per-seed records existed
+    table.write_text(json.dumps(old))
+    shutil.rmtree(tmp_path / "table3")
+    both = {r["slug"]: r for r in reproduce_imitation(replace(cfg, rows=("ours-tpv",), seeds=(0, 1)))["rows"]}
+    assert not (tmp_path / "table3" / "ours-tpv-s0").exists()  # seed 0 was not rerun
+    assert (tmp_path / "table3" / "ours-tpv-s1" / "imitate.json").exists()
+    ours = both["ours-tpv"]
+    assert ours["seeds"] == [0, 1] and ours["seed_results"]["0"] == seed0
+    s1 = json.loads((tmp_path / "table3" / "ours-tpv-s1" / "imitate.json").read_text())
+    assert ours["success_per_seed"] == [seed0["success_rate"], s1["success_rate"]]
+    want = (seed0["continuous_reward_mean"] + s1["continuous_reward_mean"]) / 2
+    assert ours["continuous_reward_mean"] == pytest.approx(want)
+    assert both["random"] == legacy  # not run by this call, no folder: the older row as it was
+
+
 def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) -> None:
     from dataclasses import replace
 

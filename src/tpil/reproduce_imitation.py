@@ -157,7 +157,8 @@ def _where(row: Row, folder: Path) -> tuple[Path, str]:
 def _collect(
     cfg: ImitationTableConfig, rows: list[Row], folder: Path
 ) -> dict[str, dict[int, dict[str, Any]]]:
-    """Every (row, seed) result of ``rows`` that exists in ``folder``, whichever call wrote it."""
+    """Every (row, seed) record of ``rows``: the runs in ``folder``, whichever call wrote them, then the
+    seeds the table's JSON already holds whose run folder is gone (deleted, or run on another machine)."""
     found: dict[str, dict[int, dict[str, Any]]] = {}
     for row in rows:
         name = "random.json" if row.rep is None else "imitate.json"
@@ -165,14 +166,46 @@ def _collect(
         for f in sorted(where.glob(f"{slug}-s*/{name}")):
             seed = f.parent.name.removeprefix(f"{slug}-s")
             if seed.isdigit():
-                found.setdefault(row.slug, {})[int(seed)] = json.loads(f.read_text())
-    return found
+                found.setdefault(row.slug, {})[int(seed)] = seed_record(json.loads(f.read_text()))
+    for slug, records in _recorded(cfg, folder)[0].items():
+        for k, rec in records.items():
+            found.setdefault(slug, {}).setdefault(k, rec)
+    return {row.slug: dict(sorted(found[row.slug].items())) for row in rows if row.slug in found}
+
+
+def seed_record(result: dict[str, Any]) -> dict[str, Any]:
+    """What a table keeps of one (row, seed) run: its success, continuous reward, PPO time and the
+    evaluation success along training (the history's last entry repeats the final step)."""
+    curve = {str(int(h["step"])): float(h["success_rate"]) for h in result.get("history", [])[:-1]}
+    return {"success_rate": float(result["success_rate"]),
+            "continuous_reward_mean": float(result["continuous_reward_mean"]),
+            "train_seconds": float(result.get("train_seconds", 0.0)), "curve": curve}  # fmt: skip
+
+
+Records = dict[str, dict[int, dict[str, Any]]]  # row slug -> PPO seed -> seed_record
+
+
+def _recorded(cfg: ImitationTableConfig, folder: Path) -> tuple[Records, dict[str, Any]]:
+    """The table JSON's per-seed records, and its rows without them (written by an older version), when
+    it was made with this call's budgets; empty when there is no such table."""
+    path = folder.parent / f"{folder.name}.json"
+    try:
+        old = json.loads(path.read_text())
+        if (old.get("ppo_steps"), old.get("rep_steps")) != (cfg.ppo_steps, cfg.rep_steps):
+            return {}, {}
+        records = {r["slug"]: {int(k): v for k, v in r["seed_results"].items()}
+                   for r in old["rows"] if "seed_results" in r}  # fmt: skip
+        return records, {r["slug"]: r for r in old["rows"] if "seed_results" not in r}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}, {}  # no table yet, or one this version cannot read: only the runs on disk count
 
 
 def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
     name = "random.json" if row.rep is None else "imitate.json"
     where, slug = _where(row, folder)
-    return not cfg.force and (where / f"{slug}-s{seed}" / name).exists()
+    if cfg.force:
+        return False
+    return (where / f"{slug}-s{seed}" / name).exists() or seed in _recorded(cfg, folder)[0].get(row.slug, {})
 
 
 def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
@@ -182,8 +215,10 @@ def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: 
     where, slug = _where(row, folder)
     out = where / f"{slug}-s{seed}"
     result_file = out / ("random.json" if row.rep is None else "imitate.json")
-    if _done(cfg, row, seed, folder):
-        return dict(json.loads(result_file.read_text()))
+    if _done(cfg, row, seed, folder):  # its run folder, or the table's record when that folder is gone
+        if result_file.exists():
+            return dict(json.loads(result_file.read_text()))
+        return dict(_recorded(cfg, folder)[0][row.slug][seed])
     if row.rep is None:
         from tpil.data.dataset import open_dataset
 
@@ -203,18 +238,24 @@ def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: 
     return imitate(ic, overwrite=True, progress=False)
 
 
-def summarise_rows(rows: list[Row], results: dict[str, dict[int, dict[str, Any]]]) -> list[dict[str, Any]]:
+def summarise_rows(
+    rows: list[Row], results: dict[str, dict[int, dict[str, Any]]], kept: dict[str, Any] | None = None
+) -> list[dict[str, Any]]:
+    """One table row per row with results (``results``: slug -> seed -> :func:`seed_record`); a row with
+    none that ``kept`` holds (an older table's row without per-seed records) is carried over as it was."""
     table = []
     for row in rows:
         per = results.get(row.slug, {})
         if not per:
+            if kept and row.slug in kept:
+                table.append(kept[row.slug])
             continue
         succ = [r["success_rate"] for r in per.values()]
         cont = [r["continuous_reward_mean"] for r in per.values()]
         curves: dict[int, list[float]] = {}
         for r in per.values():
-            for h in r.get("history", [])[:-1]:  # the last entry repeats the final step
-                curves.setdefault(int(h["step"]), []).append(float(h["success_rate"]))
+            for step, rate in r["curve"].items():
+                curves.setdefault(int(step), []).append(float(rate))
         table.append(
             {
                 "row": row.name,
@@ -226,7 +267,8 @@ def summarise_rows(rows: list[Row], results: dict[str, dict[int, dict[str, Any]]
                 "continuous_reward_mean": float(np.mean(cont)),
                 "continuous_reward_std": float(np.std(cont)),
                 "curve": {str(k): float(np.mean(v)) for k, v in sorted(curves.items())},
-                "train_seconds": float(sum(r.get("train_seconds", 0.0) for r in per.values())),
+                "train_seconds": float(sum(r["train_seconds"] for r in per.values())),
+                "seed_results": {str(k): per[k] for k in sorted(per)},
             }
         )
     return table
@@ -288,7 +330,7 @@ def reproduce_imitation(
 def _summary(
     cfg: ImitationTableConfig, env: str, rows: list[Row], results: dict[str, Any], wall: float
 ) -> dict[str, Any]:
-    table = summarise_rows(rows, results)
+    table = summarise_rows(rows, results, _recorded(cfg, Path(cfg.out) / f"table{cfg.table}")[1])
     col = 0 if env == "blockworld" else 1
     for r in table:  # a wider-policy row sits beside the paper's row of the same name
         paper = PAPER_TABLE3.get(re.sub(r", \d+-\d+ policy$", "", r["row"]))
