@@ -175,3 +175,36 @@ def test_auto_grasp_closes_the_gripper_near_the_object(auto_grasp: bool) -> None
         lifted |= info["is_success"]
     assert lifted == auto_grasp
     env.close()
+
+
+@pytest.mark.parametrize("control", ["ee", "joint"])
+def test_culling_the_arm_outside_a_camera_changes_no_pixel(control: str) -> None:
+    """Sim.render hides the arm's links whose AABB lies outside the camera's frustum (the hand camera sees
+    2-3 of 11): every FPV and TPV image equals the one rendered with every link drawn, along random
+    episodes that push the hand to the workspace's bounds (or, in joint mode, twist the arm)."""
+    env = gym.make("tpil/PandaPick-v0", control=control, auto_grasp=True).unwrapped
+    sim = env.sim
+    rng = np.random.default_rng(0)
+
+    def unculled(render):  # the same camera with every link drawn
+        keep, sim.cullable = sim.cullable, {}
+        for key in sim._hidden:
+            sim.client.changeVisualShape(*key, rgbaColor=keep[key])
+        sim._hidden = set()
+        try:
+            return render()
+        finally:
+            sim.cullable = keep
+
+    hidden = []
+    for ep in range(4):
+        env.reset(seed=ep)
+        for _ in range(25):
+            a = rng.uniform(-0.5, 0.5, 11) if control == "joint" else np.sign(rng.uniform(-1, 1, 4))
+            env.step(a.astype(np.float32))
+            culled = env.render_fpv()
+            hidden.append(len(sim._hidden))
+            assert np.array_equal(culled, unculled(env.render_fpv))
+        assert np.array_equal(env.render_tpv([0, 7]), unculled(lambda: env.render_tpv([0, 7])))
+    assert np.mean(hidden) > 5  # most of the arm is skipped for the hand camera
+    env.close()

@@ -19,15 +19,20 @@ from tpil.models import load, model_device, resolve_device, to_images
 
 
 @torch.no_grad()
-def embed_frames(model: nn.Module, frames: np.ndarray, view: str, batch: int = 256) -> np.ndarray:
-    """uint8 (T, H, W, 3) -> h (T, h_dim) with the encoder of ``view`` ("fpv" / "tpv"), eval mode."""
+def embed_frames(
+    model: nn.Module, frames: np.ndarray, view: str, batch: int = 256, channels_last: bool = False
+) -> np.ndarray:
+    """uint8 (T, H, W, 3) -> h (T, h_dim) with the encoder of ``view`` ("fpv" / "tpv"), eval mode.
+    ``channels_last``: feed NHWC tensors (for a model moved to that memory format: ~1.5x faster on CPU)."""
     was_training = model.training
-    model.eval()
+    if was_training:  # toggling modules' modes costs more than an 8-frame batch's convolutions
+        model.eval()
     out = []
     for i in range(0, len(frames), batch):
-        x = to_images(frames[i : i + batch], device=model_device(model))
+        x = to_images(frames[i : i + batch], channels_last=channels_last, device=model_device(model))
         out.append(model.embed(x, view).float().cpu().numpy())  # type: ignore[operator]
-    model.train(was_training)
+    if was_training:
+        model.train()
     return np.concatenate(out)
 
 

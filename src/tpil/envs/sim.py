@@ -31,6 +31,8 @@ class Sim:
 
     def reset(self) -> None:
         """Empty the world (bodies, constraints, caches) and set gravity and the time step again."""
+        self.cullable: dict[tuple[int, int], RGBA] = {}
+        self._hidden: set[tuple[int, int]] = set()
         self.client.resetSimulation()
         self.client.setTimeStep(self.timestep)
         self.client.setGravity(0.0, 0.0, -9.81)
@@ -73,11 +75,35 @@ class Sim:
         for _ in range(self.substeps):
             self.client.stepSimulation()
 
+    def add_cullable(self, body: int, link: int, rgba: RGBA) -> None:
+        """Let :meth:`render` skip drawing ``link`` of ``body`` (whose visual shape has colour ``rgba`` and
+        lies inside its collision AABB) for a camera whose view frustum the link's AABB is wholly outside of:
+        such a link draws no pixel, so the image is the same, and TinyRenderer skips a transparent shape."""
+        self.cullable[(body, link)] = rgba
+
+    def _cull(self, view: Sequence[float], projection: Sequence[float]) -> None:
+        """Hide the cullable links outside this camera's frustum, show the others (only changes are sent)."""
+        clip = np.asarray(projection, dtype=np.float64).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
+        keys = list(self.cullable)
+        boxes = np.array([self.client.getAABB(body, link) for body, link in keys])  # (K, 2, 3): lo, hi
+        corners = np.ones((len(keys), 8, 4))
+        for i, pick in enumerate(np.ndindex(2, 2, 2)):
+            corners[:, i, :3] = boxes[:, pick, [0, 1, 2]]
+        c = corners @ clip.T  # (K, 8, 4) clip coordinates: inside the frustum iff -w <= x, y, z <= w
+        xyz, w = c[..., :3], c[..., 3:]
+        out = ((xyz < -w).all(axis=1) | (xyz > w).all(axis=1)).any(axis=1)  # all 8 beyond one of 6 planes
+        hide = {key for key, o in zip(keys, out, strict=True) if o}
+        for key in hide ^ self._hidden:
+            self.client.changeVisualShape(*key, rgbaColor=(1, 1, 1, 0) if key in hide else self.cullable[key])
+        self._hidden = hide
+
     def render(self, view: Sequence[float], projection: Sequence[float], size: int) -> np.ndarray:
         """Render an RGB image with the CPU TinyRenderer.
 
         :return: uint8 array of shape (size, size, 3).
         """
+        if self.cullable:
+            self._cull(view, projection)
         _, _, rgba, _, _ = self.client.getCameraImage(
             size,
             size,

@@ -86,19 +86,21 @@ def make_vec_env(
 
 
 class Encoders:
-    """The frozen encoders of a run, batched, eval mode, no_grad."""
+    """The frozen encoders of a run, batched, eval mode, no_grad, in the channels-last memory format
+    (oneDNN's: an 8-frame batch took 4.8 ms against 7.6 ms on the AVX-512 machine; codes agree to 1e-5)."""
 
     def __init__(self, run: str, device: str = "cpu") -> None:
         self.run = run
-        self.model, self.config = load(run, resolve_device(device))
+        model, self.config = load(run, resolve_device(device))
+        self.model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.size = int(self.config["model"]["image_size"])
         self.h_dim = int(self.config["model"]["h_dim"])
 
     def fpv(self, frames: np.ndarray) -> np.ndarray:
-        return embed_frames(self.model, frames, "fpv").astype(np.float32)
+        return embed_frames(self.model, frames, "fpv", channels_last=True).astype(np.float32)
 
     def tpv(self, frames: np.ndarray) -> np.ndarray:
-        return embed_frames(self.model, frames, "tpv").astype(np.float32)
+        return embed_frames(self.model, frames, "tpv", channels_last=True).astype(np.float32)
 
 
 def load_demo(

@@ -78,6 +78,7 @@ class PandaRobot:
         if low_poly:
             for link, rgba in _LINK_COLOURS.items():
                 c.changeVisualShape(self.body, link, rgbaColor=rgba)
+                sim.add_cullable(self.body, link, rgba)  # the hand camera sees 2-3 of the 11 links
         for j in FINGER_JOINTS:
             c.changeDynamics(self.body, j, lateralFriction=1.5, spinningFriction=0.003)
         rest = [0.0, -0.3, 0.0, -2.3, 0.0, 2.0, math.pi / 4]
