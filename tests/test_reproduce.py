@@ -241,10 +241,10 @@ def test_ladder_table_reads_its_curve_at_fifths_of_the_budget() -> None:
 
 
 def test_wider_policy_rows_sit_beside_the_papers_row_of_the_same_name() -> None:
-    from tpil.reproduce_imitation import ImitationTableConfig, _summary, table3_rows
+    from tpil.reproduce_imitation import ImitationTableConfig, _summary, seed_record, table3_rows
 
     rows = table3_rows("progress", 64)
-    one = {"success_rate": 0.4, "continuous_reward_mean": 50.0}
+    one = seed_record({"success_rate": 0.4, "continuous_reward_mean": 50.0})
     results = {r.slug: {0: one} for r in rows}
     cfg = ImitationTableConfig(table="3", data="-")
     by_slug = {r["slug"]: r["paper"] for r in _summary(cfg, "blockworld", rows, results, 0.0)["rows"]}

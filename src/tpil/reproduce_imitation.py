@@ -163,14 +163,24 @@ def _collect(
     for row in rows:
         name = "random.json" if row.rep is None else "imitate.json"
         where, slug = _where(row, folder)
-        for f in sorted(where.glob(f"{slug}-s*/{name}")):
-            seed = f.parent.name.removeprefix(f"{slug}-s")
-            if seed.isdigit():
-                found.setdefault(row.slug, {})[int(seed)] = seed_record(json.loads(f.read_text()))
+        for run_slug, seed, result in _seed_runs(where, slug, name):
+            if run_slug == slug:
+                found.setdefault(row.slug, {})[seed] = seed_record(result)
     for slug, records in _recorded(cfg, folder)[0].items():
         for k, rec in records.items():
             found.setdefault(slug, {}).setdefault(k, rec)
     return {row.slug: dict(sorted(found[row.slug].items())) for row in rows if row.slug in found}
+
+
+def _seed_runs(folder: Path, pattern: str, name: str) -> list[tuple[str, int, dict[str, Any]]]:
+    """(slug, seed, result) of every finished run ``folder/SLUG-sSEED/name`` whose slug matches the glob
+    ``pattern``."""
+    runs = []
+    for f in sorted(folder.glob(f"{pattern}-s*/{name}")):
+        slug, _, seed = f.parent.name.rpartition("-s")
+        if seed.isdigit():
+            runs.append((slug, int(seed), json.loads(f.read_text())))
+    return runs
 
 
 def seed_record(result: dict[str, Any]) -> dict[str, Any]:
@@ -393,10 +403,10 @@ def _fig5_points(folder: Path, tag: str) -> list[dict[str, Any]]:
     """One point per training-trajectory count with a finished run in ``folder``: success and continuous
     reward per seed."""
     found: dict[int, dict[int, dict[str, Any]]] = {}
-    for f in folder.glob(f"ours-tpv-n*{tag}-s*/imitate.json"):
-        n, _, seed = f.parent.name.removeprefix("ours-tpv-n").partition(f"{tag}-s")
-        if n.isdigit() and seed.isdigit():
-            found.setdefault(int(n), {})[int(seed)] = json.loads(f.read_text())
+    for slug, seed, result in _seed_runs(folder, f"ours-tpv-n*{tag}", "imitate.json"):
+        n = slug.removeprefix("ours-tpv-n").removesuffix(tag)
+        if n.isdigit():
+            found.setdefault(int(n), {})[seed] = result
     points = []
     for count, per in sorted(found.items()):
         runs = [per[k] for k in sorted(per)]

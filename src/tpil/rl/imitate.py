@@ -305,7 +305,8 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
     env_id = demo["env_id"]
     observation = "state" if cfg.obs == "state" else "fpv"
     kw = env_kwargs(env_id, cfg, observation)
-    gamma = env_gamma(env_id, cfg.gamma)
+    gamma = cfg.gamma
+    assert gamma is not None, "imitate() resolves the env's discount before it builds the envs"
 
     def wrap(venv: VecEnv, training: bool) -> VecEnv:
         if cfg.obs != "state":
@@ -352,9 +353,9 @@ def _action_space_json(space: spaces.Space[Any]) -> dict[str, Any]:
     return {"type": "discrete", "n": int(space.n)}
 
 
-def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path, env_id: str) -> PPO:
+def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
     obs_shape = train_env.observation_space.shape
-    assert obs_shape is not None
+    assert obs_shape is not None and cfg.gamma is not None  # imitate() resolved the env's discount
     continuous = isinstance(train_env.action_space, spaces.Box)
     # a budget below one rollout gets one shorter rollout (SB3 would run a whole n_steps x n_envs one)
     n_steps = max(2, min(cfg.n_steps, math.ceil(cfg.steps / cfg.n_envs)))
@@ -365,7 +366,7 @@ def _ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path, env_id: str) -> PPO:
         batch_size=min(cfg.batch_size, n_steps * cfg.n_envs),
         n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate,
-        gamma=env_gamma(env_id, cfg.gamma),
+        gamma=cfg.gamma,
         ent_coef=cfg.ent_coef,
         policy_kwargs=policy_kwargs(cfg, int(obs_shape[0]), continuous),
         tensorboard_log=str(out / "tb"),
@@ -436,7 +437,7 @@ def _train_policy(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], rewar
     ckpt.write_json(out / "reward_config.json", _reward_config(cfg, demo, xi_r, T, train_env))
     demo_tensors = {"demo_h": torch.as_tensor(demo["h"]), "demo_frames": torch.as_tensor(demo["frames"])}
     save_file(demo_tensors, str(out / "demo.safetensors"))  # the frames: figures need no dataset either
-    model = _ppo(cfg, train_env, out, demo["env_id"])
+    model = _ppo(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
     cb = ImitationCallback(eval_env, cfg, bar)
     t0 = time.perf_counter()
