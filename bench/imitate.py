@@ -1,7 +1,10 @@
 """PPO environment steps/s with the learned reward on this machine: FPV rendering, batched encoding,
 physics and PPO updates all counted. Compares SubprocVecEnv and DummyVecEnv in the same run.
 
-    python bench/imitate.py RUN_DIR [--steps 8192] [--out bench/imitate.json]
+    python bench/imitate.py RUN_DIR [--steps 8192] [--out bench/imitate.json] [--variants "subproc x8"]
+
+To compare two versions of the code on one machine, run each checkout in turn, alternately, on the same
+run: ``PYTHONPATH=CHECKOUT/src python bench/imitate.py RUN --steps 4096 --variants "subproc x8"``.
 
 RUN_DIR is a trained representation (``tpil train``); without one, a 1-step model is trained on a small
 collected dataset first (the speed does not depend on the weights).
@@ -37,15 +40,15 @@ def main() -> None:
     ap.add_argument("run", nargs="?", default=None)
     ap.add_argument("--steps", type=int, default=8192)
     ap.add_argument("--out", default="bench/imitate.json")
+    ap.add_argument("--variants", default="subproc x8,subproc x4,dummy x8", help="comma-separated")
     a = ap.parse_args()
+    variants = [v.strip() for v in a.variants.split(",")]
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         run = ensure_run(a.run, tmp)
-        for name, vec, n in (
-            ("subproc x8", "subproc", 8),
-            ("subproc x4", "subproc", 4),
-            ("dummy x8", "dummy", 8),
-        ):
+        for name in variants:
+            vec, _, n_envs = name.partition(" x")
+            n = int(n_envs)
             cfg = ImitateConfig(
                 run=run,
                 steps=a.steps,
@@ -58,10 +61,10 @@ def main() -> None:
             )
             r = imitate(cfg, progress=False)
             rows[name] = r["env_steps_per_s"]
-    base = rows["dummy x8"]
+    base = rows.get("dummy x8")
     print(f"{'vec env':<14}{'steps/s':>9}{'vs dummy x8':>13}")
     for name, sps in rows.items():
-        print(f"{name:<14}{sps:>9.0f}{sps / base:>12.2f}x")
+        print(f"{name:<14}{sps:>9.0f}" + (f"{sps / base:>12.2f}x" if base else ""))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
     Path(a.out).write_text(json.dumps({"machine": machine, "steps": a.steps, "steps_per_s": rows}, indent=2))
