@@ -154,11 +154,10 @@ def _where(row: Row, folder: Path) -> tuple[Path, str]:
     return folder, row.slug
 
 
-def _collect(
-    cfg: ImitationTableConfig, rows: list[Row], folder: Path
-) -> dict[str, dict[int, dict[str, Any]]]:
+def _collect(cfg: ImitationTableConfig, rows: list[Row], folder: Path) -> tuple[Records, dict[str, Any]]:
     """Every (row, seed) record of ``rows``: the runs in ``folder``, whichever call wrote them, then the
-    seeds the table's JSON already holds whose run folder is gone (deleted, or run on another machine)."""
+    seeds the table's JSON already holds whose run folder is gone (deleted, or run on another machine);
+    and that JSON's rows without per-seed records (one read of it for both)."""
     found: dict[str, dict[int, dict[str, Any]]] = {}
     for row in rows:
         name = "random.json" if row.rep is None else "imitate.json"
@@ -166,10 +165,11 @@ def _collect(
         for run_slug, seed, result in _seed_runs(where, slug, name):
             if run_slug == slug:
                 found.setdefault(row.slug, {})[seed] = seed_record(result)
-    for slug, records in _recorded(cfg, folder)[0].items():
+    recorded, kept = _recorded(cfg, folder)
+    for slug, records in recorded.items():
         for k, rec in records.items():
             found.setdefault(slug, {}).setdefault(k, rec)
-    return {row.slug: dict(sorted(found[row.slug].items())) for row in rows if row.slug in found}
+    return {row.slug: dict(sorted(found[row.slug].items())) for row in rows if row.slug in found}, kept
 
 
 def _seed_runs(folder: Path, pattern: str, name: str) -> list[tuple[str, int, dict[str, Any]]]:
@@ -332,15 +332,21 @@ def reproduce_imitation(
                 on_row(skipped)
             # the table holds every row's results found on disk (this call's and other calls'), so
             # reproductions of different rows running side by side keep one complete table
-            summary = _summary(cfg, env, all_rows, _collect(cfg, all_rows, folder), time.perf_counter() - t0)
+            found, kept = _collect(cfg, all_rows, folder)
+            summary = _summary(cfg, env, all_rows, found, time.perf_counter() - t0, kept)
             ckpt.write_json(Path(cfg.out) / f"table{cfg.table}.json", summary)
     return summary
 
 
 def _summary(
-    cfg: ImitationTableConfig, env: str, rows: list[Row], results: dict[str, Any], wall: float
+    cfg: ImitationTableConfig,
+    env: str,
+    rows: list[Row],
+    results: dict[str, Any],
+    wall: float,
+    kept: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    table = summarise_rows(rows, results, _recorded(cfg, Path(cfg.out) / f"table{cfg.table}")[1])
+    table = summarise_rows(rows, results, kept)
     col = 0 if env == "blockworld" else 1
     for r in table:  # a wider-policy row sits beside the paper's row of the same name
         paper = PAPER_TABLE3.get(re.sub(r", \d+-\d+ policy$", "", r["row"]))
