@@ -10,7 +10,10 @@ from pathlib import Path
 import pytest
 
 ARGS = ["--steps", "20", "--k", "4", "--xi", "2", "--groups", "2", "--h-groups", "2", "--h-views", "2",
-        "--width", "4", "--eval-every", "10", "--ckpt-every", "10", "--threads", "1", "--quiet"]  # fmt: skip
+        "--width", "4", "--eval-every", "10", "--ckpt-every", "10", "--threads", "1", "--quiet",
+        "--precision", "fp32"]  # fmt: skip
+# fp32: the split batches' sums agree to float rounding; bf16 autocast (auto on a bf16 CPU) rounds each
+# half's activations on its own, 2e-3 apart after 20 steps
 
 
 def tpil(*args: str) -> subprocess.CompletedProcess[str]:

@@ -3,7 +3,8 @@ was reorganised (issue 10). A refactor that changes a seed, an order of operatio
 
 The first steps are pinned to 1e-5: they agree across CPUs. Later steps drift with the CPU's kernels (an
 AVX-512 machine and an AVX2 one part at step 6 of the dual AE, by 0.3% at most over 20 steps, and its cycle
-error moves by one frame in 36), so the rest of the run is pinned to 2% and the evaluation to two frames."""
+error moves by one frame in 36), so the rest of the run is pinned to 2% and the evaluation to two frames. They are fp32 NCHW numbers:
+``auto`` picks bf16 and channels-last on CPUs with native bf16, so the test names both."""
 
 from __future__ import annotations
 
@@ -105,6 +106,7 @@ def test_pinned_loss_sequence_and_alignment(tiny_dataset: Path, tmp_path: Path, 
     cfg = TrainConfig(
         data=str(tiny_dataset), out=str(tmp_path / model), model=model, v_dim=8 if model == "dual-ae" else 0,
         steps=20, k=8, groups=2, h_groups=2, h_views=2, eval_every=10, ckpt_every=20, threads=1,
+        precision="fp32", channels_last="off",  # the path the numbers were pinned on, on any CPU
     )  # fmt: skip
     train(cfg, progress=False)
     recorded = json.loads((tmp_path / model / "train_summary.json").read_text())["loss_history"]

@@ -3,10 +3,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tpil.errors import TpilError
-from tpil.reproduce import PAPER_TABLE1, ReproduceConfig, format_markdown, reproduce
+from tpil.reproduce import PAPER_TABLE1, ReproduceCommand, ReproduceConfig, format_markdown, reproduce
 
 TINY = (("k", 4), ("xi", 2), ("groups", 2), ("h_groups", 2), ("h_views", 2), ("width", 4))
 
@@ -254,3 +255,45 @@ def test_wider_policy_rows_sit_beside_the_papers_row_of_the_same_name() -> None:
     assert by_slug["ours-tpv-progress-w64"] is None  # not a row of the paper
     panda = {r["slug"]: r["paper"] for r in _summary(cfg, "panda", rows, results, 0.0)["rows"]}
     assert panda["ours-tpv-w64"] == [0.44, 71.2, 7.01]
+
+
+def test_table1_adds_the_unseen_cameras_and_the_probes(
+    tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.data.dataset import open_dataset
+    from tpil.data.samplers import FrameStore
+    from tpil.evaluate import evaluate_model
+    from tpil.models import load
+
+    unseen = tmp_path / "panda-unseen.h5"
+    collect(CollectConfig(trajectories=2, views=3, size=32, out=str(unseen), workers=1, rig="unseen",
+                          test_fraction=0.0, seed=50, env_kwargs={"max_steps": 12}),
+            progress=False)  # fmt: skip
+    cfg = ReproduceConfig(table="1", data=str(tiny_dataset), out=str(tmp_path / "res"), steps=2, seeds=(0,),
+                          jobs=1, overrides=TINY, unseen=str(unseen))  # fmt: skip
+    summary = reproduce(cfg)
+    rows = {r["row"]: r for r in summary["rows"]}
+    with open_dataset(unseen) as ds:
+        store = FrameStore.load(ds, "all")
+    for row, slug in (("ours 8-d v", "ours_8d_v"), ("multi-view TCN", "multiview_TCN")):
+        model, _ = load(tmp_path / "res" / "table1" / f"{slug}-s0")
+        want = evaluate_model(model, store)["alignment_error"]  # the run's model on every unseen trajectory
+        assert rows[row]["unseen_per_seed"] == [pytest.approx(want, abs=1e-9)]
+        assert rows[row]["unseen_over_rig"] == pytest.approx(want / rows[row]["alignment_error_mean"])
+    assert np.isfinite(rows["ours 8-d v"]["probes"]["view_swap_mse"]["mean"])
+    for no_v in ("multi-view TCN", "ours 0-d v"):  # nothing to probe or swap: no v
+        assert np.isnan(rows[no_v]["probes"]["v_to_camera_accuracy"]["mean"])
+    table = format_markdown(summary).splitlines()
+    assert "unseen cameras" in table[0] and len(table[2].split("|")) == len(table[0].split("|"))
+    tcn_line = next(line for line in table if line.startswith("| multi-view TCN"))
+    assert tcn_line.split("|")[7].strip() == "-"  # v -> camera
+    stamp = (tmp_path / "res" / "table1" / "ours_8d_v-s0" / "eval-all-panda-unseen.json").stat().st_mtime_ns
+    capsys.readouterr()
+    again = reproduce(cfg)
+    assert (
+        tmp_path / "res" / "table1" / "ours_8d_v-s0" / "eval-all-panda-unseen.json"
+    ).stat().st_mtime_ns == stamp
+    assert json.dumps(again["rows"]) == json.dumps(summary["rows"])  # read back (NaN != NaN in ==)
+    with pytest.raises(TpilError, match="--unseen-data"):
+        _ = ReproduceCommand(table="1", unseen_data=str(tmp_path / "nope.h5")).unseen_path

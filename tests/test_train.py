@@ -321,3 +321,85 @@ def test_a_kill_between_the_checkpoints_files_resumes_from_the_last_whole_one(
     a, b = (load_file(str(p / "model.safetensors")) for p in (whole, cut))
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+
+
+def test_auto_precision_and_layout_follow_the_cpu_and_runs_record_them(
+    tiny_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``auto`` is bf16 + channels-last only where the CPU has native bf16 (AVX-512 for the layout); the
+    run's config records what it trained with, and auto with native bf16 computes what explicit bf16 does."""
+    from tpil.models import native_bf16
+    from tpil.train import config as config_mod
+
+    assert not native_bf16(torch.device("cuda"))  # unmeasured on GPUs: auto keeps fp32 there
+    base = tiny_cfg(tiny_dataset, tmp_path / "x")
+    for bf16, avx512, want in ((True, True, ("bf16", "on")), (False, True, ("fp32", "on")),
+                               (False, False, ("fp32", "off"))):  # fmt: skip
+        monkeypatch.setattr(config_mod, "native_bf16", lambda device, v=bf16: v)
+        monkeypatch.setattr(config_mod, "fast_channels_last", lambda device, v=avx512: v)
+        r = base.resolved()
+        assert (r.precision, r.channels_last) == want
+        explicit = dataclasses.replace(base, precision="fp32", channels_last="off").resolved()
+        assert (explicit.precision, explicit.channels_last) == ("fp32", "off")  # explicit choices win
+    assert TrainConfig.from_dict({**vars(base), "channels_last": True}).channels_last == "on"  # old configs
+    with pytest.raises(TpilError, match="--channels-last"):
+        dataclasses.replace(base, channels_last="nhwc")
+    with pytest.raises(TpilError, match="--precision"):
+        dataclasses.replace(base, precision="fp16")
+
+    def run(name: str, native: bool, **kw: str) -> dict:
+        monkeypatch.setattr(config_mod, "native_bf16", lambda device: native)
+        monkeypatch.setattr(config_mod, "fast_channels_last", lambda device: native)
+        cfg = dataclasses.replace(tiny_cfg(tiny_dataset, tmp_path / name, steps=3), threads=1, **kw)
+        train(cfg, progress=False)
+        saved = json.loads((tmp_path / name / "config.json").read_text())["train"]
+        return {**json.loads((tmp_path / name / "train_summary.json").read_text()), "saved": saved}
+
+    auto_bf16, auto_fp32 = run("auto-native", True), run("auto-avx2", False)
+    explicit_bf16 = run("bf16", False, precision="bf16", channels_last="on")
+    assert (auto_bf16["saved"]["precision"], auto_bf16["saved"]["channels_last"]) == ("bf16", "on")
+    assert (auto_fp32["saved"]["precision"], auto_fp32["saved"]["channels_last"]) == ("fp32", "off")
+    assert auto_bf16["loss_history"] == explicit_bf16["loss_history"]
+    assert auto_bf16["loss_history"] != auto_fp32["loss_history"]  # autocast really ran
+    # resuming with auto on a machine that would pick otherwise goes on as the run began
+    monkeypatch.setattr(config_mod, "native_bf16", lambda device: True)
+    monkeypatch.setattr(config_mod, "fast_channels_last", lambda device: True)
+    train(dataclasses.replace(tiny_cfg(tiny_dataset, tmp_path / "auto-avx2", steps=4), threads=1),
+          resume=True, progress=False)  # fmt: skip
+    saved = json.loads((tmp_path / "auto-avx2" / "config.json").read_text())["train"]
+    assert saved["precision"] == "fp32" and saved["steps"] == 4
+
+
+def test_the_training_curve_can_run_on_a_validation_set(tiny_dataset: Path, tmp_path: Path) -> None:
+    """``--val-data``: the curve (``history``) on another dataset's trajectories; the final on the test
+    split."""
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.evaluate import evaluate_model
+    from tpil.models import load
+
+    val = tmp_path / "val.h5"
+    collect(CollectConfig(trajectories=2, views=3, size=32, out=str(val), workers=1, test_fraction=0.0,
+                          seed=70, env_kwargs={"max_steps": 12}), progress=False)  # fmt: skip
+    run = tmp_path / "run"
+    train(dataclasses.replace(tiny_cfg(tiny_dataset, run, steps=2), eval_every=2, val_data=str(val)),
+          progress=False)  # fmt: skip
+    summary = json.loads((run / "train_summary.json").read_text())
+    model, _ = load(run)
+    with open_dataset(val) as ds:
+        on_val = evaluate_model(model, FrameStore.load(ds, "all"))["alignment_error"]
+    with open_dataset(tiny_dataset) as ds:
+        on_test = evaluate_model(model, FrameStore.load(ds, "test"))["alignment_error"]
+    assert on_val != on_test
+    assert summary["history"][-1]["alignment_error"] == pytest.approx(on_val, abs=1e-9)
+    assert summary["alignment_error"] == pytest.approx(on_test, abs=1e-9)
+    assert summary["history_data"] == str(val.resolve())
+    small = tmp_path / "small.h5"
+    collect(CollectConfig(trajectories=1, views=3, size=16, out=str(small), workers=1, test_fraction=0.0,
+                          env_kwargs={"max_steps": 12}), progress=False)  # fmt: skip
+    for bad, needle in ((small, "16x16"), (tmp_path / "missing.h5", "does not exist")):
+        with pytest.raises(TpilError, match=needle):
+            train(
+                dataclasses.replace(tiny_cfg(tiny_dataset, tmp_path / "bad"), val_data=str(bad)),
+                progress=False,
+            )
+        assert not (tmp_path / "bad").exists()

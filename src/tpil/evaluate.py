@@ -155,11 +155,19 @@ def evaluate_run(
 
         result["probes"] = probe_model(model, store)
     result |= {"run": str(run), "data": str(path), "split": split, "model": config["model"]}
+    ckpt.write_json(result_path(run, data, split, frames, config), result)
+    return result
+
+
+def result_path(run: str | Path, data: str | None, split: str = "test", frames: int | None = None,
+                config: dict[str, Any] | None = None) -> Path:  # fmt: skip
+    """Where :func:`evaluate_run` writes its result: ``eval[-SPLIT][-firstN][-DATASET].json`` in the run,
+    the dataset's name added when it is not the run's own (unseen cameras never overwrite the own eval)."""
+    config = config if config is not None else ckpt.read_config(run)
     name = "eval" + ("" if split == "test" else f"-{split}") + ("" if frames is None else f"-first{frames}")
     if data is not None and Path(data).resolve() != Path(run_dataset(run, config)).resolve():
-        name += f"-{Path(data).stem}"  # another dataset (unseen cameras) never overwrites the run's own eval
-    ckpt.write_json(Path(run) / f"{name}.json", result)
-    return result
+        name += f"-{Path(data).stem}"
+    return Path(run) / f"{name}.json"
 
 
 def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:

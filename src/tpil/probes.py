@@ -21,11 +21,15 @@ from tpil.data.samplers import FrameStore
 from tpil.models import model_device, to_images
 
 
-def _folds(groups: np.ndarray) -> Any:
+def _folds(groups: np.ndarray) -> dict[str, Any]:
+    """Cross-validation by trajectory (``cv`` and ``groups`` for sklearn); with one trajectory, shuffled
+    3-fold over its frames (no groups to pass then)."""
     from sklearn.model_selection import GroupKFold, KFold
 
     n = len(np.unique(groups))
-    return GroupKFold(n_splits=min(3, n)) if n >= 2 else KFold(n_splits=3, shuffle=True, random_state=0)
+    if n >= 2:
+        return {"cv": GroupKFold(n_splits=min(3, n)), "groups": groups}
+    return {"cv": KFold(n_splits=3, shuffle=True, random_state=0)}
 
 
 def camera_accuracy(codes: np.ndarray, camera: np.ndarray, groups: np.ndarray) -> float:
@@ -38,8 +42,7 @@ def camera_accuracy(codes: np.ndarray, camera: np.ndarray, groups: np.ndarray) -
     if codes.shape[1] == 0:
         return float("nan")
     clf = make_pipeline(StandardScaler(), LogisticRegression(max_iter=2000))
-    folds = _folds(groups)
-    return float(np.mean(cross_val_score(clf, codes, camera, groups=groups, cv=folds)))
+    return float(np.mean(cross_val_score(clf, codes, camera, **_folds(groups))))
 
 
 def time_r2(codes: np.ndarray, time: np.ndarray, groups: np.ndarray) -> float:
@@ -51,8 +54,7 @@ def time_r2(codes: np.ndarray, time: np.ndarray, groups: np.ndarray) -> float:
 
     if codes.shape[1] == 0:
         return float("nan")
-    pred = cross_val_predict(make_pipeline(StandardScaler(), Ridge(1.0)), codes, time, groups=groups,
-                             cv=_folds(groups))  # fmt: skip
+    pred = cross_val_predict(make_pipeline(StandardScaler(), Ridge(1.0)), codes, time, **_folds(groups))
     return float(1.0 - np.sum((time - pred) ** 2) / max(np.sum((time - time.mean()) ** 2), 1e-12))
 
 

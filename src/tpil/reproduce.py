@@ -77,6 +77,10 @@ class ReproduceCommand:
     :param policy_width: Table 3, fig5: policy width (0: the paper's, two layers of the input's width).
     :param fig5_reward: fig5's reward (the paper's figure uses its own reward).
     :param rows: Table 3, ladder: only these row slugs, comma-separated (all when empty).
+    :param unseen_data: Table 1: a dataset of cameras the training rig does not have (``tpil collect panda
+        --rig unseen``); every row is also evaluated on all its trajectories, and the linear probes and
+        permutation reconstructions are added as columns. Default: ENV-unseen.h5 beside the dataset, when it
+        exists.
     :param force: rerun rows whose result exists.
     :param all: everything: collect what is missing, Tables I, II and III, Fig. 5, the figures and the
         report (resumable; env may be both).
@@ -98,6 +102,7 @@ class ReproduceCommand:
     policy_width: int = 0
     fig5_reward: str = "paper"
     rows: tuple[str, ...] = ()
+    unseen_data: str | None = None
     force: bool = False
     all: bool = False
     fig5_data: str = "data/panda-fig5.h5"
@@ -157,10 +162,23 @@ class ReproduceCommand:
     def ppo_budget(self) -> int:
         return self.ppo_steps or (50_000 if self.env == "blockworld" else 100_000)
 
+    @property
+    def unseen_path(self) -> str:
+        """Table I's unseen-camera dataset: the one given (it must exist), else ENV-unseen.h5 beside the
+        dataset if it exists, else none (the table then has no unseen column)."""
+        if self.unseen_data is not None:
+            if not Path(self.unseen_data).is_file():
+                how = f"tpil collect {self.env} --rig unseen --test-fraction 0 --out {self.unseen_data}"
+                raise TpilError(f"--unseen-data: {self.unseen_data} does not exist; collect it with `{how}`")
+            return self.unseen_data
+        default = Path(self.data_path).parent / f"{self.env}-unseen.h5"
+        return str(default) if default.is_file() else ""
+
     def representation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ReproduceConfig:
         return ReproduceConfig(
             table=self.table, data=self.data_path, out=self.out_dir, steps=self.rep_steps, seeds=self.seeds,
             jobs=self.jobs, overrides=overrides, env=self.env, force=self.force,
+            unseen=self.unseen_path if self.table == "1" else "",
         )  # fmt: skip
 
 
@@ -171,7 +189,8 @@ class ReproduceConfig:
     :param seeds: seeds per row. :param jobs: rows trained at once (each with ``cores / jobs`` threads).
     :param overrides: TrainConfig fields applied to every row. :param force: retrain runs that finished
     (by default a (row, seed) whose run holds ``train_summary.json`` with the same config is read, not
-    retrained: an interrupted table resumes)."""
+    retrained: an interrupted table resumes). :param unseen: Table I: a dataset of unseen cameras to
+    evaluate every run on, with the probes (empty: no such column)."""
 
     table: str
     data: str
@@ -182,6 +201,7 @@ class ReproduceConfig:
     overrides: tuple[tuple[str, Any], ...] = ()
     env: str = "panda"
     force: bool = False
+    unseen: str = ""
 
 
 def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
@@ -192,11 +212,12 @@ def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
     if not (run / "train_summary.json").exists() or not (run / "config.json").exists():
         return None
     try:
-        saved = json.loads((run / "config.json").read_text())["train"]
+        saved = vars(TrainConfig.from_dict(json.loads((run / "config.json").read_text())["train"]))
         summary = json.loads((run / "train_summary.json").read_text())
-    except (json.JSONDecodeError, KeyError):
+    except (json.JSONDecodeError, KeyError, TypeError, TpilError):
         return None
-    want = {k: v for k, v in vars(TrainConfig(**kw)).items() if k not in ("threads", "device", "stream")}
+    resolved = TrainConfig(**kw).resolved()  # runs record the precision and layout they trained with
+    want = {k: v for k, v in vars(resolved).items() if k not in ("threads", "device", "stream", "val_data")}
     if {k: saved.get(k) for k in want} != want:
         return None
     return {k: summary[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}
@@ -271,6 +292,51 @@ def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], results: dict[str, dict[int
         pool.shutdown()
 
 
+PROBE_COLUMNS = ("v_to_camera_accuracy", "h_to_camera_accuracy", "h_to_time_r2", "v_to_time_r2",
+                 "recon_mse", "view_swap_mse", "time_swap_mse")  # fmt: skip
+
+
+def _evaluation(run: Path, data: str | None, split: str) -> dict[str, Any]:
+    """``evaluate_run(run, data, split, probes=True)``, read back from the run when it was made for these
+    weights (an interrupted table does not evaluate twice)."""
+    from tpil.evaluate import evaluate_run, result_path
+
+    path = result_path(run, data, split)
+    weights = run / ckpt.WEIGHTS
+    if path.exists() and path.stat().st_mtime >= weights.stat().st_mtime:
+        try:
+            old = json.loads(path.read_text())
+            if "probes" in old and old.get("frames") is None:
+                return old
+        except json.JSONDecodeError:
+            pass
+    return evaluate_run(run, data=data, split=split, probes=True, device="auto")
+
+
+def _extra_columns(
+    cfg: ReproduceConfig, jobs: list[Job], results: dict[str, dict[int, dict[str, Any]]]
+) -> None:
+    """Table I beyond the paper: every run on the unseen cameras, and the probes on both datasets."""
+    for row, seed, kw in jobs:
+        run = Path(kw["out"])
+        rig, unseen = _evaluation(run, None, "test"), _evaluation(run, cfg.unseen, "all")
+        results[row][seed] |= {
+            "unseen_alignment_error": unseen["alignment_error"],
+            "probes": _probe_columns(rig["probes"]),
+            "unseen_probes": _probe_columns(unseen["probes"]),
+        }
+        print(f"  {row:<32} seed {seed}: unseen cameras {unseen['alignment_error']:.4f}", flush=True)
+
+
+def _probe_columns(probes: dict[str, Any]) -> dict[str, float]:
+    """The probe columns, NaN where a model has no such value (no ``v``; JSON keeps NaN as null)."""
+    return {k: float("nan") if probes.get(k) is None else float(probes[k]) for k in PROBE_COLUMNS}
+
+
+def _spread(values: list[float]) -> dict[str, float]:
+    return {"mean": float(np.mean(values)), "std": float(np.std(values))}
+
+
 def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
     """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one."""
     rows = _table_rows(cfg.table)
@@ -280,7 +346,10 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
         )
     t0 = time.perf_counter()
     results: dict[str, dict[int, dict[str, Any]]] = {}
-    _run_jobs(cfg, _jobs(cfg), results, on_row)
+    jobs = _jobs(cfg)
+    _run_jobs(cfg, jobs, results, on_row)
+    if cfg.unseen:
+        _extra_columns(cfg, jobs, results)
     paper = PAPER_TABLE1 if cfg.table == "1" else PAPER_TABLE2
     table = []
     for row in rows:
@@ -288,8 +357,20 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
         ref = paper[row]
         col = ref if not isinstance(ref, tuple) else ref[0] if cfg.env == "blockworld" else ref[1]
         mean, std = float(np.mean(errs)), float(np.std(errs))
-        table.append({"row": row, "alignment_error_mean": mean, "alignment_error_std": std, "per_seed": errs,
-                      "paper": col})  # fmt: skip
+        entry: dict[str, Any] = {"row": row, "alignment_error_mean": mean, "alignment_error_std": std,
+                                 "per_seed": errs, "paper": col}  # fmt: skip
+        if cfg.unseen:
+            per = [results[row][s] for s in cfg.seeds]
+            unseen = [r["unseen_alignment_error"] for r in per]
+            entry |= {
+                "unseen_alignment_error_mean": float(np.mean(unseen)),
+                "unseen_alignment_error_std": float(np.std(unseen)),
+                "unseen_per_seed": unseen,
+                "unseen_over_rig": float(np.mean(unseen) / mean),
+                "probes": {k: _spread([r["probes"][k] for r in per]) for k in PROBE_COLUMNS},
+                "unseen_probes": {k: _spread([r["unseen_probes"][k] for r in per]) for k in PROBE_COLUMNS},
+            }
+        table.append(entry)
     summary = {
         "table": cfg.table,
         "env": cfg.env,
@@ -298,6 +379,10 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
         "steps": cfg.steps,
         "seeds": list(cfg.seeds),
         "overrides": dict(cfg.overrides),
+        "unseen_data": cfg.unseen or None,
+        "train_seconds_per_seed": {
+            row: [results[row][s]["train_seconds"] for s in cfg.seeds] for row in rows
+        },
         "wall_seconds": time.perf_counter() - t0,
         "rows": table,
     }
@@ -307,14 +392,32 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
 
 def format_markdown(summary: dict[str, Any]) -> str:
     n = len(summary["seeds"])
-    lines = [f"| row | ours (mean +- std over {n} seeds) | per seed | paper |", "|---|---|---|---|"]
+    unseen = bool(summary.get("unseen_data"))
+    head = f"| row | ours (mean +- std over {n} seeds) | per seed | paper |"
+    rule = "|---|---|---|---|"
+    if unseen:
+        head += (
+            " unseen cameras | unseen / rig | v -> camera | h -> camera | h -> time R^2 | v-swap / recon |"
+        )
+        rule += "---|---|---|---|---|---|"
+    lines = [head, rule]
     for r in summary["rows"]:
         seeds = ", ".join(f"{e:.4f}" for e in r["per_seed"])
-        lines.append(
-            f"| {r['row']} | {r['alignment_error_mean']:.4f} +- {r['alignment_error_std']:.4f} | {seeds} "
-            f"| {r['paper']:.4f} |"
-        )
+        line = (f"| {r['row']} | {r['alignment_error_mean']:.4f} +- {r['alignment_error_std']:.4f} | {seeds} "
+                f"| {r['paper']:.4f} |")  # fmt: skip
+        if unseen and "probes" in r:
+            p = {k: v["mean"] for k, v in r["probes"].items()}
+            ratio = p["view_swap_mse"] / p["recon_mse"] if p["recon_mse"] == p["recon_mse"] else float("nan")
+            line += (f" {r['unseen_alignment_error_mean']:.4f} +- {r['unseen_alignment_error_std']:.4f} "
+                     f"| {r['unseen_over_rig']:.2f}x | {_cell(p['v_to_camera_accuracy'])} "
+                     f"| {_cell(p['h_to_camera_accuracy'])} | {_cell(p['h_to_time_r2'])} "
+                     f"| {_cell(ratio, 2)} |")  # fmt: skip
+        lines.append(line)
     return "\n".join(lines)
+
+
+def _cell(x: float, digits: int = 3) -> str:
+    return "-" if x != x else f"{x:.{digits}f}"  # nan: the model has no v (or no decoder)
 
 
 def with_steps(cfg: ReproduceConfig, budget: str | None, steps: int | None) -> ReproduceConfig:

@@ -1,6 +1,7 @@
 """``tpil reproduce --all``: the whole paper in one resumable command, for one env or both.
 
-Per env: collect the datasets that are missing, Tables I and II, the learnability ladder, Table III (the
+Per env: collect the datasets that are missing (Panda: also 10 trajectories of the unseen camera rig for
+Table I's generalisation column), Tables I and II, the learnability ladder, Table III (the
 paper's policy, plus the best reward with the 64-64 policy that the ladder showed PPO needs), Fig. 5
 (Panda), the figures of the representations and of one imitation run, then one HTML report. Every row
 writes its result as it finishes and is read back, not rerun, on the next call (``--force`` reruns).
@@ -37,13 +38,17 @@ class Progress:
               f"estimated remaining {eta}", flush=True)  # fmt: skip
 
 
-def _collect_missing(env: str, data: str, fig5: str | None) -> None:
+def _collect_missing(env: str, data: str, fig5: str | None, unseen: bool) -> None:
     from tpil.data.collect import CollectConfig, collect
 
     wanted = [(data, CollectConfig(env=env, trajectories=30 if env == "panda" else 8,
                                    views=9 if env == "panda" else 8, out=data))]  # fmt: skip
     if fig5:
         wanted.append((fig5, CollectConfig(env="panda", trajectories=50, out=fig5, seed=100)))
+    if unseen:  # Table I's unseen-camera column: 10 new trajectories seen by the unseen rig
+        path = str(Path(data).parent / f"{env}-unseen.h5")
+        wanted.append((path, CollectConfig(env=env, trajectories=10, views=9, out=path, seed=5000,
+                                           test_fraction=0.0, rig="unseen")))  # fmt: skip
     for path, cfg in wanted:
         if not Path(path).exists():
             print(f"[reproduce --all] collecting {path}", flush=True)
@@ -81,7 +86,8 @@ def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] 
     reports = {}
     for env in envs:
         one = replace(cmd, env=env, all=False, table="1")
-        _collect_missing(env, one.data_path, cmd.fig5_data if "fig5" in stages[env] else None)
+        unseen = env == "panda" and cmd.data is None  # beside the dataset --all collects, not the user's
+        _collect_missing(env, one.data_path, cmd.fig5_data if "fig5" in stages[env] else None, unseen)
         for table in ("1", "2"):
             reproduce(replace(one, table=table).representation_table(overrides), progress)
         base = ImitationTableConfig(

@@ -8,8 +8,10 @@ from tpil.models.registry import (
     ModelSpec,
     Representation,
     build,
+    fast_channels_last,
     load,
     model_device,
+    native_bf16,
     resolve_device,
 )
 from tpil.models.tcn import TCN, TCNOutput
@@ -27,8 +29,10 @@ __all__ = [
     "TCNOutput",
     "build",
     "check_image_size",
+    "fast_channels_last",
     "load",
     "model_device",
+    "native_bf16",
     "resolve_device",
     "to_images",
 ]

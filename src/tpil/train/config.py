@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from tpil.errors import TpilError
-from tpil.models import MODELS, ModelSpec, resolve_device
+from tpil.models import MODELS, ModelSpec, fast_channels_last, native_bf16, resolve_device
 from tpil.models.dual_ae import V_DIMS
 
 PERMUTE_MODES = ("permute", "vmatch", "none")
+PRECISIONS = ("auto", "fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -45,10 +46,18 @@ class TrainConfig:
     :param shift: camera-jitter augmentation in pixels (0: off, the paper has none); see
         :class:`~tpil.data.samplers.MultiViewSampler`. Against overfitting few trajectories.
     :param seed: seeds the weights, the sampler and the permutations.
-    :param eval_every: steps between test-split alignment evaluations (TensorBoard).
+    :param eval_every: steps between alignment evaluations during training (TensorBoard, the run's
+        ``history``): on ``val_data`` when given, else on the test split.
+    :param val_data: a dataset whose trajectories (all of them) are the validation set of those
+        evaluations, for choosing a training budget without looking at the test split; the final
+        evaluation stays on the test split.
     :param ckpt_every: steps between checkpoints.
-    :param precision: ``fp32`` or ``bf16`` (CPU autocast).
-    :param channels_last: NHWC memory format for the convolutions.
+    :param precision: ``auto`` (bf16 where the CPU has native bf16, AVX512-BF16 or AMX, else fp32),
+        ``fp32`` or ``bf16`` (autocast for the convolutions; code heads, critic and losses stay fp32).
+        Measured on an AMX CPU over 3 seeds: bf16's alignment within fp32's seed spread at 1.87x its
+        training speed; give ``fp32`` for numbers comparable across machines.
+    :param channels_last: NHWC memory format for the convolutions: ``auto`` (on where it measured
+        faster, AVX-512 CPUs), ``on`` or ``off``.
     :param threads: torch threads (0: all cores).
     :param stream: read training frames from the file as they are sampled instead of loading the train
         split: ``auto`` (when the split is larger than half the memory available), ``on`` or ``off``.
@@ -80,9 +89,10 @@ class TrainConfig:
     shift: int = 0
     seed: int = 0
     eval_every: int = 250
+    val_data: str = ""
     ckpt_every: int = 250
-    precision: str = "fp32"
-    channels_last: bool = False
+    precision: str = "auto"
+    channels_last: str = "auto"
     threads: int = 0
     device: str = "auto"
     stream: str = "auto"
@@ -104,8 +114,12 @@ class TrainConfig:
         if self.stream not in ("auto", "on", "off"):
             raise TpilError(f"--stream must be auto, on or off, got {self.stream!r}")
         resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
-        if self.precision not in ("fp32", "bf16"):
-            raise TpilError(f"--precision must be fp32 or bf16, got {self.precision!r}")
+        if self.precision not in PRECISIONS:
+            raise TpilError(f"--precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
+        if isinstance(self.channels_last, bool):  # configs written before ``auto`` hold a boolean
+            object.__setattr__(self, "channels_last", "on" if self.channels_last else "off")
+        if self.channels_last not in ("auto", "on", "off"):
+            raise TpilError(f"--channels-last must be auto, on or off, got {self.channels_last!r}")
         for name in ("steps", "groups", "k", "xi", "h_views"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
@@ -134,6 +148,24 @@ class TrainConfig:
         if unknown:
             raise TpilError(f"{source}: unknown train field(s) {', '.join(unknown)}; see `tpil train --help`")
         return cls(**d)
+
+    def resolved(self) -> TrainConfig:
+        """This config with ``precision`` and ``channels_last`` decided for the device it trains on (what a
+        run records, so a run says how it was computed)."""
+        device = resolve_device(self.device)
+        precision = self.precision
+        if precision == "auto":
+            precision = "bf16" if native_bf16(device) else "fp32"
+        layout = self.channels_last
+        if layout == "auto":
+            layout = "on" if fast_channels_last(device) else "off"
+        return replace(self, precision=precision, channels_last=layout)
+
+    @property
+    def nhwc(self) -> bool:
+        """The convolutions run channels-last (``channels_last`` resolved for this machine)."""
+        layout = self.channels_last
+        return (layout if layout != "auto" else self.resolved().channels_last) == "on"
 
     def model_spec(self, image_size: int) -> ModelSpec:
         return ModelSpec(

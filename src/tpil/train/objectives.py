@@ -32,7 +32,7 @@ def dual_ae_objective(
     """``alpha * L_tc + beta * L_permute + L_recon`` (paper eq. 2), with the switches of Table II."""
     assert isinstance(model, DualAutoEncoder)
     g, k = b.fpv.shape[:2]
-    cl, dev = cfg.channels_last, model_device(model)
+    cl, dev = cfg.nhwc, model_device(model)
     x_f, x_t = to_images(b.fpv, cl, dev), to_images(b.tpv, cl, dev)  # (G*K, 3, S, S) each
     per_pixel = cfg.pixel_scale == "pixel"
     need_decoder = cfg.recon or (cfg.permute == "permute" and model.v_dim > 0)
@@ -100,7 +100,7 @@ def tcn_multi_objective(
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Multi-view TCN: anchor one view at t, positive the other view at t, negative the anchor's view
     at least ``xi`` away; both directions (FPV and TPV anchors), all valid negatives of the group."""
-    x = to_images(np.concatenate([b.fpv, b.tpv]), cfg.channels_last, model_device(model))
+    x = to_images(np.concatenate([b.fpv, b.tpv]), cfg.nhwc, model_device(model))
     h = model(x).h
     n = b.fpv.shape[0] * b.fpv.shape[1]
     h_f, h_t = h[:n], h[n:]
@@ -116,7 +116,7 @@ def tcn_single_objective(
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Single-view TCN on FPV only: the positive is the anchor's pair partner (1..pos_window steps away),
     negatives the frames of the group at least ``xi`` away."""
-    h = model(to_images(b.fpv, cfg.channels_last, model_device(model))).h
+    h = model(to_images(b.fpv, cfg.nhwc, model_device(model))).h
     a, o = _all_pairs(b.neg_mask)
     g, k = b.positive.shape
     pos = torch.from_numpy((a.numpy() // k) * k + b.positive.reshape(-1)[a.numpy()])

@@ -10,7 +10,7 @@ import math
 import os
 import time
 from contextlib import AbstractContextManager, nullcontext
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -97,6 +97,20 @@ def seed_everything(seed: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
+def _compute_settings(cfg: TrainConfig, resume: bool) -> TrainConfig:
+    """``precision`` and ``channels_last`` decided for this machine, and recorded so in the run's config.
+    On ``--resume`` an ``auto`` keeps what the run was trained with (a run trained before ``auto`` existed,
+    or on another machine, goes on as it began)."""
+    if resume and cfg.out and (Path(cfg.out) / ckpt.CONFIG).exists():
+        old = TrainConfig.from_dict(ckpt.read_config(cfg.out)["train"])
+        cfg = replace(
+            cfg,
+            precision=old.precision if cfg.precision == "auto" else cfg.precision,
+            channels_last=old.channels_last if cfg.channels_last == "auto" else cfg.channels_last,
+        )
+    return cfg.resolved()
+
+
 def prepare_run(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
     run = Path(cfg.out)
     if resume:
@@ -107,7 +121,7 @@ def prepare_run(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
         changed = [
             f.name
             for f in fields(cfg)
-            if f.name not in ("steps", "out", "device", "stream")
+            if f.name not in ("steps", "out", "device", "stream", "val_data")
             and getattr(old, f.name) != getattr(cfg, f.name)
         ]
         if changed:
@@ -135,6 +149,9 @@ class _Data:
     env_id: str
     size: int
     streamed: Any = None  # the open dataset a streamed train split reads from
+    val: FrameStore | None = (
+        None  # the evaluations during training: val_data's trajectories, or the test split
+    )
 
     def close(self) -> None:
         if self.streamed is not None:
@@ -174,10 +191,24 @@ def _load_data(cfg: TrainConfig) -> _Data:
             ds.close()
     try:
         _check_data(cfg, data)
+        data.val = _load_val(cfg, data) if cfg.val_data else data.test
     except TpilError:
         data.close()
         raise
     return data
+
+
+def _load_val(cfg: TrainConfig, data: _Data) -> FrameStore:
+    if not Path(cfg.val_data).is_file():
+        raise DatasetError(f"--val-data: {cfg.val_data} does not exist; collect it with `tpil collect` "
+                           "(new trajectories, the same cameras)")  # fmt: skip
+    with open_dataset(cfg.val_data) as ds:
+        if ds.image_size != data.size or ds.env_id != data.env_id:
+            raise DatasetError(
+                f"--val-data: {cfg.val_data} holds {ds.env_id} images of {ds.image_size}x{ds.image_size}; "
+                f"the training data {cfg.data} holds {data.env_id} images of {data.size}x{data.size}"
+            )
+        return FrameStore.load(ds, "all")
 
 
 def _check_data(cfg: TrainConfig, data: _Data) -> None:
@@ -231,6 +262,7 @@ def train(
 
 
 def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progress: bool) -> dict[str, Any]:
+    cfg = _compute_settings(cfg, resume)
     device = resolve_device(cfg.device)
     world = World.from_env(device)
     if world.size > 1:
@@ -245,7 +277,7 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
     torch.set_num_threads(cfg.threads or max(1, (os.cpu_count() or 1) // world.size))
     gen = seed_everything(cfg.seed)
     model = build(cfg.model_spec(data.size)).to(device)  # initialised on the CPU: the same weights anywhere
-    if cfg.channels_last:
+    if cfg.nhwc:
         model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sampler = _sampler(cfg, data.train)
@@ -264,14 +296,21 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
     if world.main:
         ckpt.write_json(run / ckpt.CONFIG, config)
     t0 = time.perf_counter()
-    _loop(cfg, run, model, optimizer, gen, sampler, data.test, state, progress and world.main, device, world)
+    curve_on = data.val if data.val is not None else data.test
+    _loop(cfg, run, model, optimizer, gen, sampler, curve_on, state, progress and world.main, device, world)
     if not world.main:
         world.close()
         return {}
     final = evaluate_model(model, data.test)
     final["steps"] = cfg.steps
     final["train_seconds"] = time.perf_counter() - t0
-    summary = {**final, "history": state.history, "loss_history": state.loss_history}
+    history_on = str(Path(cfg.val_data).resolve()) if cfg.val_data else "test split"
+    summary = {
+        **final,
+        "history": state.history,
+        "history_data": history_on,
+        "loss_history": state.loss_history,
+    }
     ckpt.write_json(run / "train_summary.json", summary)
     world.close()
     return final
@@ -284,7 +323,7 @@ def _loop(
     optimizer: torch.optim.Optimizer,
     gen: torch.Generator,
     sampler: MultiViewSampler,
-    test: FrameStore,
+    curve_on: FrameStore,
     state: _State,
     progress: bool,
     device: torch.device,
@@ -335,7 +374,7 @@ def _loop(
                 writer.add_scalar("speed/images_per_s", n_images / (time.perf_counter() - t0), done)
                 bar.set_postfix(loss=f"{metrics['loss/total']:.3g}")
             if world.main and (done % cfg.eval_every == 0 or done == cfg.steps):
-                ev = evaluate_model(model, test)
+                ev = evaluate_model(model, curve_on)
                 for key in ("alignment_error", "cycle_error", "kendall_tau"):
                     writer.add_scalar(f"eval/{key}", ev[key], done)
                 state.history.append({"step": done, "alignment_error": ev["alignment_error"]})
