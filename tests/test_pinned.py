@@ -4,7 +4,8 @@ was reorganised (issue 10). A refactor that changes a seed, an order of operatio
 The first steps are pinned to 1e-5: they agree across CPUs. Later steps drift with the CPU's kernels (an
 AVX-512 machine and an AVX2 one part at step 6 of the dual AE, by 0.3% at most over 20 steps, and its cycle
 error moves by one frame in 36), so the rest of the run is pinned to 2% and the evaluation to two frames.
-They are fp32 NCHW numbers: ``auto`` picks bf16 and channels-last on CPUs with native bf16, so the test names both."""
+They are fp32 NCHW numbers: ``auto`` picks bf16 and channels-last on CPUs with native bf16, so the
+test names both."""
 
 from __future__ import annotations
 
