@@ -202,6 +202,31 @@ def test_table1_resumes_row_by_row(
     assert marker.stat().st_mtime_ns != stamp and len(forced["rows"]) == 5
 
 
+def test_table1_keeps_each_seed_so_deleted_runs_are_not_retrained(
+    tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import dataclasses
+    import shutil
+
+    cfg = ReproduceConfig(
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0, 1), jobs=1, overrides=TINY
+    )
+    seen = []  # the table on disk after each (row, seed): written as it goes
+    first = reproduce(
+        cfg, on_row=lambda skipped: seen.append(json.loads((tmp_path / "table1.json").read_text()))
+    )
+    assert [len(t["rows"]) for t in seen[:3]] == [1, 1, 2] and seen[0]["rows"][0]["seeds"] == [0]
+    assert not seen[0]["complete"] and first["complete"]
+    shutil.rmtree(tmp_path / "table1")  # another machine, or the run folders deleted
+    capsys.readouterr()
+    again = reproduce(cfg)
+    assert capsys.readouterr().out.count("(recorded in the table)") == 10
+    assert not (tmp_path / "table1").exists()  # nothing retrained
+    assert json.dumps(again["rows"]) == json.dumps(first["rows"])
+    more = reproduce(dataclasses.replace(cfg, steps=3, seeds=(0,)))  # another budget: records do not fit
+    assert (tmp_path / "table1" / "ours_8d_v-s0" / "model.safetensors").exists() and more["steps"] == 3
+
+
 @pytest.mark.slow
 def test_reproduce_all_end_to_end_on_a_tiny_set(tiny_dataset: Path, tmp_path: Path) -> None:
     """Every stage of --all at toy budgets, then again: the second call runs no row."""

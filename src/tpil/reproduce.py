@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -204,8 +205,29 @@ class ReproduceConfig:
     unseen: str = ""
 
 
+RESULT_KEYS = ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")
+PROBE_COLUMNS = ("v_to_camera_accuracy", "h_to_camera_accuracy", "h_to_time_r2", "v_to_time_r2",
+                 "recon_mse", "view_swap_mse", "time_swap_mse")  # fmt: skip
+UNSEEN_KEYS = ("unseen_alignment_error", "probes", "unseen_probes")
+NOT_THE_RESULT = (
+    "out",
+    "threads",
+    "device",
+    "stream",
+    "val_data",
+)  # fields that do not change a run's numbers
+
+
+def fingerprint(kw: dict[str, Any]) -> dict[str, Any]:
+    """The TrainConfig fields that decide a run's numbers, with the precision and layout this machine
+    resolves them to (a run, and a table's record of it, is reused only for exactly these)."""
+    from tpil.train import TrainConfig
+
+    return {k: v for k, v in vars(TrainConfig(**kw).resolved()).items() if k not in NOT_THE_RESULT}
+
+
 def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
-    """The result of a finished run with exactly these TrainConfig fields (threads aside), or None."""
+    """The result of a finished run at ``kw["out"]`` with exactly these TrainConfig fields, or None."""
     from tpil.train import TrainConfig
 
     run = Path(kw["out"])
@@ -216,20 +238,51 @@ def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
         summary = json.loads((run / "train_summary.json").read_text())
     except (json.JSONDecodeError, KeyError, TypeError, TpilError):
         return None
-    resolved = TrainConfig(**kw).resolved()  # runs record the precision and layout they trained with
-    want = {k: v for k, v in vars(resolved).items() if k not in ("threads", "device", "stream", "val_data")}
+    want = fingerprint(kw)  # runs record the precision and layout they trained with
     if {k: saved.get(k) for k in want} != want:
         return None
-    return {k: summary[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}
+    return {k: summary[k] for k in RESULT_KEYS}
 
 
-def _run_one(job: tuple[str, int, dict[str, Any]]) -> tuple[str, int, dict[str, Any]]:
+def _evaluation(run: Path, data: str | None, split: str) -> dict[str, Any]:
+    """``evaluate_run(run, data, split, probes=True)``, read back from the run when it was made for these
+    weights (an interrupted table does not evaluate twice)."""
+    from tpil.evaluate import evaluate_run, result_path
+
+    path = result_path(run, data, split)
+    weights = run / ckpt.WEIGHTS
+    if path.exists() and path.stat().st_mtime >= weights.stat().st_mtime:
+        try:
+            old = json.loads(path.read_text())
+            if "probes" in old and old.get("frames") is None:
+                return old
+        except json.JSONDecodeError:
+            pass
+    return evaluate_run(run, data=data, split=split, probes=True, device="auto")
+
+
+def _probe_columns(probes: dict[str, Any]) -> dict[str, float]:
+    """The probe columns, NaN where a model has no such value (no ``v``; JSON keeps NaN as null)."""
+    return {k: float("nan") if probes.get(k) is None else float(probes[k]) for k in PROBE_COLUMNS}
+
+
+def unseen_columns(run: Path, unseen: str) -> dict[str, Any]:
+    """Table I beyond the paper: the run on the unseen cameras, and the probes on both datasets."""
+    rig, other = _evaluation(run, None, "test"), _evaluation(run, unseen, "all")
+    return {"unseen_alignment_error": other["alignment_error"], "probes": _probe_columns(rig["probes"]),
+            "unseen_probes": _probe_columns(other["probes"])}  # fmt: skip
+
+
+def _run_one(job: Job, unseen: str = "") -> tuple[str, int, dict[str, Any]]:
+    """Train one (row, seed) (in a worker process) and, with ``unseen``, evaluate it there too."""
     from tpil.train import TrainConfig, train
 
     row, seed, kw = job
-    cfg = TrainConfig(**kw)
-    res = train(cfg, overwrite=True, progress=False)
-    return row, seed, {k: res[k] for k in ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")}
+    res = train(TrainConfig(**kw), overwrite=True, progress=False)
+    out = {k: res[k] for k in RESULT_KEYS}
+    if unseen:
+        out |= unseen_columns(Path(kw["out"]), unseen)
+    return row, seed, out
 
 
 Job = tuple[str, int, dict[str, Any]]  # (row, seed, TrainConfig fields)
@@ -261,106 +314,103 @@ def _jobs(cfg: ReproduceConfig) -> list[Job]:
     return jobs
 
 
-def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], results: dict[str, dict[int, dict[str, Any]]],
+Results = dict[str, dict[int, dict[str, Any]]]  # row -> seed -> result
+
+
+def _records(path: Path) -> Results:
+    """Every seed's record in an existing table JSON (``seed_results``), NaN restored."""
+    try:
+        rows = json.loads(path.read_text())["rows"] if path.exists() else []
+    except (json.JSONDecodeError, KeyError, TypeError):
+        return {}
+    out: Results = {}
+    for r in rows:
+        for seed, rec in (r.get("seed_results") or {}).items():
+            for key in ("probes", "unseen_probes"):
+                if key in rec:
+                    rec[key] = _probe_columns(rec[key])
+            out.setdefault(r["row"], {})[int(seed)] = rec
+    return out
+
+
+def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, Any] | None, str]:
+    """A finished (row, seed): from its run folder, else from the table's record of a run with the same
+    fingerprint (run folders deleted, or another machine); (None, "") when it must be trained. The
+    unseen-camera columns come from the record when it has them for this dataset, else are measured."""
+    row, seed, kw = job
+    rec = records.get(row, {}).get(seed)
+    if rec is not None and rec.get("config") != fingerprint(kw):
+        rec = None
+    has_unseen = rec is not None and rec.get("unseen_data") == cfg.unseen and "unseen_probes" in rec
+    old = finished_run(kw)
+    if old is not None:
+        if cfg.unseen:
+            old |= (
+                {k: rec[k] for k in UNSEEN_KEYS}
+                if has_unseen and rec
+                else unseen_columns(Path(kw["out"]), cfg.unseen)
+            )
+        return old, "finished before"
+    if rec is not None and (has_unseen or not cfg.unseen):
+        return rec, "recorded in the table"
+    return None, ""
+
+
+def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], keep: Callable[[str, int, dict[str, Any]], None],
               on_row: Callable[[bool], None] | None) -> None:  # fmt: skip
-    """Read finished runs back, train the others (``cfg.jobs`` at once), into ``results``."""
+    """Reuse finished (row, seed)s, train the others (``cfg.jobs`` at once); ``keep`` each result."""
+    records = {} if cfg.force else _records(Path(cfg.out) / f"table{cfg.table}.json")
     todo = []
-    for row, seed, kw in jobs:
-        old = None if cfg.force else finished_run(kw)
+    for job in jobs:
+        old, how = (None, "") if cfg.force else _reuse(cfg, records, job)
         if old is None:
-            todo.append((row, seed, kw))
+            todo.append(job)
             continue
-        results.setdefault(row, {})[seed] = old
-        print(
-            f"  {row:<32} seed {seed}: alignment {old['alignment_error']:.4f} (finished before)", flush=True
-        )
+        keep(job[0], job[1], old)
+        print(f"  {job[0]:<32} seed {job[1]}: alignment {old['alignment_error']:.4f} ({how})", flush=True)
         if on_row:
             on_row(True)
-    done: Iterator[Job]
+    done: Iterator[tuple[str, int, dict[str, Any]]]
     pool = None
+    work = partial(_run_one, unseen=cfg.unseen)
     if cfg.jobs <= 1:
-        done = map(_run_one, todo)
+        done = map(work, todo)
     else:  # spawn, not fork: forking a process that has run torch's thread pools can deadlock
         pool = ProcessPoolExecutor(max_workers=cfg.jobs, mp_context=multiprocessing.get_context("spawn"))
-        done = pool.map(_run_one, todo)
+        done = pool.map(work, todo)
     for row, seed, res in done:
-        results.setdefault(row, {})[seed] = res
-        print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}", flush=True)
+        keep(row, seed, res)
+        extra = f", unseen cameras {res['unseen_alignment_error']:.4f}" if cfg.unseen else ""
+        print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}{extra}", flush=True)
         if on_row:
             on_row(False)
     if pool is not None:
         pool.shutdown()
 
 
-PROBE_COLUMNS = ("v_to_camera_accuracy", "h_to_camera_accuracy", "h_to_time_r2", "v_to_time_r2",
-                 "recon_mse", "view_swap_mse", "time_swap_mse")  # fmt: skip
-
-
-def _evaluation(run: Path, data: str | None, split: str) -> dict[str, Any]:
-    """``evaluate_run(run, data, split, probes=True)``, read back from the run when it was made for these
-    weights (an interrupted table does not evaluate twice)."""
-    from tpil.evaluate import evaluate_run, result_path
-
-    path = result_path(run, data, split)
-    weights = run / ckpt.WEIGHTS
-    if path.exists() and path.stat().st_mtime >= weights.stat().st_mtime:
-        try:
-            old = json.loads(path.read_text())
-            if "probes" in old and old.get("frames") is None:
-                return old
-        except json.JSONDecodeError:
-            pass
-    return evaluate_run(run, data=data, split=split, probes=True, device="auto")
-
-
-def _extra_columns(
-    cfg: ReproduceConfig, jobs: list[Job], results: dict[str, dict[int, dict[str, Any]]]
-) -> None:
-    """Table I beyond the paper: every run on the unseen cameras, and the probes on both datasets."""
-    for row, seed, kw in jobs:
-        run = Path(kw["out"])
-        rig, unseen = _evaluation(run, None, "test"), _evaluation(run, cfg.unseen, "all")
-        results[row][seed] |= {
-            "unseen_alignment_error": unseen["alignment_error"],
-            "probes": _probe_columns(rig["probes"]),
-            "unseen_probes": _probe_columns(unseen["probes"]),
-        }
-        print(f"  {row:<32} seed {seed}: unseen cameras {unseen['alignment_error']:.4f}", flush=True)
-
-
-def _probe_columns(probes: dict[str, Any]) -> dict[str, float]:
-    """The probe columns, NaN where a model has no such value (no ``v``; JSON keeps NaN as null)."""
-    return {k: float("nan") if probes.get(k) is None else float(probes[k]) for k in PROBE_COLUMNS}
-
-
 def _spread(values: list[float]) -> dict[str, float]:
     return {"mean": float(np.mean(values)), "std": float(np.std(values))}
 
 
-def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
-    """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one."""
-    rows = _table_rows(cfg.table)
-    if not Path(cfg.data).exists():
-        raise TpilError(
-            f"--data: {cfg.data} does not exist; collect it with `tpil collect panda --out {cfg.data}`"
-        )
-    t0 = time.perf_counter()
-    results: dict[str, dict[int, dict[str, Any]]] = {}
-    jobs = _jobs(cfg)
-    _run_jobs(cfg, jobs, results, on_row)
-    if cfg.unseen:
-        _extra_columns(cfg, jobs, results)
+def _table(cfg: ReproduceConfig, results: Results, jobs: list[Job], wall: float) -> dict[str, Any]:
+    """The table of every (row, seed) in ``results`` (rows with none yet are left out): means over the
+    seeds a row has, each seed's record with the fingerprint of its run."""
     paper = PAPER_TABLE1 if cfg.table == "1" else PAPER_TABLE2
+    configs = {(row, seed): fingerprint(kw) for row, seed, kw in jobs}
     table = []
-    for row in rows:
-        errs = [results[row][s]["alignment_error"] for s in cfg.seeds]
+    for row in _table_rows(cfg.table):
+        seeds = [s for s in cfg.seeds if s in results.get(row, {})]
+        if not seeds:
+            continue
+        per = [results[row][s] for s in seeds]
+        errs = [r["alignment_error"] for r in per]
         ref = paper[row]
         col = ref if not isinstance(ref, tuple) else ref[0] if cfg.env == "blockworld" else ref[1]
-        mean, std = float(np.mean(errs)), float(np.std(errs))
-        entry: dict[str, Any] = {"row": row, "alignment_error_mean": mean, "alignment_error_std": std,
-                                 "per_seed": errs, "paper": col}  # fmt: skip
-        if cfg.unseen:
-            per = [results[row][s] for s in cfg.seeds]
+        mean = float(np.mean(errs))
+        entry: dict[str, Any] = {"row": row, "seeds": seeds, "alignment_error_mean": mean,
+                                 "alignment_error_std": float(np.std(errs)), "per_seed": errs, "paper": col,
+                                 "train_seconds_per_seed": [r["train_seconds"] for r in per]}  # fmt: skip
+        if cfg.unseen and all("unseen_probes" in r for r in per):
             unseen = [r["unseen_alignment_error"] for r in per]
             entry |= {
                 "unseen_alignment_error_mean": float(np.mean(unseen)),
@@ -370,8 +420,14 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
                 "probes": {k: _spread([r["probes"][k] for r in per]) for k in PROBE_COLUMNS},
                 "unseen_probes": {k: _spread([r["unseen_probes"][k] for r in per]) for k in PROBE_COLUMNS},
             }
+        extra = {"unseen_data": cfg.unseen} if cfg.unseen else {}
+        entry["seed_results"] = {
+            str(s): {**{k: v for k, v in results[row][s].items() if k in (*RESULT_KEYS, *UNSEEN_KEYS)},
+                     **extra, "config": configs[(row, s)]}
+            for s in seeds
+        }  # fmt: skip
         table.append(entry)
-    summary = {
+    return {
         "table": cfg.table,
         "env": cfg.env,
         "paper_column": "Minecraft" if cfg.env == "blockworld" and cfg.table == "1" else "Panda",
@@ -380,13 +436,34 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
         "seeds": list(cfg.seeds),
         "overrides": dict(cfg.overrides),
         "unseen_data": cfg.unseen or None,
-        "train_seconds_per_seed": {
-            row: [results[row][s]["train_seconds"] for s in cfg.seeds] for row in rows
-        },
-        "wall_seconds": time.perf_counter() - t0,
+        "complete": len(table) == len(_table_rows(cfg.table))
+        and all(len(r["seeds"]) == len(cfg.seeds) for r in table),
+        "wall_seconds": wall,
         "rows": table,
     }
-    ckpt.write_json(Path(cfg.out) / f"table{cfg.table}.json", summary)  # atomic: temp file, then rename
+
+
+def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
+    """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one. The table's
+    JSON is rewritten as each (row, seed) finishes and keeps each seed's record, so an interrupted table,
+    or one whose run folders are gone, resumes without retraining what it holds."""
+    _table_rows(cfg.table)
+    if not Path(cfg.data).exists():
+        raise TpilError(
+            f"--data: {cfg.data} does not exist; collect it with `tpil collect panda --out {cfg.data}`"
+        )
+    t0 = time.perf_counter()
+    path = Path(cfg.out) / f"table{cfg.table}.json"
+    jobs = _jobs(cfg)
+    results: Results = {}
+
+    def keep(row: str, seed: int, res: dict[str, Any]) -> None:
+        results.setdefault(row, {})[seed] = res
+        ckpt.write_json(path, _table(cfg, results, jobs, time.perf_counter() - t0))  # atomic: temp, rename
+
+    _run_jobs(cfg, jobs, keep, on_row)
+    summary = _table(cfg, results, jobs, time.perf_counter() - t0)
+    ckpt.write_json(path, summary)
     return summary
 
 
