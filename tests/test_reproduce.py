@@ -322,3 +322,17 @@ def test_table1_adds_the_unseen_cameras_and_the_probes(
     assert json.dumps(again["rows"]) == json.dumps(summary["rows"])  # read back (NaN != NaN in ==)
     with pytest.raises(TpilError, match="--unseen-data"):
         _ = ReproduceCommand(table="1", unseen_data=str(tmp_path / "nope.h5")).unseen_path
+
+
+def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
+    from tpil.reproduce_all import plan, table3_plan
+
+    cmd = ReproduceCommand(all=True)
+    assert table3_plan(cmd) == [
+        (0, ("random", "tcn-single-fpv", "ours-fpv", "tcn-multi-tpv", "ours-tpv")),
+        (64, ("ceiling-ours-w64", "tcn-single-fpv-progress-w64", "ours-fpv-progress-w64",
+              "tcn-multi-tpv-progress-w64", "ours-tpv-progress-w64")),
+    ]  # fmt: skip
+    assert plan(cmd, "panda")["3"] == 10 * 3  # the progress line counts those rows, 3 seeds each
+    cosine = table3_plan(ReproduceCommand(all=True, best_reward="cosine"))[1][1]
+    assert "ours-tpv-cosine-w64" in cosine and not any("progress" in s for s in cosine)

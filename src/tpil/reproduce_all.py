@@ -1,8 +1,9 @@
 """``tpil reproduce --all``: the whole paper in one resumable command, for one env or both.
 
 Per env: collect the datasets that are missing (Panda: also 10 trajectories of the unseen camera rig for
-Table I's generalisation column), Tables I and II, the learnability ladder, Table III (the
-paper's policy, plus the best reward with the 64-64 policy that the ladder showed PPO needs), Fig. 5
+Table I's generalisation column), Tables I and II, the learnability ladder, Table III (the paper's rows
+with the paper's policy; the env-reward ceiling and the best reward of every representation with the
+64-64 policy that the ladder showed PPO needs), Fig. 5
 (Panda), the figures of the representations and of one imitation run, then one HTML report. Every row
 writes its result as it finishes and is read back, not rerun, on the next call (``--force`` reruns).
 """
@@ -56,12 +57,26 @@ def _collect_missing(env: str, data: str, fig5: str | None, unseen: bool) -> Non
             collect(cfg)
 
 
+PAPER_ROWS = ("random", "tcn-single-fpv", "ours-fpv", "tcn-multi-tpv", "ours-tpv")
+
+
+def table3_plan(cmd: ReproduceCommand) -> list[tuple[int, tuple[str, ...]]]:
+    """Table III as BENCHMARKS.md gives it: the paper's rows with the paper's policy (or ``--policy-width``),
+    and the rows beyond the paper (the env-reward ceiling, the best reward for every representation) with
+    the 64-64 policy the learnability ladder showed PPO needs."""
+    from tpil.reproduce_imitation import table3_rows
+
+    wide = [r.slug for r in table3_rows(cmd.best_reward, 64) if r.rep is not None and
+            (r.reward == "env" or r.reward == cmd.best_reward)]  # fmt: skip
+    return [(cmd.policy_width, PAPER_ROWS), (64, tuple(wide))]
+
+
 def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:
     """Rows per stage of one env (for the progress line)."""
-    from tpil.reproduce_imitation import ladder_rows, table3_rows
+    from tpil.reproduce_imitation import ladder_rows
 
     seeds = len(cmd.seeds)
-    n3 = len(table3_rows(cmd.best_reward, cmd.policy_width)) + 2
+    n3 = sum(len(rows) for _, rows in table3_plan(cmd))
     ladder = len([r for r in ladder_rows() if env == "panda" or r.obs != "state"])
     stages = {
         "1": len(TABLE1_ROWS) * seeds,
@@ -97,9 +112,8 @@ def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] 
             eval_episodes=cmd.eval_episodes, final_episodes=cmd.final_episodes,
         )  # fmt: skip
         reproduce_imitation(base, progress)
-        reproduce_imitation(replace(base, table="3"), progress)
-        best = (f"ours-tpv-{cmd.best_reward}-w64", f"tcn-multi-tpv-{cmd.best_reward}-w64")
-        reproduce_imitation(replace(base, table="3", policy_width=64, rows=best), progress)
+        for width, rows in table3_plan(cmd):
+            reproduce_imitation(replace(base, table="3", policy_width=width, rows=rows), progress)
         if "fig5" in stages[env]:
             fig5 = replace(base, table="fig5", data=cmd.fig5_data, seeds=(0,), fig5_reward=cmd.best_reward,
                            policy_width=64, fig5_trajectories=cmd.fig5_trajectories)  # fmt: skip
