@@ -1,6 +1,6 @@
 """Regenerate the tables of BENCHMARKS.md between their markers from the results JSON on disk:
 
-    python scripts/fill_benchmarks.py    # LADDER_, TABLE3_, REWARD_, FIG5_TABLE and the BW_ block-world ones
+    python scripts/fill_benchmarks.py    # TABLE1_, TABLE2_, LADDER_, TABLE3_, REWARD_, FIG5_, the BW_ ones
 
 Every figure in those tables comes from a result file; this keeps the markdown and the files in step.
 """
@@ -12,6 +12,7 @@ import re
 import sys
 from pathlib import Path
 
+from tpil.reproduce import format_markdown
 from tpil.reproduce_imitation import format_imitation_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,10 +41,39 @@ def reward_table(env_prefix: str = "panda") -> str:
     return "\n".join(lines)
 
 
+def unseen_detail(summary: dict) -> str:
+    """Table I's rows on the unseen rig: every seed, and the probes of the codes there."""
+    lines = ["| model | unseen rig, per seed | h -> camera | h -> time R^2 | v -> camera | recon MSE |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in summary["rows"]:
+        p = {k: float("nan") if v["mean"] is None else v["mean"] for k, v in r["unseen_probes"].items()}
+        cells = [f"{p[k]:.3f}" if p[k] == p[k] else "-" for k in
+                 ("h_to_camera_accuracy", "h_to_time_r2", "v_to_camera_accuracy")]  # fmt: skip
+        recon = f"{p['recon_mse']:.4f}" if p["recon_mse"] == p["recon_mse"] else "-"
+        seeds = ", ".join(f"{e:.4f}" for e in r["unseen_per_seed"])
+        lines.append(f"| {r['row']} | {seeds} | {' | '.join(cells)} | {recon} |")
+    return "\n".join(lines)
+
+
+def representation_tables() -> dict[str, str]:
+    """TABLE1_TABLE, TABLE1_UNSEEN and TABLE2_TABLE from tables that keep their seeds (issue 11 on)."""
+    fills = {}
+    for marker, name in (("TABLE1_TABLE", "table1.json"), ("TABLE2_TABLE", "table2.json")):
+        f = ROOT / "results" / name
+        summary = json.loads(f.read_text()) if f.exists() else {}
+        if not summary.get("rows") or "seed_results" not in summary["rows"][0]:
+            continue
+        fills[marker] = format_markdown(summary)
+        if summary.get("unseen_data") and all("unseen_probes" in r for r in summary["rows"]):
+            fills["TABLE1_UNSEEN"] = unseen_detail(summary)
+    return fills
+
+
 def main() -> None:
     path = ROOT / "BENCHMARKS.md"
     text = path.read_text()
     fills = {"REWARD_TABLE": reward_table(), "BW_REWARD_TABLE": reward_table("blockworld")}
+    fills |= representation_tables()
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
         ("TABLE3_TABLE", "table3.json"),
@@ -57,7 +87,7 @@ def main() -> None:
     for marker, table in fills.items():
         pattern = re.compile(rf"(<!-- {marker} -->\n).*?(\n<!-- /{marker} -->)", re.S)
         if not pattern.search(text):
-            if marker.startswith(("BW_", "FIG5")):  # these sections come when their runs do
+            if marker.startswith(("BW_", "FIG5", "TABLE1", "TABLE2")):  # these come when their runs do
                 continue
             sys.exit(f"BENCHMARKS.md: marker {marker} not found")
         text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)

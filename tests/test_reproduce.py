@@ -311,6 +311,8 @@ def test_table1_adds_the_unseen_cameras_and_the_probes(
         assert np.isnan(rows[no_v]["probes"]["v_to_camera_accuracy"]["mean"])
     table = format_markdown(summary).splitlines()
     assert "unseen cameras" in table[0] and len(table[2].split("|")) == len(table[0].split("|"))
+    on_disk = json.loads((tmp_path / "res" / "table1.json").read_text())  # NaN written as null
+    assert format_markdown(on_disk).splitlines() == table
     tcn_line = next(line for line in table if line.startswith("| multi-view TCN"))
     assert tcn_line.split("|")[7].strip() == "-"  # v -> camera
     stamp = (tmp_path / "res" / "table1" / "ours_8d_v-s0" / "eval-all-panda-unseen.json").stat().st_mtime_ns

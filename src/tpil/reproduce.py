@@ -483,7 +483,9 @@ def format_markdown(summary: dict[str, Any]) -> str:
         line = (f"| {r['row']} | {r['alignment_error_mean']:.4f} +- {r['alignment_error_std']:.4f} | {seeds} "
                 f"| {r['paper']:.4f} |")  # fmt: skip
         if unseen and "probes" in r:
-            p = {k: v["mean"] for k, v in r["probes"].items()}
+            p = {
+                k: float("nan") if v["mean"] is None else v["mean"] for k, v in r["probes"].items()
+            }  # JSON null
             ratio = p["view_swap_mse"] / p["recon_mse"] if p["recon_mse"] == p["recon_mse"] else float("nan")
             line += (f" {r['unseen_alignment_error_mean']:.4f} +- {r['unseen_alignment_error_std']:.4f} "
                      f"| {r['unseen_over_rig']:.2f}x | {_cell(p['v_to_camera_accuracy'])} "
