@@ -338,3 +338,22 @@ def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
     assert plan(cmd, "panda")["3"] == 10 * 3  # the progress line counts those rows, 3 seeds each
     cosine = table3_plan(ReproduceCommand(all=True, best_reward="cosine"))[1][1]
     assert "ours-tpv-cosine-w64" in cosine and not any("progress" in s for s in cosine)
+
+
+def test_imitation_representations_train_in_fp32_even_where_bf16_is_the_default(
+    tiny_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Table III's representations are fp32 NCHW on any CPU (imitation from bf16 ones failed once)."""
+    from tpil.reproduce_imitation import ImitationTableConfig, representation
+    from tpil.train import config as config_mod
+
+    monkeypatch.setattr(config_mod, "native_bf16", lambda device: True)
+    monkeypatch.setattr(config_mod, "fast_channels_last", lambda device: True)
+    cfg = ImitationTableConfig(table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1,
+                               overrides=TINY)  # fmt: skip
+    saved = json.loads((Path(representation(cfg, "ours")) / "config.json").read_text())["train"]
+    assert (saved["precision"], saved["channels_last"]) == ("fp32", "off")
+    wide = ImitationTableConfig(table="3", data=str(tiny_dataset), out=str(tmp_path / "b"), rep_steps=1,
+                                overrides=(*TINY, ("precision", "bf16")))  # fmt: skip
+    saved = json.loads((Path(representation(wide, "ours")) / "config.json").read_text())["train"]
+    assert saved["precision"] == "bf16"  # an explicit --set still wins

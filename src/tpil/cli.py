@@ -347,9 +347,10 @@ def run_demo(args: DemoConfig) -> None:
     rows = []
     for name, model, v_dim in (("dual-ae-v8", "dual-ae", 8), ("tcn-multi", "tcn-multi", 0)):
         print(f"[demo 2/5] training {name} for {args.steps} steps")
-        cfg = TrainConfig(
-            data=data, out=str(runs / name), model=model, v_dim=v_dim, steps=args.steps, eval_every=args.steps
-        )
+        cfg = TrainConfig(  # fp32 NCHW: the same numbers on any CPU; what imitation was measured on
+            data=data, out=str(runs / name), model=model, v_dim=v_dim, steps=args.steps,
+            eval_every=args.steps, precision="fp32", channels_last="off",
+        )  # fmt: skip
         rows.append((name, train(cfg, overwrite=True)))
     print("[demo 3/5] test-split alignment error (lower is better)")
     print(format_table(rows))

@@ -138,9 +138,10 @@ def representation(cfg: ImitationTableConfig, name: str, data: str | None = None
     model, v_dim = REPRESENTATIONS[name]
     path = Path(cfg.out) / "reps" / f"{name}{tag}-{cfg.rep_steps}"
     if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
+        compute = {"precision": "fp32", "channels_last": "off"}  # what Table III was measured with, any CPU
         tc = TrainConfig(
             data=data or cfg.data, out=str(path), model=model, v_dim=v_dim, steps=cfg.rep_steps, seed=0,
-            eval_every=cfg.rep_steps, **dict(cfg.overrides),
+            eval_every=cfg.rep_steps, **{**compute, **dict(cfg.overrides)},
         )  # fmt: skip
         print(f"  training representation {name}{tag} ({cfg.rep_steps} steps) -> {path}", flush=True)
         train(tc, overwrite=True, progress=False)
