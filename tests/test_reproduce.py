@@ -227,6 +227,30 @@ def test_table1_keeps_each_seed_so_deleted_runs_are_not_retrained(
     assert (tmp_path / "table1" / "ours_8d_v-s0" / "model.safetensors").exists() and more["steps"] == 3
 
 
+def test_table2_full_loss_is_read_from_table1s_record_of_the_same_run(
+    tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    one = ReproduceConfig(
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+    )
+    t1 = reproduce(one)
+    shutil.rmtree(tmp_path / "table1")  # only the JSON records are left
+    capsys.readouterr()
+    t2 = reproduce(ReproduceConfig(
+        table="2", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+    ))  # fmt: skip
+    out = capsys.readouterr().out
+    assert out.count("(recorded by another table)") == 1  # the full loss is Table I's ours 8-d v
+    assert not (tmp_path / "table2" / "L_tc_p_L_permute_p_L_recon-s0").exists()
+    assert (tmp_path / "table2" / "L_tc_p_L_recon-s0" / "model.safetensors").exists()  # the others train
+    full = next(r for r in t2["rows"] if r["row"] == "L_tc + L_permute + L_recon")
+    ours8 = next(r for r in t1["rows"] if r["row"] == "ours 8-d v")
+    assert full["per_seed"] == ours8["per_seed"]
+    assert "unseen_alignment_error" not in full["seed_results"]["0"]
+
+
 @pytest.mark.slow
 def test_reproduce_all_end_to_end_on_a_tiny_set(tiny_dataset: Path, tmp_path: Path) -> None:
     """Every stage of --all at toy budgets, then again: the second call runs no row."""

@@ -333,14 +333,26 @@ def _records(path: Path) -> Results:
     return out
 
 
+def _sibling_records(cfg: ReproduceConfig) -> list[dict[str, Any]]:
+    """Every seed record of the other representation tables in ``cfg.out``."""
+    other = [t for t in ("1", "2") if t != cfg.table]
+    return [rec for t in other for seeds in _records(Path(cfg.out) / f"table{t}.json").values()
+            for rec in seeds.values()]  # fmt: skip
+
+
 def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, Any] | None, str]:
     """A finished (row, seed): from its run folder, else from the table's record of a run with the same
     fingerprint (run folders deleted, or another machine); (None, "") when it must be trained. The
     unseen-camera columns come from the record when it has them for this dataset, else are measured."""
     row, seed, kw = job
-    rec = records.get(row, {}).get(seed)
-    if rec is not None and rec.get("config") != fingerprint(kw):
+    want = fingerprint(kw)
+    rec, how = records.get(row, {}).get(seed), "recorded in the table"
+    if rec is not None and rec.get("config") != want:
         rec = None
+    if rec is None and not cfg.unseen:  # the same run recorded by another table (Table II's full loss is
+        rec = next((r for r in _sibling_records(cfg) if r.get("config") == want), None)  # Table I's 8-d v)
+        if rec is not None:
+            rec, how = {k: v for k, v in rec.items() if k not in (*UNSEEN_KEYS, "unseen_data")}, "recorded by another table"
     has_unseen = rec is not None and rec.get("unseen_data") == cfg.unseen and "unseen_probes" in rec
     old = finished_run(kw)
     if old is not None:
@@ -352,7 +364,7 @@ def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, 
             )
         return old, "finished before"
     if rec is not None and (has_unseen or not cfg.unseen):
-        return rec, "recorded in the table"
+        return rec, how
     return None, ""
 
 
