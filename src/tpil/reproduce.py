@@ -352,7 +352,8 @@ def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, 
     if rec is None and not cfg.unseen:  # the same run recorded by another table (Table II's full loss is
         rec = next((r for r in _sibling_records(cfg) if r.get("config") == want), None)  # Table I's 8-d v)
         if rec is not None:
-            rec, how = {k: v for k, v in rec.items() if k not in (*UNSEEN_KEYS, "unseen_data")}, "recorded by another table"
+            rec = {k: v for k, v in rec.items() if k not in (*UNSEEN_KEYS, "unseen_data")}
+            how = "recorded by another table"
     has_unseen = rec is not None and rec.get("unseen_data") == cfg.unseen and "unseen_probes" in rec
     old = finished_run(kw)
     if old is not None:
