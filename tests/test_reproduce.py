@@ -128,6 +128,29 @@ def test_imitation_table_keeps_seeds_whose_run_folders_are_gone(tiny_dataset: Pa
     assert both["random"] == legacy  # not run by this call, no folder: the older row as it was
 
 
+def test_ceiling_row_reads_the_ladders_record_when_its_runs_are_gone(
+    tiny_dataset: Path, tmp_path: Path
+) -> None:
+    """Table III's ceiling is the ladder's (b) row: with the ladder's run folders deleted, its per-seed
+    record in tableladder.json is the ceiling's result; nothing is trained for it."""
+    import shutil
+    from dataclasses import replace
+
+    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+
+    cfg = ImitationTableConfig(
+        table="ladder", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0,),
+        rows=("b-ours-h-w64",), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
+        overrides=TINY,
+    )  # fmt: skip
+    ladder = reproduce_imitation(cfg)["rows"][0]
+    shutil.rmtree(tmp_path / "tableladder")
+    t3 = reproduce_imitation(replace(cfg, table="3", policy_width=64, rows=("ceiling-ours-w64",)))
+    assert not (tmp_path / "tableladder").exists() and not (tmp_path / "table3").exists()  # nothing ran
+    ceiling = next(r for r in t3["rows"] if r["slug"] == "ceiling-ours-w64")
+    assert ceiling["seed_results"] == ladder["seed_results"]
+
+
 def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) -> None:
     from dataclasses import replace
 
@@ -180,6 +203,13 @@ def test_progress_line_counts_only_the_rows_this_call_ran(capsys: pytest.Capture
     assert out[0].endswith("row 1 of 4, elapsed 1.0 min, estimated remaining unknown")
     assert out[1].endswith("row 2 of 4, elapsed 2.0 min, estimated remaining 4 min")  # 2 min/row x 2 left
     assert out[2].endswith("row 3 of 4, elapsed 4.0 min, estimated remaining 2 min")  # 4 min / 2 ran x 1 left
+    known = Progress(total=10, to_run=2, t0=0.0)  # 8 of the 10 rows are recorded: only 1 more will run
+    ra.time.perf_counter = lambda: 180.0  # type: ignore[assignment]
+    try:
+        known(False)
+    finally:
+        ra.time.perf_counter = orig  # type: ignore[assignment]
+    assert capsys.readouterr().out.strip().endswith("row 1 of 10, elapsed 3.0 min, estimated remaining 3 min")
 
 
 def test_table1_resumes_row_by_row(
@@ -258,8 +288,8 @@ def test_reproduce_all_end_to_end_on_a_tiny_set(tiny_dataset: Path, tmp_path: Pa
     import sys
 
     args = ["reproduce", "--all", "--data", str(tiny_dataset), "--out", str(tmp_path / "res"), "--steps", "2",
-            "--ppo-steps", "16", "--seeds", "0", "--n-envs", "2", "--eval-episodes", "1",
-            "--final-episodes", "2",
+            "--imitation-steps", "3", "--ppo-steps", "16", "--seeds", "0", "--n-envs", "2",
+            "--eval-episodes", "1", "--final-episodes", "2",
             "--fig5-data", str(tiny_dataset), "--fig5-trajectories", "2", "--set", "k=4", "--set", "xi=2",
             "--set", "groups=2", "--set", "h_groups=2", "--set", "h_views=2", "--set", "width=4"]  # fmt: skip
     r = subprocess.run(
@@ -270,6 +300,10 @@ def test_reproduce_all_end_to_end_on_a_tiny_set(tiny_dataset: Path, tmp_path: Pa
     for f in ("table1.json", "table2.json", "table3.json", "tableladder.json", "fig5.json", "fig5.png"):
         assert (tmp_path / "res" / f).exists(), f
     assert list((tmp_path / "res" / "figures" / "representation").glob("*.png"))
+    reps = sorted(p.name for p in (tmp_path / "res" / "reps").iterdir())  # imitation's own budget
+    assert reps == ["ours-3", "tcn-multi-3", "tcn-single-3"], reps
+    assert json.loads((tmp_path / "res" / "table3.json").read_text())["rep_steps"] == 3
+    assert json.loads((tmp_path / "res" / "table1.json").read_text())["steps"] == 2
     again = subprocess.run(
         [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, timeout=3000
     )
@@ -359,9 +393,38 @@ def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
         (64, ("ceiling-ours-w64", "tcn-single-fpv-progress-w64", "ours-fpv-progress-w64",
               "tcn-multi-tpv-progress-w64", "ours-tpv-progress-w64")),
     ]  # fmt: skip
-    assert plan(cmd, "panda")["3"] == 10 * 3  # the progress line counts those rows, 3 seeds each
+    stages = plan(cmd, "panda")  # the progress line counts those rows, 3 seeds each
+    assert stages["table 3, paper policy"] + stages["table 3, 64 policy"] == 10 * 3
+    assert stages["table 1"] == 15 and stages["table 2"] == 21 and stages["ladder"] == 15
+    assert stages["fig5"] == 4 and "fig5" not in plan(cmd, "blockworld")  # one seed per count
+    both = ReproduceCommand(all=True, steps=3000, imitation_steps=1500)
+    assert (both.rep_steps, both.imitation_rep_steps) == (3000, 1500)
+    assert ReproduceCommand(all=True, steps=3000).imitation_rep_steps == 3000  # one budget unless told
+    with pytest.raises(TpilError, match="--imitation-steps"):
+        ReproduceCommand(all=True, imitation_steps=0)
     cosine = table3_plan(ReproduceCommand(all=True, best_reward="cosine"))[1][1]
     assert "ours-tpv-cosine-w64" in cosine and not any("progress" in s for s in cosine)
+
+
+def test_plan_says_what_is_recorded_and_runs_nothing(
+    tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tpil.reproduce_all import show_plan
+
+    out = tmp_path / "res"
+    cmd = ReproduceCommand(all=True, data=str(tiny_dataset), out=str(out), steps=2, seeds=(0,),
+                           fig5_data=str(tiny_dataset), fig5_trajectories=(2,))  # fmt: skip
+    before = show_plan(cmd, TINY)
+    assert not out.exists()  # nothing trained, nothing written
+    assert before["panda, table 1"] == {"rows": 5, "to_run": 5}
+    assert before["panda, ladder"] == {"rows": 5, "to_run": 5}
+    printed = capsys.readouterr().out
+    assert "panda, table 1: 0 of 5 recorded; to run: multi-view TCN (1 seed), ours 0-d v (1 seed)" in printed
+    reproduce(ReproduceConfig(table="1", data=str(tiny_dataset), out=str(out), steps=2, seeds=(0,), jobs=1,
+                              overrides=TINY))  # fmt: skip
+    after = show_plan(cmd, TINY)
+    assert after["panda, table 1"]["to_run"] == 0
+    assert after["panda, table 2"] == {"rows": 7, "to_run": 6}  # the full loss is Table I's ours 8-d v
 
 
 def test_imitation_representations_train_in_fp32_even_where_bf16_is_the_default(

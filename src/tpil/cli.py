@@ -220,11 +220,18 @@ def run_reproduce(a: argparse.Namespace) -> None:
         from tpil.reproduce_all import reproduce_all
 
         done = reproduce_all(cmd, overrides)
+        if cmd.plan:
+            return
         print(f"{done['rows']} rows ({done['ran']} run now) in {done['wall_seconds'] / 60:.0f} min; reports: "
               + ", ".join(done["reports"].values()))  # fmt: skip
         return
     if cmd.table in ("1", "2"):
         cfg = cmd.representation_table(overrides)
+        if cmd.plan:
+            from tpil.reproduce_all import show_stage
+
+            show_stage(f"table {cfg.table}", cfg)
+            return
         summary = reproduce(cfg)
         print(format_markdown(summary))
         print(f"{cfg.out}/table{cfg.table}.json written ({summary['wall_seconds']:.0f} s)")
@@ -232,12 +239,17 @@ def run_reproduce(a: argparse.Namespace) -> None:
     from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
 
     cfg3 = ImitationTableConfig(
-        table=cmd.table, data=cmd.data_path, out=cmd.out_dir, rep_steps=cmd.rep_steps,
+        table=cmd.table, data=cmd.data_path, out=cmd.out_dir, rep_steps=cmd.imitation_rep_steps,
         ppo_steps=cmd.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
         policy_width=cmd.policy_width, force=cmd.force, rows=cmd.rows, fig5_reward=cmd.fig5_reward,
         overrides=overrides, n_envs=cmd.n_envs, eval_episodes=cmd.eval_episodes,
         final_episodes=cmd.final_episodes, fig5_trajectories=cmd.fig5_trajectories,
     )  # fmt: skip
+    if cmd.plan:
+        from tpil.reproduce_all import show_stage
+
+        show_stage(f"table {cmd.table}", cfg3)
+        return
     s3 = reproduce_imitation(cfg3)
     print(format_imitation_table(s3))
     if cmd.table == "fig5":

@@ -70,6 +70,9 @@ class ReproduceCommand:
     :param out: runs and JSON (default results/, results/blockworld/ for the block world).
     :param budget: quick (300 steps) or paper (1500 steps, the default) per representation.
     :param steps: representation training steps per row (overrides budget).
+    :param imitation_steps: training steps of the representations the imitation tables use (Table 3,
+        ladder, fig5; default: --steps or the budget's). With --all, Tables 1 and 2 and the imitation tables
+        may want different budgets.
     :param seeds: seeds per row, comma-separated.
     :param jobs: Tables 1 and 2: rows trained at once.
     :param ppo_steps: Table 3, ladder, fig5: PPO steps (default: the paper's, 100000 on panda, 50000 on
@@ -83,6 +86,7 @@ class ReproduceCommand:
         permutation reconstructions are added as columns. Default: ENV-unseen.h5 beside the dataset, when it
         exists.
     :param force: rerun rows whose result exists.
+    :param plan: print, per table, how many (row, seed)s are recorded and which would run; run nothing.
     :param all: everything: collect what is missing, Tables I, II and III, Fig. 5, the figures and the
         report (resumable; env may be both).
     :param fig5_data: Fig. 5's dataset (Panda, 50 trajectories, 10 for test; collected when missing).
@@ -96,6 +100,7 @@ class ReproduceCommand:
     out: str | None = None
     budget: str = "paper"
     steps: int | None = None
+    imitation_steps: int | None = None
     seeds: tuple[int, ...] = (0, 1, 2)
     jobs: int = 2
     ppo_steps: int | None = None
@@ -105,6 +110,7 @@ class ReproduceCommand:
     rows: tuple[str, ...] = ()
     unseen_data: str | None = None
     force: bool = False
+    plan: bool = False
     all: bool = False
     fig5_data: str = "data/panda-fig5.h5"
     fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
@@ -130,7 +136,7 @@ class ReproduceCommand:
     def _check_numbers(self) -> None:
         if self.budget not in BUDGETS:
             raise TpilError(f"--budget must be one of {', '.join(BUDGETS)}, got {self.budget!r}")
-        for name in ("steps", "ppo_steps"):
+        for name in ("steps", "imitation_steps", "ppo_steps"):
             if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if not self.seeds or any(s < 0 for s in self.seeds):
@@ -158,6 +164,10 @@ class ReproduceCommand:
     @property
     def rep_steps(self) -> int:
         return self.steps if self.steps is not None else BUDGETS[self.budget]
+
+    @property
+    def imitation_rep_steps(self) -> int:
+        return self.imitation_steps if self.imitation_steps is not None else self.rep_steps
 
     @property
     def ppo_budget(self) -> int:
@@ -340,33 +350,48 @@ def _sibling_records(cfg: ReproduceConfig) -> list[dict[str, Any]]:
             for rec in seeds.values()]  # fmt: skip
 
 
-def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, Any] | None, str]:
-    """A finished (row, seed): from its run folder, else from the table's record of a run with the same
-    fingerprint (run folders deleted, or another machine); (None, "") when it must be trained. The
-    unseen-camera columns come from the record when it has them for this dataset, else are measured."""
+def _source(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[str, dict[str, Any] | None]:
+    """Where a (row, seed)'s result comes from, measuring nothing: "finished before" (its run folder, with
+    the table's record when that holds the unseen-camera columns for this dataset), "recorded in the
+    table" or "recorded by another table" (a record of a run with the same fingerprint: run folders
+    deleted, or another machine; Table II's full loss is Table I's ours 8-d v), or "" (to be trained)."""
     row, seed, kw = job
     want = fingerprint(kw)
-    rec, how = records.get(row, {}).get(seed), "recorded in the table"
+    rec = records.get(row, {}).get(seed)
     if rec is not None and rec.get("config") != want:
         rec = None
-    if rec is None and not cfg.unseen:  # the same run recorded by another table (Table II's full loss is
-        rec = next((r for r in _sibling_records(cfg) if r.get("config") == want), None)  # Table I's 8-d v)
-        if rec is not None:
-            rec = {k: v for k, v in rec.items() if k not in (*UNSEEN_KEYS, "unseen_data")}
-            how = "recorded by another table"
     has_unseen = rec is not None and rec.get("unseen_data") == cfg.unseen and "unseen_probes" in rec
-    old = finished_run(kw)
-    if old is not None:
-        if cfg.unseen:
-            old |= (
-                {k: rec[k] for k in UNSEEN_KEYS}
-                if has_unseen and rec
-                else unseen_columns(Path(kw["out"]), cfg.unseen)
-            )
-        return old, "finished before"
+    if finished_run(kw) is not None:
+        return "finished before", rec if has_unseen else None
     if rec is not None and (has_unseen or not cfg.unseen):
+        return "recorded in the table", rec
+    if not cfg.unseen:
+        other = next((r for r in _sibling_records(cfg) if r.get("config") == want), None)
+        if other is not None:
+            return "recorded by another table", {
+                k: v for k, v in other.items() if k not in (*UNSEEN_KEYS, "unseen_data")
+            }
+    return "", None
+
+
+def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, Any] | None, str]:
+    """A finished (row, seed)'s result and where it came from (:func:`_source`), or (None, "") when it
+    must be trained. A finished run's unseen-camera columns are measured when no record has them."""
+    how, rec = _source(cfg, records, job)
+    if how != "finished before":
         return rec, how
-    return None, ""
+    old = finished_run(job[2])
+    assert old is not None
+    if cfg.unseen:
+        old |= {k: rec[k] for k in UNSEEN_KEYS} if rec else unseen_columns(Path(job[2]["out"]), cfg.unseen)
+    return old, how
+
+
+def pending(cfg: ReproduceConfig) -> list[tuple[str, int]]:
+    """The (row, seed)s of the table that :func:`reproduce` would train now (``--plan``)."""
+    records = {} if cfg.force else _records(Path(cfg.out) / f"table{cfg.table}.json")
+    jobs = _jobs(cfg)
+    return [(j[0], j[1]) for j in jobs if cfg.force or not _source(cfg, records, j)[0]]
 
 
 def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], keep: Callable[[str, int, dict[str, Any]], None],

@@ -13,18 +13,23 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tpil.errors import TpilError
-from tpil.reproduce import TABLE1_ROWS, TABLE2_ROWS, ReproduceCommand, reproduce
+from tpil.reproduce import TABLE1_ROWS, TABLE2_ROWS, ReproduceCommand, ReproduceConfig, reproduce
+
+if TYPE_CHECKING:
+    from tpil.reproduce_imitation import ImitationTableConfig
 
 
 @dataclass
 class Progress:
     """``row k of n, elapsed, estimated remaining``: the estimate is the mean time of the rows this call
-    actually ran (rows read back from disk take none) times the rows left."""
+    actually ran (rows read back from disk take none) times the rows still to run (``to_run``: the rows
+    :func:`pending` found, all rows when not given)."""
 
     total: int
+    to_run: int | None = None
     done: int = 0
     ran: int = 0
     t0: float = field(default_factory=time.perf_counter)
@@ -33,7 +38,7 @@ class Progress:
         self.done += 1
         self.ran += not skipped
         elapsed = time.perf_counter() - self.t0
-        left = self.total - self.done
+        left = self.total - self.done if self.to_run is None else max(self.to_run - self.ran, 0)
         eta = f"{elapsed / self.ran * left / 60:.0f} min" if self.ran else "unknown"
         print(f"[reproduce --all] row {self.done} of {self.total}, elapsed {elapsed / 60:.1f} min, "
               f"estimated remaining {eta}", flush=True)  # fmt: skip
@@ -71,22 +76,75 @@ def table3_plan(cmd: ReproduceCommand) -> list[tuple[int, tuple[str, ...]]]:
     return [(cmd.policy_width, PAPER_ROWS), (64, tuple(wide))]
 
 
-def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:
-    """Rows per stage of one env (for the progress line)."""
-    from tpil.reproduce_imitation import ladder_rows
+Stage = tuple[str, "ReproduceConfig | ImitationTableConfig"]  # (name, the config that runs it)
 
-    seeds = len(cmd.seeds)
-    n3 = sum(len(rows) for _, rows in table3_plan(cmd))
-    ladder = len([r for r in ladder_rows() if env == "panda" or r.obs != "state"])
-    stages = {
-        "1": len(TABLE1_ROWS) * seeds,
-        "2": len(TABLE2_ROWS) * seeds,
-        "ladder": ladder * seeds,
-        "3": n3 * seeds,
-    }
+
+def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ...] = ()) -> list[Stage]:
+    """The stages of one env in the order they run, each with the config of its table."""
+    from tpil.reproduce_imitation import ImitationTableConfig
+
+    one = replace(cmd, env=env, all=False, table="1")
+    out: list[Stage] = [(f"table {t}", replace(one, table=t).representation_table(overrides)) for t in "12"]
+    base = ImitationTableConfig(
+        table="ladder", data=one.data_path, out=one.out_dir, rep_steps=one.imitation_rep_steps,
+        ppo_steps=one.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
+        policy_width=cmd.policy_width, force=cmd.force, overrides=overrides, n_envs=cmd.n_envs,
+        eval_episodes=cmd.eval_episodes, final_episodes=cmd.final_episodes,
+    )  # fmt: skip
+    out.append(("ladder", base))
+    for width, rows in table3_plan(cmd):
+        out.append((f"table 3, {width or 'paper'} policy", replace(base, table="3", policy_width=width,
+                                                                   rows=rows)))  # fmt: skip
     if env == "panda":
-        stages["fig5"] = len(cmd.fig5_trajectories)
-    return stages
+        out.append(("fig5", replace(base, table="fig5", data=cmd.fig5_data, seeds=(0,), rows=(),
+                                    fig5_reward=cmd.best_reward, policy_width=64,
+                                    fig5_trajectories=cmd.fig5_trajectories)))  # fmt: skip
+    return out
+
+
+def stage_rows(cfg: ReproduceConfig | ImitationTableConfig) -> int:
+    """(row, seed)s of one stage (for the progress line)."""
+    from tpil.reproduce_imitation import ImitationTableConfig, _rows
+
+    if not isinstance(cfg, ImitationTableConfig):
+        return len(TABLE1_ROWS if cfg.table == "1" else TABLE2_ROWS) * len(cfg.seeds)
+    if cfg.table == "fig5":
+        return len(cfg.fig5_trajectories) * len(cfg.seeds)
+    return len(_rows(cfg)[0]) * len(cfg.seeds)
+
+
+def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:
+    """(row, seed)s per stage of one env."""
+    return {name: stage_rows(cfg) for name, cfg in stages(cmd, env)}
+
+
+def stage_pending(cfg: ReproduceConfig | ImitationTableConfig) -> list[tuple[str, int]]:
+    """The (row, seed)s of a stage that would run now; a stage whose dataset is missing runs whole."""
+    from tpil.reproduce import pending
+    from tpil.reproduce_imitation import ImitationTableConfig, pending_rows
+
+    if not Path(cfg.data).exists():
+        return [("(dataset not collected yet)", -1)] * stage_rows(cfg)
+    return pending_rows(cfg) if isinstance(cfg, ImitationTableConfig) else pending(cfg)
+
+
+def show_plan(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] = ()) -> dict[str, Any]:
+    """``--plan``: per env and stage, how many (row, seed)s are recorded and which would run; runs
+    nothing."""
+    envs = ["panda", "blockworld"] if cmd.env == "both" else [cmd.env]
+    return {f"{env}, {name}": show_stage(f"{env}, {name}", cfg) for env in envs
+            for name, cfg in stages(cmd, env, overrides)}  # fmt: skip
+
+
+def show_stage(name: str, cfg: ReproduceConfig | ImitationTableConfig) -> dict[str, int]:
+    """Print one stage's line of ``--plan``: its (row, seed)s recorded, and those that would run."""
+    todo = stage_pending(cfg)
+    n = stage_rows(cfg)
+    counts = {r: sum(x == r for x, _ in todo) for r in dict.fromkeys(r for r, _ in todo)}
+    what = "; to run: " if counts else ""
+    what += ", ".join(f"{r} ({k} seed{'s' * (k > 1)})" for r, k in counts.items())
+    print(f"{name}: {n - len(todo)} of {n} recorded{what}", flush=True)
+    return {"rows": n, "to_run": len(todo)}
 
 
 def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] = ()) -> dict[str, Any]:
@@ -96,30 +154,26 @@ def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] 
     envs = ["panda", "blockworld"] if cmd.env == "both" else [cmd.env]
     if cmd.data and len(envs) > 1:
         raise TpilError("--data names one dataset; with --env both each env uses data/ENV.h5")
-    stages = {env: plan(cmd, env) for env in envs}
-    progress = Progress(sum(sum(s.values()) for s in stages.values()))
+    if cmd.plan:
+        return {"plan": show_plan(cmd, overrides)}
+    per_env = {env: stages(cmd, env, overrides) for env in envs}
+    todo = sum(len(stage_pending(c)) for st in per_env.values() for _, c in st)
+    progress = Progress(sum(stage_rows(c) for st in per_env.values() for _, c in st), to_run=todo)
     reports = {}
     for env in envs:
         one = replace(cmd, env=env, all=False, table="1")
         unseen = env == "panda" and cmd.data is None  # beside the dataset --all collects, not the user's
-        _collect_missing(env, one.data_path, cmd.fig5_data if "fig5" in stages[env] else None, unseen)
-        for table in ("1", "2"):
-            reproduce(replace(one, table=table).representation_table(overrides), progress)
-        base = ImitationTableConfig(
-            table="ladder", data=one.data_path, out=one.out_dir, rep_steps=one.rep_steps,
-            ppo_steps=one.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
-            policy_width=cmd.policy_width, force=cmd.force, overrides=overrides, n_envs=cmd.n_envs,
-            eval_episodes=cmd.eval_episodes, final_episodes=cmd.final_episodes,
-        )  # fmt: skip
-        reproduce_imitation(base, progress)
-        for width, rows in table3_plan(cmd):
-            reproduce_imitation(replace(base, table="3", policy_width=width, rows=rows), progress)
-        if "fig5" in stages[env]:
-            fig5 = replace(base, table="fig5", data=cmd.fig5_data, seeds=(0,), fig5_reward=cmd.best_reward,
-                           policy_width=64, fig5_trajectories=cmd.fig5_trajectories)  # fmt: skip
-            from tpil.viz.reward import plot_fig5
+        has_fig5 = any(name == "fig5" for name, _ in per_env[env])
+        _collect_missing(env, one.data_path, cmd.fig5_data if has_fig5 else None, unseen)
+        for name, cfg in stages(cmd, env, overrides):  # again: the unseen dataset may exist only now
+            if not isinstance(cfg, ImitationTableConfig):
+                reproduce(cfg, progress)
+                continue
+            summary = reproduce_imitation(cfg, progress)
+            if name == "fig5":
+                from tpil.viz.reward import plot_fig5
 
-            plot_fig5(reproduce_imitation(fig5, progress), Path(one.out_dir) / "fig5.png")
+                plot_fig5(summary, Path(one.out_dir) / "fig5.png")
         _figures(one, cmd.best_reward)
         reports[env] = build_report(ReportConfig(one.out_dir, data=one.data_path))["path"]
         print(f"[reproduce --all] {env}: report {reports[env]}", flush=True)
@@ -132,7 +186,8 @@ def _figures(cmd: ReproduceCommand, best_reward: str) -> None:
     from tpil.viz.figures import FiguresConfig, make_figures
 
     out = Path(cmd.out_dir)
-    ours, tcn = out / "reps" / f"ours-{cmd.rep_steps}", out / "reps" / f"tcn-multi-{cmd.rep_steps}"
+    steps = cmd.imitation_rep_steps  # the representations the imitation tables trained
+    ours, tcn = out / "reps" / f"ours-{steps}", out / "reps" / f"tcn-multi-{steps}"
     if ours.exists():
         make_figures(FiguresConfig(str(ours), str(out / "figures" / "representation"),
                                    compare=str(tcn) if tcn.exists() else None))  # fmt: skip

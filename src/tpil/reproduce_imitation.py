@@ -170,6 +170,10 @@ def _collect(cfg: ImitationTableConfig, rows: list[Row], folder: Path) -> tuple[
     for slug, records in recorded.items():
         for k, rec in records.items():
             found.setdefault(slug, {}).setdefault(k, rec)
+    for row in rows:  # a same_as row also has the records of the ladder's table
+        if row.same_as:
+            for k, rec in _recorded(cfg, _where(row, folder)[0])[0].get(row.same_as, {}).items():
+                found.setdefault(row.slug, {}).setdefault(k, rec)
     return {row.slug: dict(sorted(found[row.slug].items())) for row in rows if row.slug in found}, kept
 
 
@@ -211,12 +215,20 @@ def _recorded(cfg: ImitationTableConfig, folder: Path) -> tuple[Records, dict[st
         return {}, {}  # no table yet, or one this version cannot read: only the runs on disk count
 
 
+def _record(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> dict[str, Any] | None:
+    """The (row, seed) record of the table's JSON, or for a same_as row of the ladder's JSON."""
+    rec = _recorded(cfg, folder)[0].get(row.slug, {}).get(seed)
+    if rec is None and row.same_as:
+        rec = _recorded(cfg, _where(row, folder)[0])[0].get(row.same_as, {}).get(seed)
+    return rec
+
+
 def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
     name = "random.json" if row.rep is None else "imitate.json"
     where, slug = _where(row, folder)
     if cfg.force:
         return False
-    return (where / f"{slug}-s{seed}" / name).exists() or seed in _recorded(cfg, folder)[0].get(row.slug, {})
+    return (where / f"{slug}-s{seed}" / name).exists() or _record(cfg, row, seed, folder) is not None
 
 
 def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
@@ -229,7 +241,7 @@ def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: 
     if _done(cfg, row, seed, folder):  # its run folder, or the table's record when that folder is gone
         if result_file.exists():
             return dict(json.loads(result_file.read_text()))
-        return dict(_recorded(cfg, folder)[0][row.slug][seed])
+        return dict(_record(cfg, row, seed, folder) or {})
     if row.rep is None:
         from tpil.data.dataset import open_dataset
 
@@ -285,6 +297,43 @@ def summarise_rows(
     return table
 
 
+def _rows(cfg: ImitationTableConfig) -> tuple[list[Row], list[Row]]:
+    """The rows this call runs (``--rows``), and the rows its table shows (Table III: every variant
+    measured so far, both policies and both extra rewards)."""
+    rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
+    all_rows = rows
+    if cfg.table == "3":
+        seen: dict[str, Row] = {}
+        for w in (0, 64, cfg.policy_width):
+            for best in (cfg.best_reward, "progress", "cosine"):
+                for r in table3_rows(best, w):
+                    seen.setdefault(r.slug, r)
+        all_rows = list(seen.values())
+    if cfg.rows:
+        unknown = sorted(set(cfg.rows) - {r.slug for r in rows})
+        if unknown:
+            raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in rows]}")
+        rows = [r for r in rows if r.slug in cfg.rows]
+    return rows, all_rows
+
+
+def _fig5_row(cfg: ImitationTableConfig, n: int) -> Row:
+    tag = ("" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}") + (
+        f"-w{cfg.policy_width}" if cfg.policy_width else ""
+    )
+    return Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}{tag}", "ours",
+               reward=cfg.fig5_reward, policy_width=cfg.policy_width)  # fmt: skip
+
+
+def pending_rows(cfg: ImitationTableConfig) -> list[tuple[str, int]]:
+    """The (row slug, PPO seed)s that :func:`reproduce_imitation` would run now (``--plan``)."""
+    if cfg.table == "fig5":
+        folder, rows = Path(cfg.out) / "fig5", [_fig5_row(cfg, n) for n in cfg.fig5_trajectories]
+    else:
+        folder, rows = Path(cfg.out) / f"table{cfg.table}", _rows(cfg)[0]
+    return [(r.slug, s) for r in rows for s in cfg.seeds if not _done(cfg, r, s, folder)]
+
+
 def reproduce_imitation(
     cfg: ImitationTableConfig, on_row: Callable[[bool], None] | None = None
 ) -> dict[str, Any]:
@@ -304,20 +353,7 @@ def reproduce_imitation(
     env = next((name for name, eid in ENV_IDS.items() if eid == env_id), env_id)
     if cfg.table == "fig5":
         return _fig5(cfg, env, on_row)
-    rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
-    all_rows = rows
-    if cfg.table == "3":  # the table shows every variant measured so far: both policies, both extra rewards
-        seen: dict[str, Row] = {}
-        for w in (0, 64, cfg.policy_width):
-            for best in (cfg.best_reward, "progress", "cosine"):
-                for r in table3_rows(best, w):
-                    seen.setdefault(r.slug, r)
-        all_rows = list(seen.values())
-    if cfg.rows:
-        unknown = sorted(set(cfg.rows) - {r.slug for r in rows})
-        if unknown:
-            raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in rows]}")
-        rows = [r for r in rows if r.slug in cfg.rows]
+    rows, all_rows = _rows(cfg)
     folder = Path(cfg.out) / f"table{cfg.table}"
     t0 = time.perf_counter()
     summary: dict[str, Any] = {}
@@ -376,16 +412,14 @@ def _fig5(
 
     folder = Path(cfg.out) / "fig5"
     t0 = time.perf_counter()
-    tag = "" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}"
-    tag += f"-w{cfg.policy_width}" if cfg.policy_width else ""
+    tag = _fig5_row(cfg, 0).slug.removeprefix("ours-tpv-n0")
     summary: dict[str, Any] = {}
     for n in cfg.fig5_trajectories:
         data = folder / "data" / f"train{n}.h5"
         if not data.exists():
             write_subset(cfg.data, data, n)
         run = representation(replace(cfg, out=str(folder)), "ours", str(data), tag=f"-n{n}")
-        row = Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}{tag}", "ours",
-                  reward=cfg.fig5_reward, policy_width=cfg.policy_width)  # fmt: skip
+        row = _fig5_row(cfg, n)
         for s in cfg.seeds:  # each seed's result is kept as soon as it exists
             skipped = _done(cfg, row, s, folder)
             res = _run_row(cfg, row, s, folder, run)
