@@ -191,6 +191,13 @@ def _figures(cmd: ReproduceCommand, best_reward: str) -> None:
     if ours.exists():
         make_figures(FiguresConfig(str(ours), str(out / "figures" / "representation"),
                                    compare=str(tcn) if tcn.exists() else None))  # fmt: skip
-    run = out / "table3" / f"ours-tpv-{best_reward}-w64-s0"
-    if (run / "imitate.json").exists():
+    slug = f"ours-tpv-{best_reward}-w64"
+    runs = [out / "table3" / f"{slug}-s{s}" for s in cmd.seeds]
+    run = next((r for r in runs if (r / "imitate.json").exists()), None)
+    if run is not None:
         make_figures(FiguresConfig(str(run), str(out / "figures" / "imitation")))
+    else:  # its seeds are recorded in table3.json, but their folders (policy, logs) are not here
+        print(f"[reproduce --all] no imitation figures: no run folder of {slug} in {out / 'table3'}; "
+              f"`tpil reproduce --table 3 --imitation-steps {steps} --policy-width 64 --rows {slug} "
+              f"--seeds {cmd.seeds[0]} --force` "
+              "makes one", flush=True)  # fmt: skip
