@@ -394,7 +394,7 @@ def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
               "tcn-multi-tpv-progress-w64", "ours-tpv-progress-w64")),
     ]  # fmt: skip
     stages = plan(cmd, "panda")  # the progress line counts those rows, 3 seeds each
-    assert stages["table 3, paper policy"] + stages["table 3, 64 policy"] == 10 * 3
+    assert stages["table 3, paper policy"] + stages["table 3, 64-64 policy"] == 10 * 3
     assert stages["table 1"] == 15 and stages["table 2"] == 21 and stages["ladder"] == 15
     assert stages["fig5"] == 4 and "fig5" not in plan(cmd, "blockworld")  # one seed per count
     both = ReproduceCommand(all=True, steps=3000, imitation_steps=1500)

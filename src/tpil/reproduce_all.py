@@ -93,8 +93,8 @@ def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ..
     )  # fmt: skip
     out.append(("ladder", base))
     for width, rows in table3_plan(cmd):
-        out.append((f"table 3, {width or 'paper'} policy", replace(base, table="3", policy_width=width,
-                                                                   rows=rows)))  # fmt: skip
+        policy = f"{width}-{width}" if width else "paper"
+        out.append((f"table 3, {policy} policy", replace(base, table="3", policy_width=width, rows=rows)))
     if env == "panda":
         out.append(("fig5", replace(base, table="fig5", data=cmd.fig5_data, seeds=(0,), rows=(),
                                     fig5_reward=cmd.best_reward, policy_width=64,
@@ -104,13 +104,13 @@ def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ..
 
 def stage_rows(cfg: ReproduceConfig | ImitationTableConfig) -> int:
     """(row, seed)s of one stage (for the progress line)."""
-    from tpil.reproduce_imitation import ImitationTableConfig, _rows
+    from tpil.reproduce_imitation import ImitationTableConfig, selected_rows
 
     if not isinstance(cfg, ImitationTableConfig):
         return len(TABLE1_ROWS if cfg.table == "1" else TABLE2_ROWS) * len(cfg.seeds)
     if cfg.table == "fig5":
         return len(cfg.fig5_trajectories) * len(cfg.seeds)
-    return len(_rows(cfg)[0]) * len(cfg.seeds)
+    return len(selected_rows(cfg)[0]) * len(cfg.seeds)
 
 
 def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:

@@ -297,7 +297,7 @@ def summarise_rows(
     return table
 
 
-def _rows(cfg: ImitationTableConfig) -> tuple[list[Row], list[Row]]:
+def selected_rows(cfg: ImitationTableConfig) -> tuple[list[Row], list[Row]]:
     """The rows this call runs (``--rows``), and the rows its table shows (Table III: every variant
     measured so far, both policies and both extra rewards)."""
     rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
@@ -330,7 +330,7 @@ def pending_rows(cfg: ImitationTableConfig) -> list[tuple[str, int]]:
     if cfg.table == "fig5":
         folder, rows = Path(cfg.out) / "fig5", [_fig5_row(cfg, n) for n in cfg.fig5_trajectories]
     else:
-        folder, rows = Path(cfg.out) / f"table{cfg.table}", _rows(cfg)[0]
+        folder, rows = Path(cfg.out) / f"table{cfg.table}", selected_rows(cfg)[0]
     return [(r.slug, s) for r in rows for s in cfg.seeds if not _done(cfg, r, s, folder)]
 
 
@@ -353,7 +353,7 @@ def reproduce_imitation(
     env = next((name for name, eid in ENV_IDS.items() if eid == env_id), env_id)
     if cfg.table == "fig5":
         return _fig5(cfg, env, on_row)
-    rows, all_rows = _rows(cfg)
+    rows, all_rows = selected_rows(cfg)
     folder = Path(cfg.out) / f"table{cfg.table}"
     t0 = time.perf_counter()
     summary: dict[str, Any] = {}
