@@ -50,8 +50,8 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
     ),
     ReproduceCommand: (
         {"table": "3"},
-        {"steps": 0, "jobs": 0, "ppo_steps": 0, "policy_width": -1, "seeds": (-1,), "n_envs": 0,
-         "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,)},
+        {"steps": 0, "imitation_steps": 0, "jobs": 0, "ppo_steps": 0, "policy_width": -1, "seeds": (-1,),
+         "n_envs": 0, "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,)},
         {},
     ),
     EvaluateConfig: ({"runs": ("r",)}, {"frames": 1}, {}),
