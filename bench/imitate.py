@@ -50,6 +50,7 @@ def main() -> None:
             vec, _, n_envs = name.partition(" x")
             n = int(n_envs)
             cfg = ImitateConfig(
+                check_episodes=0,
                 run=run,
                 steps=a.steps,
                 n_envs=n,

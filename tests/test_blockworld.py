@@ -120,7 +120,8 @@ def test_collect_blockworld(tmp_path: Path) -> None:
 def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     """The representation and imitation steps take the block world as they are; Discrete -> categorical."""
     from tpil.evaluate import evaluate_run
-    from tpil.rl.imitate import ImitateConfig, imitate
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import imitate
     from tpil.train import TrainConfig, train
 
     data = collect_blockworld(tmp_path / "bw.h5", 5, 3, 32, env_kwargs={"max_steps": 10})
@@ -134,6 +135,7 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     summary = json.loads((run / "train_summary.json").read_text())
     assert evaluate_run(run)["alignment_error"] == pytest.approx(summary["alignment_error"])
     cfg = ImitateConfig(
+        check_episodes=0,
         run=str(run),
         demo="tpv",
         steps=128,

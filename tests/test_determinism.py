@@ -59,7 +59,7 @@ def test_imitate_with_the_same_seed_gives_the_same_evaluation(tiny_dataset: Path
     for i in range(2):
         cfg = ImitateConfig(run=str(run), out=str(tmp_path / f"im{i}"), steps=64, n_envs=2, vec="dummy",
                             eval_every=32, eval_episodes=2, final_episodes=4, n_steps=16, batch_size=16,
-                            episode_length=8)  # fmt: skip
+                            episode_length=8, check_episodes=0)  # fmt: skip
         r = imitate(cfg, progress=False)
         results.append(
             {k: v for k, v in r.items() if k not in ("train_seconds", "env_steps_per_s", "config")}

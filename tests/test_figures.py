@@ -71,7 +71,7 @@ def test_imitation_and_fig5_figures(runs: dict[str, Path], tmp_path: Path) -> No
     out = tmp_path / "im"
     cfg = ImitateConfig(run=str(runs["dual-ae"]), steps=128, n_envs=2, vec="dummy", eval_every=64,
                         eval_episodes=2, final_episodes=2, n_steps=32, batch_size=64,
-                        out=str(out))  # fmt: skip
+                        out=str(out), check_episodes=0)  # fmt: skip
     imitate(cfg, progress=False)
     facts = make_figures(FiguresConfig(str(out)))["imitation"]
     history = json.loads((out / "imitate.json").read_text())["history"]

@@ -57,7 +57,8 @@ def planted(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> tup
     run = train_tiny(tiny_dataset, root / "run")
     im = root / "imitation"
     imitate(ImitateConfig(run=str(run), out=str(im), steps=16, n_envs=1, vec="dummy", eval_every=16,
-                          eval_episodes=1, final_episodes=1, n_steps=8, batch_size=8, episode_length=4),
+                          eval_episodes=1, final_episodes=1, n_steps=8, batch_size=8, episode_length=4,
+                          check_episodes=0),
             progress=False)  # fmt: skip
     sentinel = root / "sentinel"
     plant(run, sentinel)

@@ -54,7 +54,7 @@ def test_table3_prints_the_paper_column_of_its_env() -> None:
 
 def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
     from tpil.envs import default_max_steps
-    from tpil.rl.imitate import episode_length
+    from tpil.rl.envs import episode_length
 
     assert default_max_steps("tpil/PandaPick-v0") == 40
     assert default_max_steps("tpil/BlockWorldReach-v0") == 100

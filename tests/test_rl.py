@@ -12,6 +12,7 @@ import pytest
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from tpil.errors import TpilError
 from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
 
 
@@ -80,7 +81,8 @@ def test_reward_hand_computed_and_batched() -> None:
 
 @pytest.mark.parametrize("demo", ["tpv", "fpv"])
 def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
-    from tpil.rl.imitate import ImitateConfig, imitate
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import imitate
     from tpil.train import TrainConfig, train
 
     run = tmp_path / "rep"
@@ -101,12 +103,33 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
         final_episodes=4,
         n_steps=64,
         batch_size=64,
+        reward="paper",
+        check_episodes=2 if demo == "tpv" else 0,
     )
     r = imitate(cfg, progress=False)
     out = run / f"imitate-{demo}"
     saved = json.loads((out / "imitate.json").read_text())
     assert saved["episodes"] == 4 and saved["success_rate"] in (0.0, 0.25, 0.5, 0.75, 1.0)
     assert [h["step"] for h in saved["history"]] == [128, 256, 256]  # every 128 steps, then the final one
+    sel = saved["selections"]
+    assert set(sel) == {"best", "last", "learned-return"} and sel["last"]["step"] == 256
+    assert saved["success_rate"] == sel["best"]["success_rate"] and saved["best_step"] == sel["best"]["step"]
+    best_eval = max(saved["history"], key=lambda h: (h["success_rate"], h["continuous_reward_mean"]))
+    assert sel["best"]["step"] == best_eval["step"]
+    by_return = max(saved["history"], key=lambda h: h["return_mean"])
+    assert sel["learned-return"]["step"] == by_return["step"]
+    if demo == "tpv":  # the reward check ran before PPO, on 2 episodes per behaviour
+        check = saved["reward_check"]
+        assert check["episodes"] == 2 and set(check["learned_return"]) == {
+            "expert",
+            "expert, 30% random actions",
+            "expert, 60% random actions",
+            "random",
+        }
+        means = list(check["learned_return"].values())
+        assert check["ordered"] == all(a > b for a, b in zip(means, means[1:], strict=False))
+    else:
+        assert saved["reward_check"] is None
     assert r["demo_traj"] == "traj_0002"  # the tiny set's only test trajectory (seeded split)
     rc = json.loads((out / "reward_config.json").read_text())
     assert (
@@ -125,19 +148,19 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
 def _reload_without_the_dataset(out: Path, r: dict[str, Any], w: dict[str, np.ndarray]) -> None:
     """The run's own files rebuild its reward and its policy; the policy acts as its saved weights say."""
     import tpil.data.dataset
-    import tpil.rl.imitate
+    import tpil.rl.demo
     from tpil.rl.imitate import load_imitation
 
     def no_dataset(*a: Any, **k: Any) -> None:
         raise AssertionError("load_imitation opened a dataset")
 
     orig = tpil.data.dataset.open_dataset
-    for mod in (tpil.data.dataset, tpil.rl.imitate):
+    for mod in (tpil.data.dataset, tpil.rl.demo):
         mod.open_dataset = no_dataset  # type: ignore[assignment]
     try:
         pol = load_imitation(out)
     finally:
-        for mod in (tpil.data.dataset, tpil.rl.imitate):
+        for mod in (tpil.data.dataset, tpil.rl.demo):
             mod.open_dataset = orig  # type: ignore[assignment]
     assert pol.reward is not None and pol.reward.kind == "paper" and pol.reward.xi_r == r["xi_r"]
     from safetensors.numpy import load_file
@@ -174,11 +197,19 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
         progress=False,
     )
     r = cli("imitate", str(run), "--demo-traj", "nope", "--steps", "10")
-    assert r.returncode == 2 and "no trajectory named 'nope'" in r.stderr and len(r.stderr.splitlines()) == 1
+    assert r.returncode == 2 and "nope is not a trajectory of" in r.stderr and len(r.stderr.splitlines()) == 1
+    assert "pick a test one: traj_0002" in r.stderr
+    r = cli("imitate", str(run), "--demo-traj", "traj_0000", "--out", str(tmp_path / "im"))
+    assert r.returncode == 2 and "traj_0000 is in the train split" in r.stderr and "traj_0002" in r.stderr
     r = cli("imitate", str(run), "--demo", "side")
     assert r.returncode == 2 and "--demo" in r.stderr
     for bad, needle in (
-        (["--reward", "bogus"], "--reward must be one of paper, cosine, progress, env"),
+        (["--reward", "bogus"], "--reward must be one of paper, cosine, progress, goal, env"),
+        (["--select", "oracle"], "--select must be one of best, last, learned-return"),
+        (["--preset", "fast"], "--preset must be one of default, paper"),
+        (["--demo-view", "left"], "--demo-view must be a camera index (0, 1, ...) or all"),
+        (["--demo-view", "3"], "--demo-view must be in [0, 2] or all, got 3"),
+        (["--check-episodes", "1"], "--check-episodes must be 0 (no check) or at least 2"),
         (["--obs", "state"], "--obs state has no images"),
         (["--xi-r", "nan"], "--xi-r"),
         (["--policy-width", "-1"], "--policy-width"),
@@ -186,6 +217,44 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
         r = cli("imitate", str(run), *bad, "--out", str(tmp_path / "im"))
         assert r.returncode == 2 and needle in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr
         assert not (tmp_path / "im").exists()
+
+
+def test_goal_reward_by_hand() -> None:
+    """XIRL's distance to the goal, per demonstration: the goal is the mean unit code of the last 3 frames,
+    the scale the demonstration's own start-to-goal distance."""
+    demo = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 2.0], [0.0, 3.0], [0.0, 0.5]], dtype=np.float32)
+    goal = np.array([0.0, 1.0])  # the unit codes of the last three frames are all (0, 1)
+    scale = np.sqrt(2.0)  # |(1, 0) - (0, 1)|
+    h = np.array([[2.0, 0.0], [0.0, 7.0], [1.0, 1.0]], dtype=np.float32)
+    r, _ = DemoReward("goal", demo)(h, np.zeros(3, dtype=np.int64))
+    u = np.array([1.0, 1.0]) / np.sqrt(2.0)
+    want = [-np.sqrt(2.0) / scale, 0.0, -np.linalg.norm(u - goal) / scale]
+    np.testing.assert_allclose(r, want, rtol=1e-6, atol=1e-7)
+    assert r[0] == -1.0 and r[1] == 0.0  # the start scores -1, the goal 0, whatever the codes' lengths
+
+
+def test_a_one_frame_demonstration_is_refused() -> None:
+    with pytest.raises(TpilError, match="has 1 frame"):
+        DemoReward("progress", np.ones((1, 4), np.float32), xi_r=0.5)
+
+
+def test_demo_view_all_averages_every_cameras_unit_codes(tiny_dataset: Path, tmp_path: Path) -> None:
+    from tpil.data.dataset import open_dataset
+    from tpil.rl.demo import Encoders, load_demo
+    from tpil.rl.reward import unit
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path / "rep"
+    train(TrainConfig(data=str(tiny_dataset), out=str(run), steps=1, k=4, xi=2, groups=1, h_groups=1,
+                      h_views=2, width=4), progress=False)  # fmt: skip
+    enc = Encoders(str(run))
+    demo = load_demo(enc, "tpv", None, "all")
+    with open_dataset(tiny_dataset) as ds:
+        traj = ds[demo["name"]]
+        per_view = [unit(enc.tpv(np.asarray(traj.tpv[v]))) for v in range(3)]
+    np.testing.assert_allclose(demo["h"], (per_view[0] + per_view[1] + per_view[2]) / 3, atol=1e-6)
+    one = load_demo(enc, "tpv", None, "1")
+    np.testing.assert_allclose(unit(one["h"]), per_view[1], atol=1e-6)
 
 
 def test_cosine_and_progress_rewards_by_hand() -> None:
@@ -296,7 +365,7 @@ def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> N
     lines = r.stdout.splitlines()
     # every reward kind, the behaviours in their order, each with its learned return
     heads = [i for i, line in enumerate(lines) if line.startswith("reward ")]
-    assert [lines[i].split()[1] for i in heads] == ["paper", "cosine", "progress"]
+    assert [lines[i].split()[1] for i in heads] == ["paper", "cosine", "progress", "goal"]
     order = [line.split()[0] for line in lines[heads[0] + 2 : heads[0] + 6]]
     assert order == ["expert", "expert,", "expert,", "random"]
     saved = json.loads((run / "reward-check-tpv" / "reward_check.json").read_text())
@@ -358,7 +427,7 @@ def test_evaluation_is_greedy_for_continuous_actions_and_sampled_for_discrete() 
     repeat a blocked move for the rest of the episode)."""
     from gymnasium import spaces
 
-    from tpil.rl.imitate import greedy
+    from tpil.rl.envs import greedy
 
     assert greedy(spaces.Box(-1.0, 1.0, (4,)))
     assert not greedy(spaces.Discrete(6))

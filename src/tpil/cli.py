@@ -178,9 +178,12 @@ def run_imitate(a: argparse.Namespace) -> None:
     cfg = config_from_args(ImitateConfig, a)
     result = imitate(cfg, overwrite=a.overwrite, progress=not a.quiet)
     xi = f" (xi_r {result['xi_r']:.3f})" if result["xi_r"] is not None else ""
-    label = f"{cfg.demo} demo, {cfg.reward} reward{xi}"
+    label = f"{cfg.demo} demo, {result['config']['reward']} reward{xi}"
     print(format_result(label, result))
-    print(f"best model at step {result['best_step']}; {result['env_steps_per_s']:.0f} env steps/s")
+    others = ", ".join(f"{name} (step {r['step']}) {r['success_rate']:.2f}"
+                       for name, r in result["selections"].items())  # fmt: skip
+    print(f"kept the {cfg.select} policy, step {result['best_step']}; every selection: {others}; "
+          f"{result['env_steps_per_s']:.0f} env steps/s")  # fmt: skip
 
 
 # --- reward-check ------------------------------------------------------------------------------------
@@ -319,15 +322,15 @@ def run_report(cfg: object) -> None:
 class DemoConfig:
     """``tpil demo``. :param out: where the demo dataset goes. :param runs: where the demo's runs go.
     :param steps: representation training steps. :param ppo_steps: PPO steps.
-    :param reward: imitation reward (see tpil imitate). :param policy_width: policy width (0: the paper's
-    16-16). :param episodes: final evaluation episodes, each policy."""
+    :param reward: imitation reward (default: tpil imitate's). :param policy_width: policy width (0: the
+    paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy."""
 
     out: str = "data/demo-panda.h5"
     runs: str = "runs/demo"
     steps: int = 300
     ppo_steps: int = 50_000
-    reward: str = "progress"
-    policy_width: int = 64
+    reward: str | None = None
+    policy_width: int | None = None
     episodes: int = 40
 
     def __post_init__(self) -> None:
@@ -336,9 +339,9 @@ class DemoConfig:
         for name in ("steps", "ppo_steps", "episodes"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
-        if self.reward not in REWARDS:
+        if self.reward is not None and self.reward not in REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
-        if self.policy_width < 0:
+        if self.policy_width is not None and self.policy_width < 0:
             raise TpilError(f"--policy-width must be 0 (the paper's) or more, got {self.policy_width}")
 
 
@@ -349,7 +352,8 @@ def run_demo(args: DemoConfig) -> None:
     from tpil.data.collect import CollectConfig, collect
     from tpil.evaluate import format_table
     from tpil.rl.config import ImitateConfig
-    from tpil.rl.imitate import episode_length, evaluate_random, format_result, imitate
+    from tpil.rl.envs import episode_length, evaluate_random
+    from tpil.rl.imitate import format_result, imitate
     from tpil.train import TrainConfig, train
 
     data, runs = args.out, Path(args.runs)
@@ -366,9 +370,6 @@ def run_demo(args: DemoConfig) -> None:
         rows.append((name, train(cfg, overwrite=True)))
     print("[demo 3/5] test-split alignment error (lower is better)")
     print(format_table(rows))
-    print(
-        f"[demo 4/5] PPO from one third-person demonstration ({args.reward} reward), {args.ppo_steps} steps"
-    )
     icfg = ImitateConfig(
         run=str(runs / "dual-ae-v8"),
         demo="tpv",
@@ -379,13 +380,16 @@ def run_demo(args: DemoConfig) -> None:
         eval_episodes=min(20, args.episodes),
         final_episodes=args.episodes,
     )
+    print(
+        f"[demo 4/5] PPO from one third-person demonstration ({icfg.reward} reward), {args.ppo_steps} steps"
+    )
     result = imitate(icfg, overwrite=True)
     print("[demo 5/5] the random policy on the same env and episodes")
     env_id = "tpil/PandaPick-v0"
     rand = evaluate_random(env_id, 64, episode_length(env_id), icfg.final_episodes, icfg.seed + 20_000, icfg)
     print(format_result("random policy", rand))
-    width = f", {args.policy_width}-{args.policy_width} policy" if args.policy_width else ""
-    ours = f"ours (third-person, {args.reward}{width})"
+    width = f", {icfg.policy_width}-{icfg.policy_width} policy" if icfg.policy_width else ""
+    ours = f"ours (third-person, {icfg.reward}{width})"
     print(format_result(ours, result))
     report = _demo_report(runs, data, rows, [("random policy", rand), (ours, result)])
     print(f"done: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")

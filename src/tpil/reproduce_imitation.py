@@ -233,7 +233,8 @@ def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
 
 def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
     from tpil.rl.config import ImitateConfig
-    from tpil.rl.imitate import episode_length, evaluate_random, imitate
+    from tpil.rl.envs import episode_length, evaluate_random
+    from tpil.rl.imitate import imitate
 
     where, slug = _where(row, folder)
     out = where / f"{slug}-s{seed}"

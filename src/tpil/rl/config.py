@@ -9,10 +9,19 @@ from dataclasses import dataclass
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
 
-REWARDS = ("paper", "cosine", "progress", "env")
-LEARNED_REWARDS = ("paper", "cosine", "progress")
+REWARDS = ("paper", "cosine", "progress", "goal", "env")
+LEARNED_REWARDS = ("paper", "cosine", "progress", "goal")
 THRESHOLDED = ("paper", "progress")  # the rewards that use the calibrated xi_r
 OBSERVATIONS = ("h", "h+proprio", "state")
+SELECTIONS = ("best", "last", "learned-return")
+
+# ``--preset``: the reward and policy width a preset gives when ``--reward`` / ``--policy-width`` are not set.
+# ``default`` is the best recipe measured (docs/imitation.md); ``paper`` the paper's (section IV-D: the
+# thresholded time-indexed reward, an MLP as wide as its input).
+PRESETS: dict[str, dict[str, object]] = {
+    "default": {"reward": "progress", "policy_width": 64},
+    "paper": {"reward": "paper", "policy_width": 0},
+}
 
 # PPO's discount per env, matched to its episode length: Panda's 40-step episodes learn with 0.95 (the
 # ladder's setting); the block world's 100-step episodes, where the expert needs up to 59 steps, with 0.99
@@ -24,6 +33,14 @@ DEFAULT_GAMMA = 0.95
 def env_gamma(env_id: str, requested: float | None = None) -> float:
     """``requested`` when given, else the env's discount (:data:`ENV_GAMMA`)."""
     return float(requested) if requested is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)
+
+
+def check_demo_view(view: object) -> str:
+    """``--demo-view``: a camera index (as text) or ``all``."""
+    text = str(view).strip()
+    if text != "all" and not (text.isdigit()):
+        raise TpilError(f"--demo-view must be a camera index (0, 1, ...) or all, got {view!r}")
+    return text if text == "all" else str(int(text))
 
 
 def _check_gamma(gamma: float | None) -> None:
@@ -38,16 +55,22 @@ class ImitateConfig:
     :param steps: PPO environment steps (the paper: 1e5 on Panda).
     :param out: output directory (default ``<run>/imitate-<demo>``).
     :param demo_traj: test-split trajectory used as the demonstration (default: the first).
-    :param demo_view: TPV view of the demonstration (``tpv``).
-    :param reward: ``paper`` (the paper's thresholded cosine), ``cosine``, ``progress`` (see
-        :mod:`tpil.rl.reward`) or ``env`` (the env's privileged dense reward: the ceiling, not imitation).
+    :param demo_view: TPV view of the demonstration (``tpv``): a camera index, or ``all`` to average the
+        codes of every camera per timestep.
+    :param preset: ``default`` (the best recipe measured: the progress reward, a 64-64 policy) or ``paper``
+        (the paper's thresholded time-indexed reward and an MLP as wide as its input); ``--reward`` and
+        ``--policy-width`` override it.
+    :param reward: ``paper`` (the paper's thresholded cosine), ``cosine``, ``progress``, ``goal`` (see
+        :mod:`tpil.rl.reward`) or ``env`` (the env's privileged dense reward: the ceiling, not imitation);
+        default: the preset's.
     :param obs: the policy's observation: ``h`` (the frozen FPV state code, the paper's), ``h+proprio``
         (plus the hand's position and gripper width) or ``state`` (the privileged object and hand state,
         no images; only with ``--reward env``: the learnability ceiling of the task itself).
     :param xi_r: threshold of the ``paper`` reward and gate of ``progress``; default: calibrated, see
         :func:`calibrate_xi`.
     :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps).
-    :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP).
+    :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
+        default: the preset's.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
     :param log_std_init: initial log standard deviation of the Gaussian policy (continuous actions).
     :param terminate_on_success: end an episode when the task is solved (privileged, the same for every
@@ -56,6 +79,12 @@ class ImitateConfig:
     :param n_envs: parallel environments. :param vec: ``subproc`` or ``dummy``.
     :param eval_every: env steps between evaluations of true success (keeps the best model).
     :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.
+    :param select: which policy is kept: ``best`` (the best evaluation by true success, the paper's
+        protocol: an oracle a user of a real demonstration lacks), ``last`` (the final one) or
+        ``learned-return`` (the best evaluation by the learned reward's return: no oracle). All three
+        are evaluated at the end and reported.
+    :param check_episodes: episodes per behaviour of the reward check run before PPO (expert, noisy and
+        random rollouts scored by the reward); 0 skips it.
     :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
     :param n_steps: PPO rollout steps per env. :param batch_size: PPO minibatch.
     :param n_epochs: PPO epochs per rollout. :param learning_rate: Adam learning rate.
@@ -73,12 +102,13 @@ class ImitateConfig:
     steps: int = 100_000
     out: str | None = None
     demo_traj: str | None = None
-    demo_view: int = 0
-    reward: str = "paper"
+    demo_view: str = "0"
+    preset: str = "default"
+    reward: str | None = None
     obs: str = "h"
     xi_r: float | None = None
     xi_quantile: float = 0.2
-    policy_width: int = 0
+    policy_width: int | None = None
     normalize: bool = True
     log_std_init: float = -1.0
     terminate_on_success: bool = True
@@ -87,6 +117,8 @@ class ImitateConfig:
     eval_every: int = 10_000
     eval_episodes: int = 20
     final_episodes: int = 100
+    select: str = "best"
+    check_episodes: int = 6
     seed: int = 0
     threads: int = 1
     n_steps: int = 256
@@ -102,6 +134,16 @@ class ImitateConfig:
     def __post_init__(self) -> None:
         """Every field's range, checked before anything is read or written."""
         resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
+        if self.preset not in PRESETS:
+            raise TpilError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
+        for name, value in PRESETS[self.preset].items():  # frozen: the resolved value is the recorded one
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        object.__setattr__(self, "demo_view", check_demo_view(self.demo_view))
+        if self.select not in SELECTIONS:
+            raise TpilError(f"--select must be one of {', '.join(SELECTIONS)}, got {self.select!r}")
+        if self.check_episodes < 0 or self.check_episodes == 1:
+            raise TpilError(f"--check-episodes must be 0 (no check) or at least 2, got {self.check_episodes}")
         positive = (
             "steps",
             "n_envs",
@@ -114,7 +156,7 @@ class ImitateConfig:
         for name in (*positive, "n_epochs"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
-        for name in ("seed", "threads", "demo_view"):
+        for name in ("seed", "threads"):
             if getattr(self, name) < 0:
                 raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(self, name)}")
         if not 0.0 <= self.xi_quantile <= 1.0:
@@ -129,7 +171,7 @@ class ImitateConfig:
             raise TpilError(f"--obs must be one of {', '.join(OBSERVATIONS)}, got {self.obs!r}")
         if self.obs == "state" and self.reward != "env":
             raise TpilError("--obs state has no images to score: use it with --reward env (the ceiling)")
-        if self.policy_width < 0:
+        if self.policy_width is None or self.policy_width < 0:
             raise TpilError(f"--policy-width must be 0 (the input's width) or more, got {self.policy_width}")
         if not math.isfinite(self.log_std_init):
             raise TpilError(f"--log-std-init must be a number, got {self.log_std_init}")
@@ -149,8 +191,8 @@ class RewardCheckConfig:
     """:param run: trained representation run directory.
     :param demo: ``tpv`` (third-person demonstration) or ``fpv``.
     :param demo_traj: test-split trajectory used as the demonstration (default: the first).
-    :param demo_view: TPV view of the demonstration.
-    :param reward: one learned reward (``paper``, ``cosine``, ``progress``) or ``all`` of them.
+    :param demo_view: TPV view of the demonstration: a camera index, or ``all`` (codes averaged over cameras).
+    :param reward: one learned reward (``paper``, ``cosine``, ``progress``, ``goal``) or ``all`` of them.
     :param data: dataset to take the demonstration from (default: the run's; must be of the run's env).
     :param episodes: episodes per behaviour (at least 10 for the issue's table).
     :param seed: seed of the first episode; the rollouts use seeds seed, seed + 1, ... (the datasets use
@@ -168,7 +210,7 @@ class RewardCheckConfig:
     run: str
     demo: str = "tpv"
     demo_traj: str | None = None
-    demo_view: int = 0
+    demo_view: str = "0"
     reward: str = "all"
     data: str | None = None
     episodes: int = 10
@@ -191,8 +233,9 @@ class RewardCheckConfig:
             )
         if self.episodes < 2:
             raise TpilError(f"--episodes must be at least 2, got {self.episodes}")
-        if self.seed < 0 or self.demo_view < 0:
-            raise TpilError("--seed and --demo-view must be 0 or more")
+        if self.seed < 0:
+            raise TpilError(f"--seed must be 0 or more, got {self.seed}")
+        object.__setattr__(self, "demo_view", check_demo_view(self.demo_view))
         if not 0.0 <= self.xi_quantile <= 1.0:
             raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
         if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):

@@ -9,7 +9,9 @@ from typing import Any
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.rl.config import ImitateConfig
-from tpil.rl.imitate import Encoders, env_kwargs, load_imitation, make_vec_env
+from tpil.rl.demo import Encoders
+from tpil.rl.envs import env_kwargs, make_vec_env
+from tpil.rl.policy import load_imitation
 from tpil.rl.reward import EmbeddingReward
 
 

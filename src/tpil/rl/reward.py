@@ -14,6 +14,9 @@ The frozen FPV encoder F_theta turns every agent frame into ``h^F_t``; the obser
   policy for every step it lived. Without the ``xi_r`` gate PPO found frames whose *nearest* demonstration
   frame was the last one at cosine 0.8 (the hand pulled back from the cube, high above the tray), and
   collected nearly the whole reward without touching the cube (measured, BENCHMARKS.md);
+- ``goal``: ``-|u(h^F_t) - g| / |u(h^E_0) - g|`` with ``u`` the unit-norm code and ``g`` the mean unit code
+  of the demonstration's last :data:`GOAL_FRAMES` frames: XIRL's distance to the goal embedding, normalised
+  by this demonstration's own start-to-goal distance (0 at the goal, -1 as far as the demonstration's start);
 - ``env``: the env's own dense reward (privileged): the ceiling, not imitation.
 
 The env's own reward stays in ``info["env_reward"]``; ``is_success`` and ``continuous_reward`` pass through.
@@ -33,6 +36,13 @@ from tpil.errors import TpilError
 from tpil.rl.config import LEARNED_REWARDS, REWARDS, THRESHOLDED
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # uint8 (N, H, W, 3) -> float32 (N, D)
+GOAL_FRAMES = 3  # the demonstration's frames averaged into the goal code of the ``goal`` reward
+
+
+def unit(h: np.ndarray) -> np.ndarray:
+    """Rows of ``h`` scaled to unit length (a zero row stays zero)."""
+    h = np.asarray(h, dtype=np.float32)
+    return h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-8)
 
 
 def cosine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -52,7 +62,7 @@ def cosine_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class DemoReward:
     """One of the learned rewards of :data:`LEARNED_REWARDS`, computed from the demonstration's codes.
 
-    :param kind: ``paper``, ``cosine`` or ``progress``.
+    :param kind: ``paper``, ``cosine``, ``progress`` or ``goal``.
     :param demo_h: (T, D) the demonstration's state codes.
     :param xi_r: the threshold of ``paper`` and the gate of ``progress`` (required for both).
     """
@@ -65,6 +75,10 @@ class DemoReward:
         self.kind = kind
         self.demo_h = np.asarray(demo_h, dtype=np.float32)
         self.xi_r = None if xi_r is None else float(xi_r)
+        if kind in ("progress", "goal") and len(self.demo_h) < 2:
+            raise TpilError(f"the demonstration has {len(self.demo_h)} frame(s); {kind} needs at least 2")
+        self.goal = unit(self.demo_h[-GOAL_FRAMES:]).mean(axis=0)
+        self.goal_scale = max(float(np.linalg.norm(unit(self.demo_h[:1])[0] - self.goal)), 1e-6)
 
     def reference(self, t: np.ndarray) -> np.ndarray:
         """The demonstration's code at timestep ``t`` (its last one past its end)."""
@@ -79,6 +93,9 @@ class DemoReward:
             return (cos >= self.xi_r).astype(np.float32), cos
         if self.kind == "cosine":
             return cos.astype(np.float32), cos
+        if self.kind == "goal":
+            dist = np.linalg.norm(unit(h) - self.goal, axis=-1) / self.goal_scale
+            return (-dist).astype(np.float32), cos
         assert self.xi_r is not None
         sims = cosine_matrix(h, self.demo_h)
         nearest = sims.argmax(axis=1)

@@ -13,10 +13,13 @@ from __future__ import annotations
 from dataclasses import asdict, replace
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
+from tpil.envs import make_expert
 from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
-from tpil.rl.imitate import Encoders, calibrate_xi, env_kwargs, episode_length, load_demo
+from tpil.rl.demo import Encoders, calibrate_xi, load_demo
+from tpil.rl.envs import env_kwargs, episode_length
 from tpil.rl.reward import DemoReward, absorbing_bonus
 
 BEHAVIOURS: tuple[tuple[str, float], ...] = (
@@ -91,65 +94,70 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float:
     return float(spearmanr(a, b).statistic)
 
 
-def reward_check(cfg: RewardCheckConfig) -> dict[str, Any]:
+def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict[str, Any] | None = None
+                 ) -> dict[str, Any]:  # fmt: skip
     """Roll out every behaviour, score it with every requested reward; returns the summary (and the
-    per-step rewards of the first expert and random episodes, for the plot)."""
-    import gymnasium as gym
-
-    import tpil.envs  # noqa: F401  (registers the envs)
-    from tpil.data.collect import make_expert
-
-    enc = Encoders(cfg.run, cfg.device)
-    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
+    per-step rewards of the first expert and random episodes, for the plot). ``enc`` and ``demo``: the
+    run's encoders and demonstration when the caller has them already (``tpil imitate``'s check)."""
+    enc = enc or Encoders(cfg.run, cfg.device)
+    demo = demo or load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
     env_id = demo["env_id"]
     T = episode_length(env_id, cfg.episode_length)
-    gamma = env_gamma(env_id, cfg.gamma)
-    cfg = replace(cfg, gamma=gamma)  # recorded in reward_check.json as used
+    cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma))  # recorded in reward_check.json as used
     xi_r = cfg.xi_r
     if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None) for k in cfg.kinds}
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
     env = gym.make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
-    expert = make_expert(env)
-    episodes: list[dict[str, Any]] = []
-    traces: dict[str, dict[str, list[float]]] = {}
-    probe_h: list[np.ndarray] = []
-    probe_y: list[np.ndarray] = []
-    probe_split: list[np.ndarray] = []
     try:
-        for b, (name, p) in enumerate(BEHAVIOURS):
-            rng = np.random.default_rng(cfg.seed + 7919 * b)
-            for i in range(cfg.episodes):
-                ep = rollout(env, expert, cfg.seed + i, p, rng)
-                h = enc.fpv(ep["frames"])
-                probe_h.append(h)
-                probe_y.append(ep["relative_target"])
-                probe_split.append(np.full(len(h), i % 2 == 0))  # even episodes fit, odd ones test
-                per_step = {k: r.episode(h) for k, r in rewards.items()}
-                bonus = {
-                    k: absorbing_bonus(float(v[-1]), len(v), T, gamma) if ep["terminated"] else 0.0
-                    for k, v in per_step.items()
-                }
-                if i == 0 and name in ("expert", "random"):
-                    traces[name] = {k: v.tolist() for k, v in per_step.items()}
-                episodes.append(
-                    {
-                        "behaviour": name,
-                        "seed": cfg.seed + i,
-                        "success": ep["success"],
-                        "env_return": ep["env_return"],
-                        "learned_return": {k: float(v.sum()) + bonus[k] for k, v in per_step.items()},
-                        "steps": len(ep["frames"]) - 1,
-                    }
-                )
+        episodes, traces, probe = _score_behaviours(cfg, env, enc, rewards, T)
     finally:
         env.close()
     summary = summarise(cfg, episodes, traces, xi_r, demo["name"], env_id)
-    summary["probe_r2_relative_target"] = linear_probe_r2(
-        np.concatenate(probe_h), np.concatenate(probe_y), np.concatenate(probe_split)
-    )
+    summary["probe_r2_relative_target"] = linear_probe_r2(*probe)
     return summary
+
+
+Scored = tuple[list[dict[str, Any]], dict[str, Any], tuple[np.ndarray, ...]]
+
+
+def _score_behaviours(
+    cfg: RewardCheckConfig, env: Any, enc: Encoders, rewards: dict[str, DemoReward], T: int
+) -> Scored:
+    """Every behaviour's episodes scored by every reward: the episode records, the traces of the first
+    expert and random episodes, and the (codes, relative target, fit split) of the linear probe."""
+    assert cfg.gamma is not None
+    expert = make_expert(env)
+    episodes: list[dict[str, Any]] = []
+    traces: dict[str, dict[str, list[float]]] = {}
+    probe: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    for b, (name, p) in enumerate(BEHAVIOURS):
+        rng = np.random.default_rng(cfg.seed + 7919 * b)
+        for i in range(cfg.episodes):
+            ep = rollout(env, expert, cfg.seed + i, p, rng)
+            h = enc.fpv(ep["frames"])
+            probe.append((h, ep["relative_target"], np.full(len(h), i % 2 == 0)))  # even episodes fit
+            per_step = {k: r.episode(h) for k, r in rewards.items()}
+            bonus = {
+                k: absorbing_bonus(float(v[-1]), len(v), T, cfg.gamma) if ep["terminated"] else 0.0
+                for k, v in per_step.items()
+            }
+            if i == 0 and name in ("expert", "random"):
+                traces[name] = {k: v.tolist() for k, v in per_step.items()}
+            episodes.append(
+                {
+                    "behaviour": name,
+                    "seed": cfg.seed + i,
+                    "success": ep["success"],
+                    "env_return": ep["env_return"],
+                    "learned_return": {k: float(v.sum()) + bonus[k] for k, v in per_step.items()},
+                    "path_spearman": {k: spearman(v, np.arange(len(v))) for k, v in per_step.items()},
+                    "steps": len(ep["frames"]) - 1,
+                }
+            )
+    stacked = tuple(np.concatenate([p[k] for p in probe]) for k in range(3))
+    return episodes, traces, stacked
 
 
 def summarise(
@@ -175,9 +183,13 @@ def summarise(
                 "env_return_mean": float(env_ret[m].mean()),
             }
         means = [per_b[name]["learned_return_mean"] for name, _ in BEHAVIOURS]
+        expert_paths = [e["path_spearman"][k] for e in episodes if e["behaviour"] == "expert"
+                        and "path_spearman" in e]  # fmt: skip
         kinds[k] = {
             "behaviours": per_b,
             "ordered": bool(all(a > b for a, b in zip(means, means[1:], strict=False))),
+            "gap_expert_30": float(means[0] - means[1]),
+            "expert_path_spearman": float(np.nanmean(expert_paths)) if expert_paths else float("nan"),
             "auc_success": roc_auc(ret, success.astype(int)),
             "spearman_env_return": spearman(ret, env_ret),
         }
@@ -211,4 +223,20 @@ def format_reward_check(s: dict[str, Any]) -> str:
             f"  expert > 30% > 60% > random: {order}   AUC(success) {r['auc_success']:.3f}   "
             f"Spearman(env return) {r['spearman_env_return']:.3f}"
         )
+        if "gap_expert_30" in r:
+            lines.append(f"  expert - 30% {r['gap_expert_30']:.2f}   along the expert's path, Spearman of "
+                         f"reward and time {r['expert_path_spearman']:.3f}")  # fmt: skip
     return "\n".join(lines)
+
+
+def verdict(s: dict[str, Any], kind: str) -> tuple[bool, str]:
+    """(ordered?, one line) of a reward check for reward ``kind``: what ``tpil imitate`` prints before PPO."""
+    r = s["rewards"][kind]
+    means = [b["learned_return_mean"] for b in r["behaviours"].values()]
+    returns = " > ".join(f"{m:.1f}" for m in means) if r["ordered"] else " / ".join(f"{m:.1f}" for m in means)
+    line = (f"reward check ({kind}, {s['config']['episodes']} episodes each): expert / 30% / 60% / random "
+            f"{returns}, AUC {r['auc_success']:.3f}, expert - 30% {r['gap_expert_30']:.1f}")  # fmt: skip
+    if not r["ordered"]:
+        line = ("warning: the reward does not order expert > 30% noisy > 60% noisy > random; PPO may "
+                f"optimise something else (try another --demo-traj or --demo-view). {line}")  # fmt: skip
+    return bool(r["ordered"]), line

@@ -1,0 +1,111 @@
+"""The demonstration side of imitation: a run's frozen encoders, the demonstration's codes, the
+calibrated threshold ``xi_r`` and the reward built from them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from tpil.data.dataset import open_dataset
+from tpil.errors import TpilError
+from tpil.evaluate import embed_frames, run_dataset
+from tpil.models import load, resolve_device
+from tpil.rl.config import THRESHOLDED, ImitateConfig
+from tpil.rl.reward import DemoReward, cosine, unit
+
+
+class Encoders:
+    """The frozen encoders of a run, batched, eval mode, no_grad, in the channels-last memory format
+    (faster on oneDNN's CPU kernels, the same codes to 1e-5: BENCHMARKS.md, "Imitation speed")."""
+
+    def __init__(self, run: str, device: str = "cpu") -> None:
+        self.run = run
+        model, self.config = load(run, resolve_device(device))
+        self.model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        self.size = int(self.config["model"]["image_size"])
+        self.h_dim = int(self.config["model"]["h_dim"])
+
+    def fpv(self, frames: np.ndarray) -> np.ndarray:
+        return embed_frames(self.model, frames, "fpv", channels_last=True).astype(np.float32)
+
+    def tpv(self, frames: np.ndarray) -> np.ndarray:
+        return embed_frames(self.model, frames, "tpv", channels_last=True).astype(np.float32)
+
+
+def load_demo(
+    enc: Encoders, demo: str, demo_traj: str | None, demo_view: str | int = "0", data: str | None = None
+) -> dict[str, Any]:
+    """The demonstration's state codes and the held-out expert runs used to calibrate xi_r, from the run's
+    dataset (or ``data``, which must come from the same env). ``demo_view`` ``all`` averages the unit
+    codes of every TPV camera per timestep (the frames kept for figures are camera 0's)."""
+    run_env = enc.config["data"].get("env_id")
+    data = data or run_dataset(enc.run, enc.config)
+    with open_dataset(data) as ds:
+        if ds.env_id == "import":
+            raise TpilError(
+                f"{data}: was imported from recordings and has no environment to act in; imitation and "
+                "reward-check need one (train, evaluate and figures work on imported data)"
+            )
+        if run_env is not None and ds.env_id != run_env:
+            raise TpilError(f"--data: {data} comes from {ds.env_id}, the run was trained on {run_env}")
+        test = ds.split_names("test")
+        if not test:
+            raise TpilError(f"{data}: has no test split to take a demonstration from")
+        name = demo_traj or test[0]
+        if name not in test:
+            where = "in the train split of" if name in ds.split_names("train") else "not a trajectory of"
+            raise TpilError(f"--demo-traj: {name} is {where} {data}; pick a test one: {', '.join(test)}")
+        traj = ds[name]
+        if len(traj.fpv) < 2:
+            raise TpilError(f"--demo-traj: {name} of {data} has {len(traj.fpv)} frame(s); a demonstration "
+                            "needs at least 2: pick another")  # fmt: skip
+        if demo == "tpv":
+            frames, demo_h = _tpv_demo(enc, traj, str(demo_view), data)
+        else:
+            frames = np.asarray(traj.fpv)
+            demo_h = enc.fpv(frames)
+        others = [np.asarray(ds[n].fpv) for n in test if n != name] or [np.asarray(traj.fpv)]
+        env_id = ds.env_id
+    return {"name": name, "h": demo_h, "frames": frames, "held_out_fpv": others, "env_id": env_id}
+
+
+def _tpv_demo(enc: Encoders, traj: Any, view: str, data: str) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, codes) of a third-person demonstration from one camera, or every camera's unit codes
+    averaged per timestep (``all``)."""
+    if view == "all":
+        if traj.num_views < 2:
+            raise TpilError(f"--demo-view all: {data} has {traj.num_views} TPV view; give a camera index (0)")
+        codes = np.stack([unit(enc.tpv(np.asarray(traj.tpv[v]))) for v in range(traj.num_views)])
+        return np.asarray(traj.tpv[0]), codes.mean(axis=0).astype(np.float32)
+    v = int(view)
+    if not 0 <= v < traj.num_views:
+        raise TpilError(f"--demo-view must be in [0, {traj.num_views - 1}] or all, got {v}")
+    frames = np.asarray(traj.tpv[v])
+    return frames, enc.tpv(frames)
+
+
+def calibrate_xi(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[np.ndarray], quantile: float) -> float:
+    """``xi_r`` = the ``quantile`` of cos(h^F_t of a held-out expert run, h^E_t) over runs and timesteps:
+    the same procedure for every model, so each gets the threshold at which an expert scores alike."""
+    cos = []
+    for frames in held_out_fpv:
+        h = enc.fpv(frames)
+        t = np.minimum(np.arange(len(h)), len(demo_h) - 1)
+        cos.append(cosine(h, demo_h[t]))
+    return float(np.quantile(np.concatenate(cos), quantile))
+
+
+def reward_of(
+    cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any]
+) -> tuple[DemoReward | None, float | None]:
+    """The reward of ``cfg`` for this demonstration, and its threshold xi_r (None for unthresholded ones)."""
+    xi_r = None
+    if cfg.reward in THRESHOLDED:
+        xi_r = cfg.xi_r
+        if xi_r is None:
+            xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
+    assert cfg.reward is not None  # the preset resolved it
+    reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r)
+    return reward, xi_r

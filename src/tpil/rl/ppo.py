@@ -1,0 +1,146 @@
+"""PPO (Stable-Baselines3) on the imitation envs: the evaluation callback that keeps the selected policy,
+and the training loop."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
+from tqdm import tqdm
+
+from tpil.rl.config import ImitateConfig
+from tpil.rl.envs import run_episodes
+from tpil.rl.policy import Snapshot, policy_kwargs
+
+
+class ImitationCallback(BaseCallback):
+    """Logs the training reward's return and true success of finished episodes; evaluates the policy every
+    ``eval_every`` steps and keeps, with its normaliser statistics, the best one by true success (ties:
+    continuous reward) and the best one by the learned reward's return."""
+
+    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm) -> None:
+        super().__init__()
+        self.eval_env, self.cfg, self.bar = eval_env, cfg, bar
+        self.best: dict[str, tuple[float, ...]] = {"best": (-np.inf,), "learned-return": (-np.inf,)}
+        self.snapshots: dict[str, tuple[int, Snapshot]] = {}
+        self.next_eval = cfg.eval_every
+        self.history: list[dict[str, Any]] = []
+        self._ret: np.ndarray | None = None
+        self._succ: np.ndarray | None = None
+
+    def _on_step(self) -> bool:
+        infos, dones = self.locals["infos"], self.locals["dones"]
+        if self._ret is None:
+            self._ret = np.zeros(len(infos))
+            self._succ = np.zeros(len(infos), dtype=bool)
+        assert self._succ is not None
+        for i, info in enumerate(infos):
+            self._ret[i] += float(info.get("learned_reward", info.get("env_reward", 0.0)))
+            self._succ[i] |= bool(info.get("is_success", False))
+            if dones[i]:
+                self.logger.record_mean("imitate/learned_return", float(self._ret[i]))
+                self.logger.record_mean("imitate/true_success", float(self._succ[i]))
+                self.logger.record_mean(
+                    "imitate/continuous_reward", float(info.get("continuous_reward", 0.0))
+                )
+                self._ret[i], self._succ[i] = 0.0, False
+        self.bar.update(len(infos))
+        if self.num_timesteps >= self.next_eval:
+            while self.next_eval <= self.num_timesteps:
+                self.next_eval += self.cfg.eval_every
+            self.evaluate()
+        return True
+
+    def evaluate(self, last: bool = False) -> None:
+        """One evaluation; ``last`` also keeps the policy as the ``last`` selection."""
+        train_env = self.model.get_env()
+        assert train_env is not None
+        if isinstance(train_env, VecNormalize) and isinstance(self.eval_env, VecNormalize):
+            sync_envs_normalization(train_env, self.eval_env)
+        r = run_episodes(self.eval_env, self.cfg.eval_episodes, self.model, self.cfg.seed + 10_000)
+        self.logger.record("eval/success_rate", r["success_rate"])
+        self.logger.record("eval/continuous_reward", r["continuous_reward_mean"])
+        self.logger.record("eval/learned_return", r["return_mean"])
+        self.history.append({"step": self.num_timesteps, **r})
+        keys = {
+            "best": (r["success_rate"], r["continuous_reward_mean"]),
+            "learned-return": (r["return_mean"],),
+        }
+        snap: Snapshot | None = None
+        for name, key in keys.items():
+            if key > self.best[name]:
+                self.best[name] = key
+                snap = snap or Snapshot(self.model, train_env)
+                self.snapshots[name] = (self.num_timesteps, snap)
+        if last:
+            self.snapshots["last"] = (self.num_timesteps, snap or Snapshot(self.model, train_env))
+        self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best['best'][0]:.2f}")
+
+
+def make_ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
+    """SB3's PPO with the settings of ``cfg`` (docs/imitation.md), logging to ``out/tb``."""
+    obs_shape = train_env.observation_space.shape
+    assert obs_shape is not None and cfg.gamma is not None  # imitate() resolved the env's discount
+    continuous = isinstance(train_env.action_space, spaces.Box)
+    # a budget below one rollout gets one shorter rollout (SB3 would run a whole n_steps x n_envs one)
+    n_steps = max(2, min(cfg.n_steps, math.ceil(cfg.steps / cfg.n_envs)))
+    return PPO(
+        "MlpPolicy",
+        train_env,
+        n_steps=n_steps,
+        batch_size=min(cfg.batch_size, n_steps * cfg.n_envs),
+        n_epochs=cfg.n_epochs,
+        learning_rate=cfg.learning_rate,
+        gamma=cfg.gamma,
+        ent_coef=cfg.ent_coef,
+        policy_kwargs=policy_kwargs(cfg, int(obs_shape[0]), continuous),
+        tensorboard_log=str(out / "tb"),
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: Path, progress: bool
+                 ) -> tuple[dict[str, Any], Snapshot]:  # fmt: skip
+    """PPO with the evaluation callback, then ``final_episodes`` of each selection (``best``, ``last``,
+    ``learned-return``). Closes both envs. Returns the result (the fields of ``cfg.select``'s evaluation
+    at the top level, every selection under ``selections``) and the selected policy."""
+    model = make_ppo(cfg, train_env, out)
+    bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
+    cb = ImitationCallback(eval_env, cfg, bar)
+    t0 = time.perf_counter()
+    selections: dict[str, dict[str, Any]] = {}
+    try:
+        model.learn(total_timesteps=cfg.steps, callback=cb, tb_log_name="ppo")
+        train_seconds = time.perf_counter() - t0
+        cb.evaluate(last=True)
+        by_step: dict[int, dict[str, Any]] = {}
+        for name, (step, snap) in sorted(cb.snapshots.items()):
+            if step not in by_step:  # two selections of the same evaluation share one final evaluation
+                snap.restore(model, eval_env)
+                by_step[step] = run_episodes(eval_env, cfg.final_episodes, model, cfg.seed + 20_000)
+            selections[name] = {"step": step, **by_step[step]}
+    finally:
+        bar.close()
+        model.logger.close()  # TensorBoard's files are complete before the directory moves
+        train_env.close()
+        eval_env.close()
+    chosen = selections[cfg.select]
+    result = {
+        **{k: v for k, v in chosen.items() if k != "step"},
+        "best_step": chosen["step"],
+        "selections": selections,
+        "steps": cfg.steps,
+        "train_seconds": train_seconds,
+        "env_steps_per_s": cfg.steps / train_seconds,
+        "history": cb.history,
+    }
+    return result, cb.snapshots[cfg.select][1]
