@@ -24,7 +24,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("tpil.viz",),
     ("tpil.reproduce", "tpil.reproduce_imitation", "tpil.report"),
     ("tpil.reproduce_all",),
-    ("tpil.cli", "tpil", "tpil.train.__main__"),  # the facade re-exports (lazily) from below
+    ("tpil.cli", "tpil", "tpil.api", "tpil.train.__main__"),  # the facade re-exports (lazily) from below
 ]
 
 

@@ -1,8 +1,8 @@
 """tpil: third-person imitation learning with egomotion (Shang & Ryoo, IROS 2021).
 
-``import tpil`` is light: it loads neither PyBullet nor torch. The environments are registered with
-Gymnasium when :mod:`tpil.envs` is imported: ``import tpil.envs``, or
-``gym.make("tpil.envs:tpil/PandaPick-v0")``.
+``import tpil`` is light: it loads neither PyBullet nor torch, and registers the environment ids with
+Gymnasium (``gym.make("tpil/PandaPick-v0")`` imports PyBullet then). ``tpil.load(run)`` reads a trained
+representation (:class:`tpil.api.Representation`).
 """
 
 from __future__ import annotations
@@ -11,12 +11,14 @@ from typing import Any
 
 from tpil._version import __version__
 
-__all__ = ["ENV_IDS", "__version__", "register_envs"]
+from tpil.envs import ENV_IDS, register_envs
+
+__all__ = ["ENV_IDS", "__version__", "load", "register_envs"]
 
 
-def __getattr__(name: str) -> Any:  # PEP 562: tpil.ENV_IDS imports (and registers) the envs on first use
-    if name in ("ENV_IDS", "register_envs"):
-        import tpil.envs
+def __getattr__(name: str) -> Any:  # PEP 562: tpil.load imports torch on first use, not on import tpil
+    if name == "load":
+        from tpil.api import load
 
-        return getattr(tpil.envs, name)
+        return load
     raise AttributeError(f"module 'tpil' has no attribute {name!r}")

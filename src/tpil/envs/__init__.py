@@ -1,6 +1,7 @@
 """Environments (PyBullet, Gymnasium API), their camera rigs and oracle experts.
 
-Importing this package registers every id in :data:`ENV_IDS` with Gymnasium.
+Importing this package (or ``tpil``) registers every id in :data:`ENV_IDS` with Gymnasium, by string entry
+points: PyBullet is imported only when an env is made.
 """
 
 from __future__ import annotations
@@ -10,11 +11,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
-
-from tpil.envs._quiet import c_stdout_silenced
-
-with c_stdout_silenced():
-    import pybullet  # noqa: F401  (first import prints a banner)
 
 
 @dataclass(frozen=True)

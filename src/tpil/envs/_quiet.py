@@ -1,6 +1,7 @@
 """PyBullet's C core prints banners ("pybullet build time" on stderr, "argv[0]=" on stdout) straight to the
 process's file descriptors; this keeps them out of the CLI's output by pointing fds 1 and 2 at /dev/null
-for the duration of an import or a connect."""
+for the duration of an import or a connect. The env modules import PyBullet from here
+(``from tpil.envs._quiet import pybullet as p``), so its first import prints nothing."""
 
 from __future__ import annotations
 
@@ -36,3 +37,9 @@ def c_stdout_silenced() -> Iterator[None]:
         stack.enter_context(_fd_silenced(sys.stdout))
         stack.enter_context(_fd_silenced(sys.stderr))
         yield
+
+
+with c_stdout_silenced():
+    import pybullet  # noqa: E402  (its first import prints a banner)
+
+__all__ = ["c_stdout_silenced", "pybullet"]

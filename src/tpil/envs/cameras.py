@@ -6,8 +6,8 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import pybullet as p
 
+from tpil.envs._quiet import pybullet as p
 from tpil.envs.sim import Sim
 
 Vec3 = tuple[float, float, float]

@@ -6,9 +6,9 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import numpy as np
-import pybullet as p
 from pybullet_utils import bullet_client
 
+from tpil.envs._quiet import pybullet as p
 from tpil.envs._quiet import c_stdout_silenced
 
 Vec3 = tuple[float, float, float]

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-import pybullet as p
 from gymnasium import spaces
 
+from tpil.envs._quiet import pybullet as p
 from tpil.envs.base import MultiViewEnv, cached_file
 from tpil.envs.cameras import CameraSpec, TPVRig
 from tpil.envs.sim import Sim

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-import pybullet as p
 from gymnasium import spaces
 
+from tpil.envs._quiet import pybullet as p
 from tpil.envs.base import MultiViewEnv
 from tpil.envs.cameras import CameraSpec, EgoCamera, TPVRig, ring_rig
 from tpil.envs.panda.robot import (

@@ -7,9 +7,9 @@ import os
 from typing import Any
 
 import numpy as np
-import pybullet as p
 import pybullet_data
 
+from tpil.envs._quiet import pybullet as p
 from tpil.envs.base import cached_file
 from tpil.envs.sim import Sim
 
