@@ -10,7 +10,6 @@ from __future__ import annotations
 from typing import Any
 
 from tpil._version import __version__
-
 from tpil.envs import ENV_IDS, register_envs
 
 __all__ = ["ENV_IDS", "__version__", "load", "register_envs"]

@@ -8,8 +8,8 @@ from contextlib import contextmanager
 import numpy as np
 from pybullet_utils import bullet_client
 
-from tpil.envs._quiet import pybullet as p
 from tpil.envs._quiet import c_stdout_silenced
+from tpil.envs._quiet import pybullet as p
 
 Vec3 = tuple[float, float, float]
 RGBA = tuple[float, float, float, float]
