@@ -41,5 +41,6 @@ def c_stdout_silenced() -> Iterator[None]:
 
 with c_stdout_silenced():
     import pybullet  # noqa: E402  (its first import prints a banner)
+    from pybullet_utils import bullet_client  # noqa: E402
 
-__all__ = ["c_stdout_silenced", "pybullet"]
+__all__ = ["bullet_client", "c_stdout_silenced", "pybullet"]

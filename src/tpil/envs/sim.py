@@ -6,9 +6,8 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import numpy as np
-from pybullet_utils import bullet_client
 
-from tpil.envs._quiet import c_stdout_silenced
+from tpil.envs._quiet import bullet_client, c_stdout_silenced
 from tpil.envs._quiet import pybullet as p
 
 Vec3 = tuple[float, float, float]
