@@ -22,7 +22,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("tpil.train",),
     ("tpil.rl",),
     ("tpil.viz",),
-    ("tpil.reproduce", "tpil.reproduce_imitation", "tpil.report"),
+    ("tpil.reproduce", "tpil.reproduce_imitation", "tpil.reproduce_demos", "tpil.report"),
     ("tpil.reproduce_all",),
     ("tpil.cli", "tpil", "tpil.api", "tpil.train.__main__"),  # the facade re-exports (lazily) from below
 ]

@@ -239,6 +239,9 @@ def run_reproduce(a: argparse.Namespace) -> None:
         print(format_markdown(summary))
         print(f"{cfg.out}/table{cfg.table}.json written ({summary['wall_seconds']:.0f} s)")
         return
+    if cmd.table == "demos":
+        _reproduce_demos(cmd, overrides)
+        return
     from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
 
     cfg3 = ImitationTableConfig(
@@ -260,6 +263,24 @@ def run_reproduce(a: argparse.Namespace) -> None:
 
         print(f"wrote {plot_fig5(s3, Path(cmd.out_dir) / 'fig5.png')}")
     print(f"{cmd.out_dir}/{'fig5' if cmd.table == 'fig5' else 'table' + cmd.table}.json written")
+
+
+def _reproduce_demos(cmd: Any, overrides: tuple[tuple[str, Any], ...]) -> None:
+    from tpil.reproduce_demos import DemosTableConfig, format_demos_table, pending, reproduce_demos
+
+    cfg = DemosTableConfig(
+        datasets=(cmd.data_path, *cmd.demo_data), out=cmd.out_dir, demos=cmd.demos,
+        rep_steps=cmd.imitation_rep_steps, ppo_steps=cmd.ppo_budget, seed=cmd.seeds[0], rows=cmd.rows,
+        force=cmd.force, n_envs=cmd.n_envs, eval_episodes=cmd.eval_episodes,
+        final_episodes=cmd.final_episodes, overrides=overrides,
+    )  # fmt: skip
+    if cmd.plan:
+        todo = pending(cfg)
+        n = len(cfg.selected()) * cfg.demos * len(cfg.datasets)
+        print(f"table demos: {n - len(todo)} of {n} recorded; {len(todo)} to run")
+        return
+    print(format_demos_table(reproduce_demos(cfg)))
+    print(f"{cmd.out_dir}/demos.json written")
 
 
 # --- import / export ---------------------------------------------------------------------------------

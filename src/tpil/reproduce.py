@@ -55,7 +55,7 @@ TABLE2_ROWS: dict[str, tuple[str, dict[str, Any]]] = {
     "L_tc + 5 L_permute + L_recon": ("L_tc_p_5_L_permute_p_L_recon", {"beta": 5.0}),
 }
 BUDGETS = {"quick": 300, "paper": 1500}
-TABLES = ("1", "2", "3", "ladder", "fig5")
+TABLES = ("1", "2", "3", "ladder", "fig5", "demos")
 ENVS = ("panda", "blockworld")
 
 
@@ -64,7 +64,8 @@ class ReproduceCommand:
     """``tpil reproduce``: one paper table, every row, its JSON and markdown.
 
     :param table: 1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation), ladder (PPO on the
-        env's true reward), fig5 (success vs training trajectories).
+        env's true reward), fig5 (success vs training trajectories), demos (imitation from many
+        demonstrations, one PPO seed each, the default recipe).
     :param env: panda or blockworld (the paper's Minecraft column).
     :param data: dataset (default data/ENV.h5).
     :param out: runs and JSON (default results/, results/blockworld/ for the block world).
@@ -91,6 +92,9 @@ class ReproduceCommand:
         report (resumable; env may be both).
     :param fig5_data: Fig. 5's dataset (Panda, 50 trajectories, 10 for test; collected when missing).
     :param fig5_trajectories: Fig. 5's training-trajectory counts.
+    :param demo_data: demos: more datasets whose test trajectories are demonstrations too (each with its
+        own representations), comma-separated.
+    :param demos: demos: test trajectories per dataset.
     :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
         during PPO. :param final_episodes: episodes of each row's final evaluation."""
 
@@ -114,6 +118,8 @@ class ReproduceCommand:
     all: bool = False
     fig5_data: str = "data/panda-fig5.h5"
     fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
+    demo_data: tuple[str, ...] = ()
+    demos: int = 5
     n_envs: int = 8
     eval_episodes: int = 40
     final_episodes: int = 100

@@ -29,9 +29,11 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
 
 
 def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any]) -> Any:
-    """A worker's env factory (a spawned worker imports this module, which registers the ids)."""
+    """A worker's env factory."""
 
     def make() -> Any:
+        import tpil.envs  # noqa: F401  (registers the ids: cloudpickle sends this closure without its module)
+
         if multiprocessing.parent_process() is not None:  # a SubprocVecEnv worker: the parent handles Ctrl-C
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         env = gym.make(env_id, image_size=size, max_steps=max_steps, **kwargs)

@@ -1,0 +1,254 @@
+"""``tpil reproduce --table demos``: imitation from many demonstrations, one PPO seed each.
+
+What a user does is pick one demonstration of their own and imitate it, so this table varies what they vary:
+the demonstration, and the dataset and representation it comes with. Its demonstrations are the first
+``--demos`` test trajectories of each dataset (``--data`` and every ``--demo-data``), each dataset with its
+own representations (trained once, seed 0). Every (row, dataset, demonstration) runs ``tpil imitate`` with
+the default recipe and writes its own ``imitate.json`` as soon as it finishes; the table is rebuilt from
+every finished run in the folder, whichever call made it, so calls for different datasets or rows can run
+side by side and an interrupted table resumes where it stopped.
+
+Per row: success per demonstration, mean and median, how many reach 0.5, the final policy's and the
+learned-return selection's success beside the oracle-selected one, ours against TCN on the same
+demonstrations, and how well the reward check before PPO predicted success (Spearman over demonstrations).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tpil import checkpoint as ckpt
+from tpil.errors import TpilError
+from tpil.reproduce_imitation import REPRESENTATIONS, Row
+from tpil.rl.config import PRESETS
+
+_RECIPE: dict[str, Any] = dict(PRESETS["default"])
+DEMO_ROWS = [
+    Row("ours (third-person)", "ours-tpv", "ours", "tpv", **_RECIPE),
+    Row("multi-view TCN (third-person)", "tcn-multi-tpv", "tcn-multi", "tpv", **_RECIPE),
+    Row("ours (first-person)", "ours-fpv", "ours", "fpv", **_RECIPE),
+    Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", **_RECIPE),
+]
+PAIRS = {"ours-tpv": "tcn-multi-tpv", "ours-fpv": "tcn-single-fpv"}  # ours -> the TCN it is compared with
+CHECK_STATS = ("auc_success", "gap_expert_30", "expert_path_spearman")
+
+
+@dataclass(frozen=True)
+class DemosTableConfig:
+    """:param datasets: the datasets whose test trajectories are the demonstrations (each with its own
+    representations). :param out: results folder (runs in ``out/demos``, the table in ``out/demos.json``).
+    :param demos: test trajectories per dataset. :param rep_steps: representation training steps.
+    :param ppo_steps: PPO steps per run. :param seed: the PPO seed of every run. :param rows: only these
+    row slugs (all when empty). :param force: rerun runs that finished. :param overrides: TrainConfig fields
+    for the representations."""
+
+    datasets: tuple[str, ...]
+    out: str = "results"
+    demos: int = 5
+    rep_steps: int = 1500
+    ppo_steps: int = 100_000
+    seed: int = 0
+    rows: tuple[str, ...] = ()
+    force: bool = False
+    n_envs: int = 8
+    eval_episodes: int = 40
+    final_episodes: int = 100
+    overrides: tuple[tuple[str, Any], ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not self.datasets:
+            raise TpilError("--table demos needs at least one dataset (--data, --demo-data)")
+        if self.demos < 1:
+            raise TpilError(f"--demos must be at least 1, got {self.demos}")
+        unknown = sorted(set(self.rows) - {r.slug for r in DEMO_ROWS})
+        if unknown:
+            raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in DEMO_ROWS]}")
+
+    @property
+    def folder(self) -> Path:
+        return Path(self.out) / "demos"
+
+    def selected(self) -> list[Row]:
+        return [r for r in DEMO_ROWS if not self.rows or r.slug in self.rows]
+
+
+def _demonstrations(cfg: DemosTableConfig) -> list[tuple[str, str]]:
+    """(dataset, test trajectory) of every demonstration, the datasets in order."""
+    from tpil.data.dataset import open_dataset
+
+    out = []
+    for data in cfg.datasets:
+        if not Path(data).is_file():
+            raise TpilError(f"--data: {data} does not exist; collect it with `tpil collect ... --out {data}`")
+        with open_dataset(data) as ds:
+            test = ds.split_names("test")
+        if len(test) < cfg.demos:
+            raise TpilError(f"--demos {cfg.demos}: {data} has {len(test)} test trajectories; collect more or "
+                            "lower --demos")  # fmt: skip
+        out += [(data, t) for t in test[: cfg.demos]]
+    return out
+
+
+def run_dir(cfg: DemosTableConfig, row: Row, data: str, traj: str) -> Path:
+    return cfg.folder / f"{row.slug}-{Path(data).stem}-{traj}-s{cfg.seed}"
+
+
+def representation(cfg: DemosTableConfig, name: str, data: str) -> str:
+    """The run of representation ``name`` on ``data`` (trained here once when missing; fp32 NCHW, the
+    setting imitation was measured with on every CPU)."""
+    from tpil.train import TrainConfig, train
+
+    model, v_dim = REPRESENTATIONS[name]
+    path = cfg.folder / "reps" / f"{name}-{Path(data).stem}-{cfg.rep_steps}"
+    if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
+        compute = {"precision": "fp32", "channels_last": "off"}
+        tc = TrainConfig(data=data, out=str(path), model=model, v_dim=v_dim, steps=cfg.rep_steps, seed=0,
+                         eval_every=cfg.rep_steps, **{**compute, **dict(cfg.overrides)})  # fmt: skip
+        print(f"  training representation {name} on {data} ({cfg.rep_steps} steps) -> {path}", flush=True)
+        train(tc, overwrite=True, progress=False)
+    return str(path)
+
+
+def demo_record(result: dict[str, Any], data: str, traj: str) -> dict[str, Any]:
+    """What the table keeps of one run: success of each selection, the reward check's figures."""
+    sel = result.get("selections", {})
+    return {
+        "data": data,
+        "traj": traj,
+        "success_rate": float(result["success_rate"]),
+        "continuous_reward_mean": float(result["continuous_reward_mean"]),
+        "best_step": int(result.get("best_step", 0)),
+        "selections": {k: float(v["success_rate"]) for k, v in sel.items()},
+        "reward_check": result.get("reward_check"),
+        "train_seconds": float(result.get("train_seconds", 0.0)),
+        "ppo_steps": int(result.get("steps", 0)),
+    }
+
+
+def pending(cfg: DemosTableConfig) -> list[tuple[str, int]]:
+    """(row slug, PPO seed) per demonstration still to run (``--plan``)."""
+    return [(r.slug, cfg.seed) for r in cfg.selected() for data, traj in _demonstrations(cfg)
+            if cfg.force or not (run_dir(cfg, r, data, traj) / "imitate.json").exists()]  # fmt: skip
+
+
+def reproduce_demos(cfg: DemosTableConfig) -> dict[str, Any]:
+    """Every (row, demonstration) of the table; rewrites ``out/demos.json`` after each one."""
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import imitate
+
+    demos = _demonstrations(cfg)
+    t0 = time.perf_counter()
+    summary = summarise(cfg, time.perf_counter() - t0)
+    for row in cfg.selected():
+        for data, traj in demos:
+            out = run_dir(cfg, row, data, traj)
+            if (out / "imitate.json").exists() and not cfg.force:
+                continue
+            assert row.rep is not None
+            run = representation(cfg, row.rep, data)
+            ic = ImitateConfig(
+                run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_steps, reward=row.reward,
+                policy_width=row.policy_width, seed=cfg.seed, out=str(out), n_envs=cfg.n_envs,
+                eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
+            )  # fmt: skip
+            res = imitate(ic, overwrite=True, progress=False)
+            print(f"  {row.name}, {Path(data).stem} {traj}: success {res['success_rate']:.2f}", flush=True)
+            summary = summarise(cfg, time.perf_counter() - t0)
+            ckpt.write_json(Path(cfg.out) / "demos.json", summary)
+    summary = summarise(cfg, time.perf_counter() - t0)
+    ckpt.write_json(Path(cfg.out) / "demos.json", summary)
+    return summary
+
+
+def _found(cfg: DemosTableConfig) -> dict[str, list[dict[str, Any]]]:
+    """Every finished run of the folder (any dataset, any call) at this table's PPO budget, by row, then the
+    records of the table's JSON whose run folder is gone (another machine, or deleted)."""
+    found: dict[str, dict[tuple[str, str], dict[str, Any]]] = {}
+    for row in DEMO_ROWS:
+        for f in sorted(cfg.folder.glob(f"{row.slug}-*-s{cfg.seed}/imitate.json")):
+            res = json.loads(f.read_text())
+            rep = Path(str(res["config"]["run"])).name  # REP-DATASET-STEPS, as representation() names it
+            if int(res.get("steps", -1)) != cfg.ppo_steps or not rep.endswith(f"-{cfg.rep_steps}"):
+                continue
+            ds = rep.removeprefix(f"{row.rep}-").removesuffix(f"-{cfg.rep_steps}")
+            found.setdefault(row.slug, {})[(ds, res["demo_traj"])] = demo_record(res, ds, res["demo_traj"])
+    try:
+        old = json.loads((Path(cfg.out) / "demos.json").read_text())
+        if (old["ppo_steps"], old["rep_steps"], old["seed"]) == (cfg.ppo_steps, cfg.rep_steps, cfg.seed):
+            for r in old["rows"]:
+                for rec in r["demos"]:
+                    found.setdefault(r["slug"], {}).setdefault((rec["data"], rec["traj"]), rec)
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return {slug: [recs[k] for k in sorted(recs)] for slug, recs in found.items()}
+
+
+def _spearman(a: list[float], b: list[float]) -> float | None:
+    from scipy.stats import spearmanr
+
+    if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return None
+    return float(spearmanr(a, b).statistic)
+
+
+def row_summary(
+    row: Row, recs: list[dict[str, Any]], others: dict[str, list[dict[str, Any]]]
+) -> dict[str, Any]:
+    """One row of the table from its per-demonstration records."""
+    succ = [r["success_rate"] for r in recs]
+    entry: dict[str, Any] = {
+        "row": row.name, "slug": row.slug, "demos": recs, "n": len(recs),
+        "success_mean": float(np.mean(succ)), "success_median": float(np.median(succ)),
+        "at_least_half": int(sum(s >= 0.5 for s in succ)),
+    }  # fmt: skip
+    for sel in ("last", "learned-return"):
+        vals = [r["selections"].get(sel) for r in recs]
+        entry[f"{sel}_mean"] = float(np.mean(vals)) if vals and None not in vals else None
+    checked = [r for r in recs if r.get("reward_check")]
+    entry["check_spearman"] = {
+        k: _spearman([r["reward_check"][k] for r in checked], [r["success_rate"] for r in checked])
+        for k in CHECK_STATS
+    }
+    entry["check_ordered"] = int(sum(bool(r["reward_check"]["ordered"]) for r in checked))
+    pair = PAIRS.get(row.slug)
+    if pair and pair in others:
+        theirs = {(r["data"], r["traj"]): r["success_rate"] for r in others[pair]}
+        paired = [
+            (r["success_rate"], theirs[(r["data"], r["traj"])])
+            for r in recs
+            if (r["data"], r["traj"]) in theirs
+        ]
+        entry["paired"] = {"against": pair, "n": len(paired), "wins": int(sum(a > b for a, b in paired)),
+                           "ties": int(sum(a == b for a, b in paired))}  # fmt: skip
+    return entry
+
+
+def summarise(cfg: DemosTableConfig, wall: float) -> dict[str, Any]:
+    found = _found(cfg)
+    rows = [row_summary(r, found[r.slug], found) for r in DEMO_ROWS if found.get(r.slug)]
+    return {"table": "demos", "datasets": [str(d) for d in cfg.datasets], "demos_per_dataset": cfg.demos,
+            "ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps, "seed": cfg.seed, "recipe": _RECIPE,
+            "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip
+
+
+def format_demos_table(summary: dict[str, Any]) -> str:
+    """The markdown table: one line per row, then each row's demonstrations."""
+    head = "| row | demonstrations | success mean | median | reach 0.5 | final policy (mean) | "
+    lines = [head + "learned-return selection (mean) | beats TCN on |", "|---|---|---|---|---|---|---|---|"]
+    for r in summary["rows"]:
+        p = r.get("paired")
+        vs = f"{p['wins']} of {p['n']}" if p else "-"
+        last = "-" if r["last_mean"] is None else f"{r['last_mean']:.2f}"
+        lr = "-" if r["learned-return_mean"] is None else f"{r['learned-return_mean']:.2f}"
+        lines.append(f"| {r['row']} | {r['n']} | {r['success_mean']:.2f} | {r['success_median']:.2f} | "
+                     f"{r['at_least_half']} of {r['n']} | {last} | {lr} | {vs} |")  # fmt: skip
+    for r in summary["rows"]:
+        per = ", ".join(f"{d['data']}/{d['traj']} {d['success_rate']:.2f}" for d in r["demos"])
+        lines.append(f"\n{r['row']}: {per}")
+    return "\n".join(lines)

@@ -1,0 +1,109 @@
+"""``tpil reproduce --table demos``: the table's arithmetic on hand-made runs, resuming from its JSON, and
+one tiny real run end to end (slow)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from scipy.stats import spearmanr
+
+from tpil import checkpoint as ckpt
+from tpil.errors import TpilError
+from tpil.reproduce_demos import DemosTableConfig, format_demos_table, summarise
+
+
+def _fake_run(folder: Path, slug: str, rep: str, ds: str, traj: str, success: float, last: float,
+              auc: float, steps: int = 100) -> None:  # fmt: skip
+    out = folder / f"{slug}-{ds}-{traj}-s0"
+    out.mkdir(parents=True)
+    check = {"ordered": auc > 0.9, "auc_success": auc, "gap_expert_30": 10 * auc, "expert_path_spearman": auc}
+    res: dict[str, Any] = {
+        "steps": steps, "demo_traj": traj, "success_rate": success, "continuous_reward_mean": 50.0,
+        "best_step": 40, "train_seconds": 1.0, "config": {"run": f"results/demos/reps/{rep}-{ds}-50"},
+        "selections": {"best": {"success_rate": success}, "last": {"success_rate": last},
+                       "learned-return": {"success_rate": last}},
+        "reward_check": check,
+    }  # fmt: skip
+    ckpt.write_json(out / "imitate.json", res)
+
+
+def test_the_table_by_hand(tmp_path: Path) -> None:
+    folder = tmp_path / "demos"
+    ours = {
+        ("a", "traj_0001"): 0.9,
+        ("a", "traj_0002"): 0.2,
+        ("b", "traj_0003"): 0.6,
+        ("b", "traj_0004"): 0.5,
+    }
+    tcn = {("a", "traj_0001"): 0.1, ("a", "traj_0002"): 0.2, ("b", "traj_0003"): 0.7, ("b", "traj_0004"): 0.0}
+    aucs = {
+        ("a", "traj_0001"): 0.99,
+        ("a", "traj_0002"): 0.80,
+        ("b", "traj_0003"): 0.95,
+        ("b", "traj_0004"): 0.90,
+    }
+    for (ds, traj), s in ours.items():
+        _fake_run(folder, "ours-tpv", "ours", ds, traj, s, s - 0.1, aucs[(ds, traj)])
+        _fake_run(folder, "tcn-multi-tpv", "tcn-multi", ds, traj, tcn[(ds, traj)], 0.0, 0.5)
+    _fake_run(
+        folder, "ours-tpv", "ours", "a", "traj_0009", 1.0, 1.0, 1.0, steps=7
+    )  # another budget: not counted
+    cfg = DemosTableConfig(datasets=("a.h5", "b.h5"), out=str(tmp_path), demos=2, rep_steps=50, ppo_steps=100)
+    s = summarise(cfg, 0.0)
+    rows = {r["slug"]: r for r in s["rows"]}
+    r = rows["ours-tpv"]
+    assert r["n"] == 4 and abs(r["success_mean"] - 0.55) < 1e-12 and abs(r["success_median"] - 0.55) < 1e-12
+    assert r["at_least_half"] == 3  # 0.9, 0.6 and 0.5 reach 0.5; 0.2 does not
+    assert abs(r["last_mean"] - 0.45) < 1e-12
+    # beats TCN on traj_0001 and traj_0004, ties on traj_0002, loses on traj_0003
+    assert r["paired"] == {"against": "tcn-multi-tpv", "n": 4, "wins": 2, "ties": 1}
+    order = sorted(ours)
+    want = spearmanr([aucs[k] for k in order], [ours[k] for k in order]).statistic
+    assert (
+        abs(r["check_spearman"]["auc_success"] - want) < 1e-12 and r["check_ordered"] == 2
+    )  # AUC above 0.9: 0.99 and 0.95
+    assert rows["tcn-multi-tpv"]["check_spearman"]["auc_success"] is None  # every AUC alike: no ranking
+    text = format_demos_table(s)
+    assert "| ours (third-person) | 4 | 0.55 | 0.55 | 3 of 4 | 0.45 | 0.45 | 2 of 4 |" in text
+    # the table's JSON keeps every record: with the run folders gone it is rebuilt from it
+    ckpt.write_json(tmp_path / "demos.json", s)
+    for f in folder.glob("*/imitate.json"):
+        f.unlink()
+    again = summarise(cfg, 0.0)
+    assert [x["demos"] for x in again["rows"]] == [x["demos"] for x in s["rows"]]
+
+
+def test_bad_table_settings_are_refused() -> None:
+    with pytest.raises(TpilError, match="--demos must be at least 1"):
+        DemosTableConfig(datasets=("a.h5",), demos=0)
+    with pytest.raises(TpilError, match="--rows: unknown"):
+        DemosTableConfig(datasets=("a.h5",), rows=("ours-tpv-w64",))
+
+
+@pytest.mark.slow
+def test_demos_table_end_to_end(tiny_dataset: Path, tmp_path: Path) -> None:
+    """Two tiny runs (ours third-person from the tiny set's one test trajectory), then --plan says so."""
+    from tpil.reproduce_demos import reproduce_demos
+
+    cfg = DemosTableConfig(datasets=(str(tiny_dataset),), out=str(tmp_path), demos=1, rep_steps=2,
+                           ppo_steps=64, rows=("ours-tpv",), n_envs=2, eval_episodes=2, final_episodes=2,
+                           overrides=(("k", 4), ("xi", 2), ("groups", 1), ("h_groups", 1), ("h_views", 2),
+                                      ("width", 4)))  # fmt: skip
+    s = reproduce_demos(cfg)
+    (row,) = s["rows"]
+    assert row["slug"] == "ours-tpv" and row["n"] == 1 and row["demos"][0]["traj"] == "traj_0002"
+    assert row["demos"][0]["reward_check"] is not None
+    saved = json.loads((tmp_path / "demos.json").read_text())
+    assert saved["rows"][0]["demos"] == row["demos"]
+    r = subprocess.run(
+        [sys.executable, "-m", "tpil.cli", "reproduce", "--table", "demos", "--data", str(tiny_dataset),
+         "--demos", "1", "--imitation-steps", "2", "--ppo-steps", "64", "--rows", "ours-tpv",
+         "--seeds", "0", "--out", str(tmp_path), "--plan"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0 and "table demos: 1 of 1 recorded; 0 to run" in r.stdout, r.stderr
