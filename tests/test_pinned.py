@@ -1,118 +1,173 @@
-"""Pinned numbers: a 20-step training run of each model and its evaluation, recorded before the code
-was reorganised (issue 10). A refactor that changes a seed, an order of operations or a default fails here.
+"""Pinned numbers: a 20-step training run of each model and its evaluation. A refactor that changes a
+seed, an order of operations, a default or a weight by 1e-4 fails here.
 
-The first steps are pinned to 1e-5: they agree across CPUs. Later steps drift with the CPU's kernels (an
-AVX-512 machine and an AVX2 one part at step 6 of the dual AE, by 0.3% at most over 20 steps, and its cycle
-error moves by one frame in 36), so the rest of the run is pinned to 2% and the evaluation to two frames.
-They are fp32 NCHW numbers: ``auto`` picks bf16 and channels-last on CPUs with native bf16, so the
-test names both."""
+The run is in float64 (torch's default dtype set for the test): there the CPU kernels of AVX-512 and AVX2
+machines give the same losses to the last bit over all 20 steps, where fp32 runs part at step 6 (by 0.3%
+over 20 steps). The AVX2 kernels are checked on any x86 machine by forcing them
+(``ATEN_CPU_CAPABILITY=avx2``, ``ONEDNN_MAX_CPU_ISA=AVX2``)."""
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
+import torch
 
+import tpil.train.trainer
 from tpil.evaluate import evaluate_run
+from tpil.models import build
 from tpil.train import TrainConfig, train
 
-EXACT_STEPS = 5  # steps that agree to 1e-5 on every CPU measured
+REL = 1e-9  # float64 rounding differences stay far below it; a 1e-4 change is far above it
 
-PINNED = {
+PINNED = {  # float64: loss per step, test alignment error, cycle error
     "dual-ae": (
         [
-            4.5408830642700195,
-            3.3544652462005615,
-            2.814350128173828,
-            3.1853508949279785,
-            4.092315196990967,
-            2.834510564804077,
-            3.0333492755889893,
-            2.7196221351623535,
-            2.617288827896118,
-            2.1581718921661377,
-            2.554166078567505,
-            1.8548048734664917,
-            3.2696828842163086,
-            1.525111198425293,
-            1.3348721265792847,
-            3.3975906372070312,
-            2.1734530925750732,
-            1.945389747619629,
-            1.6042683124542236,
-            1.913907766342163,
+            8.018967277616888,
+            5.709848717971629,
+            4.269937847862057,
+            4.961048642684963,
+            4.845747279794307,
+            5.245584079433712,
+            5.031196217542049,
+            4.741909203661738,
+            4.2078047573651185,
+            4.048135127088768,
+            3.6068178874357795,
+            2.6390079669536206,
+            2.365652994153737,
+            5.6197710456438985,
+            1.9059267196107692,
+            4.535093606302205,
+            4.795200628967999,
+            2.32061807415372,
+            2.9654512296124773,
+            3.201492972935714,
         ],
-        0.125,
-        0.6944444444444445,
+        0.2222222222222222,
+        0.8888888888888888,
     ),
     "tcn-multi": (
         [
-            0.8957475423812866,
-            0.3898521661758423,
-            0.47702136635780334,
-            0.39105135202407837,
-            0.4348909258842468,
-            0.43577635288238525,
-            0.453152596950531,
-            0.40287530422210693,
-            0.37849053740501404,
-            0.365273654460907,
-            0.36691737174987793,
-            0.36263635754585266,
-            0.3642213046550751,
-            0.3457046151161194,
-            0.3534494936466217,
-            0.33920520544052124,
-            0.34184005856513977,
-            0.3492487072944641,
-            0.32605013251304626,
-            0.3174745738506317,
+            1.8926706810501432,
+            0.5533766659167074,
+            0.44275827920153443,
+            0.38400513062683406,
+            0.5089861281840841,
+            0.5526841565564973,
+            0.4864171583752416,
+            0.37658799794227604,
+            0.4131382220091666,
+            0.4352405734399112,
+            0.3862786590392624,
+            0.36213474860470884,
+            0.3814357383599657,
+            0.37121592138863435,
+            0.3907751034512353,
+            0.36379290585470914,
+            0.3772343035696473,
+            0.3750174882617881,
+            0.3772757126146389,
+            0.37589580908817105,
         ],
-        0.19675925925925927,
-        0.8333333333333334,
+        0.1365740740740741,
+        0.75,
     ),
     "tcn-single": (
         [
-            0.10601815581321716,
-            0.02539660595357418,
-            0.00554930092766881,
+            0.05132331032299874,
+            0.028389317522409016,
+            0.013999487111315224,
             0.0,
-            0.005685470532625914,
-            0.0018668906996026635,
+            0.0036821092077056632,
             0.0,
+            0.005900763187591494,
+            0.00328915740607052,
             0.0,
-            0.0,
-            0.029859624803066254,
-            0.0,
-            0.0,
-            0.0,
+            0.026892568132585414,
+            0.0022994739301520836,
             0.0,
             0.0,
-            0.0004514895845204592,
-            0.00018411129713058472,
-            0.006847006734460592,
-            0.0004162409750279039,
             0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0005473169356118845,
+            0.00032449716670698614,
+            0.000919429780512629,
         ],
-        0.27314814814814814,
+        0.3148148148148148,
         0.8888888888888888,
     ),
 }
 
 
-@pytest.mark.parametrize("model", sorted(PINNED))
-def test_pinned_loss_sequence_and_alignment(tiny_dataset: Path, tmp_path: Path, model: str) -> None:
-    losses, alignment, cycle = PINNED[model]
+@pytest.fixture
+def float64() -> Iterator[None]:
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        yield
+    finally:
+        torch.set_default_dtype(old)
+
+
+def _run(data: Path, out: Path, model: str) -> tuple[list[float], dict[str, Any]]:
     cfg = TrainConfig(
-        data=str(tiny_dataset), out=str(tmp_path / model), model=model, v_dim=8 if model == "dual-ae" else 0,
-        steps=20, k=8, groups=2, h_groups=2, h_views=2, eval_every=10, ckpt_every=20, threads=1,
-        precision="fp32", channels_last="off",  # the path the numbers were pinned on, on any CPU
+        data=str(data), out=str(out), model=model, v_dim=8 if model == "dual-ae" else 0, steps=20, k=8,
+        groups=2, h_groups=2, h_views=2, eval_every=10, ckpt_every=20, threads=1,
+        precision="fp32", channels_last="off",  # no autocast, no layout change: the default dtype rules
     )  # fmt: skip
     train(cfg, progress=False)
-    recorded = json.loads((tmp_path / model / "train_summary.json").read_text())["loss_history"]
-    assert recorded[:EXACT_STEPS] == pytest.approx(losses[:EXACT_STEPS], rel=1e-5, abs=1e-7)
-    assert recorded == pytest.approx(losses, rel=2e-2, abs=1e-3)
-    ev = evaluate_run(tmp_path / model)
-    assert ev["alignment_error"] == pytest.approx(alignment, abs=0.06)
-    assert ev["cycle_error"] == pytest.approx(cycle, abs=0.06)
+    recorded = json.loads((out / "train_summary.json").read_text())["loss_history"]
+    return recorded, evaluate_run(out)
+
+
+@pytest.mark.parametrize("model", sorted(PINNED))
+def test_pinned_loss_sequence_and_alignment(tiny_dataset: Path, tmp_path: Path, model: str, float64: None
+                                            ) -> None:  # fmt: skip
+    losses, alignment, cycle = PINNED[model]
+    recorded, ev = _run(tiny_dataset, tmp_path / model, model)
+    assert recorded == pytest.approx(losses, rel=REL, abs=1e-12)
+    assert ev["alignment_error"] == alignment and ev["cycle_error"] == cycle
+
+
+def test_a_weight_moved_by_1e4_fails_the_pin(tiny_dataset: Path, tmp_path: Path, float64: None,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    def nudged(spec: Any) -> torch.nn.Module:
+        model = build(spec)
+        with torch.no_grad():
+            next(model.parameters()).view(-1)[0] += 1e-4  # one weight of the first convolution
+        return model
+
+    monkeypatch.setattr(tpil.train.trainer, "build", nudged)
+    recorded, _ = _run(tiny_dataset, tmp_path / "nudged", "dual-ae")
+    losses = PINNED["dual-ae"][0]
+    assert recorded != pytest.approx(losses, rel=REL, abs=1e-12)
+    assert max(abs(a - b) for a, b in zip(recorded, losses, strict=True)) > 1e-7  # not a rounding difference
+
+
+def test_the_pin_holds_on_avx2_kernels(tiny_dataset: Path, tmp_path: Path) -> None:
+    """The same run with PyTorch and oneDNN forced to their AVX2 kernels (what an AVX2-only CPU runs)."""
+    if os.uname().machine not in ("x86_64", "AMD64"):
+        pytest.skip("AVX2 kernels exist on x86 only")
+    code = (
+        "import json, sys, torch; torch.set_default_dtype(torch.float64)\n"
+        "from pathlib import Path; from tests.test_pinned import _run\n"
+        "losses, ev = _run(Path(sys.argv[1]), Path(sys.argv[2]), 'dual-ae')\n"
+        "print(json.dumps([losses, ev['alignment_error'], ev['cycle_error']]))\n"
+    )
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", code, str(tiny_dataset), str(tmp_path / "avx2")], env=env,
+                       cwd=root, capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    losses, alignment, cycle = json.loads(r.stdout.splitlines()[-1])
+    assert losses == pytest.approx(PINNED["dual-ae"][0], rel=REL, abs=1e-12)
+    assert (alignment, cycle) == PINNED["dual-ae"][1:]

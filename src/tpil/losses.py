@@ -17,13 +17,17 @@ import torch.nn.functional as F
 Fn = TypeVar("Fn", bound=Callable[..., Any])
 
 
+HALF = (torch.bfloat16, torch.float16)
+
+
 def fp32(fn: Fn) -> Fn:
-    """Run ``fn`` with autocast off and its floating tensor arguments in fp32 (a no-op in fp32 training)."""
+    """Run ``fn`` with autocast off and its half-precision tensor arguments in fp32 (a no-op in fp32 or
+    fp64 training)."""
 
     @functools.wraps(fn)
     def wrapped(*args: Any, **kwargs: Any) -> Any:
         def up(x: Any) -> Any:
-            return x.float() if isinstance(x, torch.Tensor) and x.is_floating_point() else x
+            return x.float() if isinstance(x, torch.Tensor) and x.dtype in HALF else x
 
         device = next((a.device.type for a in args if isinstance(a, torch.Tensor)), "cpu")
         with torch.autocast(device, enabled=False):

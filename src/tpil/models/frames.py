@@ -93,12 +93,13 @@ class FrameEncoder(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """The convolutions run in the autocast dtype (bf16 when training asks for it); the code head, the
-        7th convolution that makes ``z``, always in fp32 (a no-op in fp32)."""
+        7th convolution that makes ``z``, always in the weights' dtype (a no-op without autocast)."""
         *body, head = self.net
         for layer in body:
             x = layer(x)
         with torch.autocast(x.device.type, enabled=False):
-            return head(x.float()).flatten(1)  # (B, z_dim, 1, 1) -> (B, z_dim)
+            dtype = next(head.parameters()).dtype
+            return head(x.to(dtype)).flatten(1)  # (B, z_dim, 1, 1) -> (B, z_dim)
 
 
 class FrameDecoder(nn.Module):
@@ -131,10 +132,10 @@ class FrameDecoder(nn.Module):
 def to_images(
     frames: np.ndarray, channels_last: bool = False, device: torch.device | None = None
 ) -> torch.Tensor:
-    """uint8 (..., H, W, 3) -> float (N, 3, H, W) in [0, 1] (on ``device``: the uint8 frames travel, 4x
-    smaller than floats)."""
+    """uint8 (..., H, W, 3) -> float (N, 3, H, W) in [0, 1], of torch's default dtype (on ``device``: the
+    uint8 frames travel, 4x smaller than floats)."""
     x = torch.from_numpy(np.ascontiguousarray(frames)).reshape(-1, *frames.shape[-3:])
     if device is not None and device.type != "cpu":
         x = x.to(device, non_blocking=True)
-    x = x.permute(0, 3, 1, 2).float().div_(255.0)  # (N, H, W, 3) -> (N, 3, H, W)
+    x = x.permute(0, 3, 1, 2).to(torch.get_default_dtype()).div_(255.0)  # (N, H, W, 3) -> (N, 3, H, W)
     return x.contiguous(memory_format=torch.channels_last) if channels_last else x.contiguous()
