@@ -12,8 +12,7 @@ import re
 import sys
 from pathlib import Path
 
-from tpil.reproduce import format_markdown
-from tpil.reproduce_imitation import format_imitation_table
+from tpil.reproduce.markdown import format_imitation_table, format_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 

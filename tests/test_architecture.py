@@ -22,8 +22,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("tpil.train",),
     ("tpil.rl",),
     ("tpil.viz",),
-    ("tpil.reproduce", "tpil.reproduce_imitation", "tpil.reproduce_demos", "tpil.report"),
-    ("tpil.reproduce_all",),
+    ("tpil.reproduce", "tpil.report"),
     ("tpil.cli", "tpil", "tpil.api", "tpil.train.__main__"),  # the facade re-exports (lazily) from below
 ]
 

@@ -19,7 +19,7 @@ from tpil.data.collect import CollectConfig
 from tpil.errors import TpilError
 from tpil.evaluate import EvaluateConfig
 from tpil.models import ModelSpec
-from tpil.reproduce import ReproduceCommand
+from tpil.reproduce.command import ReproduceCommand
 from tpil.rl.config import ImitateConfig, RewardCheckConfig
 from tpil.train import TrainConfig
 
@@ -39,7 +39,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
          "log_std_init": NAN, "n_envs": 0, "eval_every": 0, "eval_episodes": 0, "final_episodes": 0,
          "seed": -1, "threads": -1,
          "n_steps": 0, "batch_size": 0, "n_epochs": 0, "learning_rate": 0.0, "gamma": 1.5, "ent_coef": -1.0,
-         "episode_length": 0},
+         "episode_length": 0, "check_episodes": 1},
         {},
     ),
     RewardCheckConfig: (
@@ -51,7 +51,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
     ReproduceCommand: (
         {"table": "3"},
         {"steps": 0, "imitation_steps": 0, "jobs": 0, "ppo_steps": 0, "policy_width": -1, "seeds": (-1,),
-         "n_envs": 0, "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,)},
+         "n_envs": 0, "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,), "demos": 0},
         {},
     ),
     EvaluateConfig: ({"runs": ("r",)}, {"frames": 1}, {}),

@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 
 from tpil.errors import TpilError
-from tpil.reproduce import PAPER_TABLE1, ReproduceCommand, ReproduceConfig, format_markdown, reproduce
+from tpil.reproduce.command import ReproduceCommand
+from tpil.reproduce.markdown import format_markdown
+from tpil.reproduce.representation import ReproduceConfig, reproduce
+from tpil.reproduce.rows import PAPER_TABLE1
 
 TINY = (("k", 4), ("xi", 2), ("groups", 2), ("h_groups", 2), ("h_views", 2), ("width", 4))
 
@@ -40,7 +43,8 @@ def test_bad_table(tiny_dataset: Path, tmp_path: Path) -> None:
 
 
 def test_table3_prints_the_paper_column_of_its_env() -> None:
-    from tpil.reproduce_imitation import PAPER_TABLE3, format_imitation_table
+    from tpil.reproduce.markdown import format_imitation_table
+    from tpil.reproduce.rows import PAPER_TABLE3
 
     row = {"row": "random policy", "success_mean": 0.0, "success_std": 0.0, "success_per_seed": [0.0, 0.0],
            "continuous_reward_mean": 9.0, "continuous_reward_std": 1.0}  # fmt: skip
@@ -65,7 +69,8 @@ def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
 
 
 def test_imitation_tables_resume_row_by_row(tiny_dataset: Path, tmp_path: Path) -> None:
-    from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
+    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.markdown import format_imitation_table
 
     cfg = ImitationTableConfig(
         table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0, 1),
@@ -99,7 +104,7 @@ def test_imitation_table_keeps_seeds_whose_run_folders_are_gone(tiny_dataset: Pa
     import shutil
     from dataclasses import replace
 
-    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
 
     cfg = ImitationTableConfig(
         table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0,),
@@ -136,7 +141,7 @@ def test_ceiling_row_reads_the_ladders_record_when_its_runs_are_gone(
     import shutil
     from dataclasses import replace
 
-    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
 
     cfg = ImitationTableConfig(
         table="ladder", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0,),
@@ -155,7 +160,8 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
     from dataclasses import replace
 
     from tpil.data.dataset import open_dataset
-    from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
+    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.markdown import format_imitation_table
     from tpil.viz.reward import plot_fig5
 
     cfg = ImitationTableConfig(
@@ -185,10 +191,10 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
 
 
 def test_progress_line_counts_only_the_rows_this_call_ran(capsys: pytest.CaptureFixture[str]) -> None:
-    from tpil.reproduce_all import Progress
+    from tpil.reproduce.plan import Progress
 
     p = Progress(total=4, t0=0.0)
-    import tpil.reproduce_all as ra
+    import tpil.reproduce.plan as ra
 
     clock = iter([60.0, 120.0, 240.0])
     orig = ra.time.perf_counter
@@ -311,7 +317,7 @@ def test_reproduce_all_end_to_end_on_a_tiny_set(tiny_dataset: Path, tmp_path: Pa
 
 
 def test_ladder_table_reads_its_curve_at_fifths_of_the_budget() -> None:
-    from tpil.reproduce_imitation import format_imitation_table
+    from tpil.reproduce.markdown import format_imitation_table
 
     row = {"row": "(a) privileged state", "success_mean": 0.89, "success_std": 0.01,
            "success_per_seed": [0.89, 0.9, 0.88], "curve": {"10000": 0.11, "20000": 0.74, "30000": 0.875,
@@ -325,7 +331,8 @@ def test_ladder_table_reads_its_curve_at_fifths_of_the_budget() -> None:
 
 
 def test_wider_policy_rows_sit_beside_the_papers_row_of_the_same_name() -> None:
-    from tpil.reproduce_imitation import ImitationTableConfig, _summary, seed_record, table3_rows
+    from tpil.reproduce.imitation import ImitationTableConfig, _summary, seed_record
+    from tpil.reproduce.rows import table3_rows
 
     rows = table3_rows("progress", 64)
     one = seed_record({"success_rate": 0.4, "continuous_reward_mean": 50.0})
@@ -385,7 +392,7 @@ def test_table1_adds_the_unseen_cameras_and_the_probes(
 
 
 def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
-    from tpil.reproduce_all import plan, table3_plan
+    from tpil.reproduce.plan import plan, table3_plan
 
     cmd = ReproduceCommand(all=True)
     assert table3_plan(cmd) == [
@@ -409,7 +416,7 @@ def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
 def test_plan_says_what_is_recorded_and_runs_nothing(
     tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from tpil.reproduce_all import show_plan
+    from tpil.reproduce.plan import show_plan
 
     out = tmp_path / "res"
     cmd = ReproduceCommand(all=True, data=str(tiny_dataset), out=str(out), steps=2, seeds=(0,),
@@ -431,7 +438,7 @@ def test_imitation_representations_train_in_fp32_even_where_bf16_is_the_default(
     tiny_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Table III's representations are fp32 NCHW on any CPU (imitation from bf16 ones failed once)."""
-    from tpil.reproduce_imitation import ImitationTableConfig, representation
+    from tpil.reproduce.imitation import ImitationTableConfig, representation
     from tpil.train import config as config_mod
 
     monkeypatch.setattr(config_mod, "native_bf16", lambda device: True)

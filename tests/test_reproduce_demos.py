@@ -14,7 +14,8 @@ from scipy.stats import spearmanr
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
-from tpil.reproduce_demos import DemosTableConfig, format_demos_table, summarise
+from tpil.reproduce.demos import DemosTableConfig, summarise
+from tpil.reproduce.markdown import format_demos_table
 
 
 def _fake_run(folder: Path, slug: str, rep: str, ds: str, traj: str, success: float, last: float,
@@ -88,7 +89,7 @@ def test_bad_table_settings_are_refused() -> None:
 @pytest.mark.slow
 def test_demos_table_end_to_end(tiny_dataset: Path, tmp_path: Path) -> None:
     """Two tiny runs (ours third-person from the tiny set's one test trajectory), then --plan says so."""
-    from tpil.reproduce_demos import reproduce_demos
+    from tpil.reproduce.demos import reproduce_demos
 
     cfg = DemosTableConfig(datasets=(str(tiny_dataset),), out=str(tmp_path), demos=1, rep_steps=2,
                            ppo_steps=64, rows=("ours-tpv",), n_envs=2, eval_episodes=2, final_episodes=2,

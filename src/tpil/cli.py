@@ -213,14 +213,16 @@ def run_reward_check(a: argparse.Namespace) -> None:
 # --- reproduce ---------------------------------------------------------------------------------------
 def run_reproduce(a: argparse.Namespace) -> None:
     from tpil.cliconfig import config_from_args, parse_override
-    from tpil.reproduce import ReproduceCommand, format_markdown, reproduce
+    from tpil.reproduce.command import ReproduceCommand
+    from tpil.reproduce.markdown import format_markdown
+    from tpil.reproduce.representation import reproduce
     from tpil.train import TrainConfig
 
     cmd = config_from_args(ReproduceCommand, a)
     overrides = tuple(parse_override(TrainConfig, item) for item in a.set or [])
     TrainConfig(data="-", out="-", **dict(overrides))  # an out-of-range --set is refused before any work
     if cmd.all:
-        from tpil.reproduce_all import reproduce_all
+        from tpil.reproduce.plan import reproduce_all
 
         done = reproduce_all(cmd, overrides)
         if cmd.plan:
@@ -231,7 +233,7 @@ def run_reproduce(a: argparse.Namespace) -> None:
     if cmd.table in ("1", "2"):
         cfg = cmd.representation_table(overrides)
         if cmd.plan:
-            from tpil.reproduce_all import show_stage
+            from tpil.reproduce.plan import show_stage
 
             show_stage(f"table {cfg.table}", cfg)
             return
@@ -242,7 +244,8 @@ def run_reproduce(a: argparse.Namespace) -> None:
     if cmd.table == "demos":
         _reproduce_demos(cmd, overrides)
         return
-    from tpil.reproduce_imitation import ImitationTableConfig, format_imitation_table, reproduce_imitation
+    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.markdown import format_imitation_table
 
     cfg3 = ImitationTableConfig(
         table=cmd.table, data=cmd.data_path, out=cmd.out_dir, rep_steps=cmd.imitation_rep_steps,
@@ -252,7 +255,7 @@ def run_reproduce(a: argparse.Namespace) -> None:
         final_episodes=cmd.final_episodes, fig5_trajectories=cmd.fig5_trajectories,
     )  # fmt: skip
     if cmd.plan:
-        from tpil.reproduce_all import show_stage
+        from tpil.reproduce.plan import show_stage
 
         show_stage(f"table {cmd.table}", cfg3)
         return
@@ -266,7 +269,8 @@ def run_reproduce(a: argparse.Namespace) -> None:
 
 
 def _reproduce_demos(cmd: Any, overrides: tuple[tuple[str, Any], ...]) -> None:
-    from tpil.reproduce_demos import DemosTableConfig, format_demos_table, pending, reproduce_demos
+    from tpil.reproduce.demos import DemosTableConfig, pending, reproduce_demos
+    from tpil.reproduce.markdown import format_demos_table
 
     cfg = DemosTableConfig(
         datasets=(cmd.data_path, *cmd.demo_data), out=cmd.out_dir, demos=cmd.demos,
@@ -449,7 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     from tpil.data.merge import MergeConfig
     from tpil.evaluate import EvaluateConfig
     from tpil.report import ReportConfig
-    from tpil.reproduce import ReproduceCommand
+    from tpil.reproduce.command import ReproduceCommand
     from tpil.rl.config import ImitateConfig, RewardCheckConfig
     from tpil.train import TrainConfig
     from tpil.viz.figures import FiguresConfig

@@ -1,6 +1,6 @@
-"""``tpil reproduce``: the paper's representation tables, every row trained and evaluated with the same
-data, budget and seeds, ours next to the paper's numbers (Tables I and II, Panda column).
-"""
+"""Tables I and II: every (row, seed) trained and evaluated with the same data, budget and seeds,
+ours next to the paper's numbers. A (row, seed) is read back, not retrained, from its finished run or from
+the table's JSON record of a run with the same fingerprint."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -19,184 +19,12 @@ import numpy as np
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
-
-PAPER_TABLE1 = {  # alignment error, (Minecraft, Panda)
-    "multi-view TCN": (0.2725, 0.2861),
-    "ours 0-d v": (0.2606, 0.2036),
-    "ours 4-d v": (0.2398, 0.1892),
-    "ours 8-d v": (0.2329, 0.1550),
-    "ours 12-d v": (0.2571, 0.1999),
-}
-PAPER_TABLE2 = {  # Panda, 8-d v
-    "L_tc + L_permute + L_recon": 0.1550,
-    "L_tc + L_vmatch + L_recon": 0.2518,
-    "L_tc + L_recon": 0.1922,
-    "L_tc + L_permute": 0.1748,
-    "L_tc": 0.1844,
-    "5 L_tc + L_permute + L_recon": 0.1695,
-    "L_tc + 5 L_permute + L_recon": 0.1616,
-}
-
-# row name -> (the run directory it makes under out/table<N>/, minus "-s<seed>"; its TrainConfig fields)
-TABLE1_ROWS: dict[str, tuple[str, dict[str, Any]]] = {
-    "multi-view TCN": ("multiview_TCN", {"model": "tcn-multi", "v_dim": 0}),
-    "ours 0-d v": ("ours_0d_v", {"model": "dual-ae", "v_dim": 0}),
-    "ours 4-d v": ("ours_4d_v", {"model": "dual-ae", "v_dim": 4}),
-    "ours 8-d v": ("ours_8d_v", {"model": "dual-ae", "v_dim": 8}),
-    "ours 12-d v": ("ours_12d_v", {"model": "dual-ae", "v_dim": 12}),
-}
-TABLE2_ROWS: dict[str, tuple[str, dict[str, Any]]] = {
-    "L_tc + L_permute + L_recon": ("L_tc_p_L_permute_p_L_recon", {}),
-    "L_tc + L_vmatch + L_recon": ("L_tc_p_L_vmatch_p_L_recon", {"permute": "vmatch"}),
-    "L_tc + L_recon": ("L_tc_p_L_recon", {"permute": "none"}),
-    "L_tc + L_permute": ("L_tc_p_L_permute", {"recon": False}),
-    "L_tc": ("L_tc", {"permute": "none", "recon": False}),
-    "5 L_tc + L_permute + L_recon": ("5_L_tc_p_L_permute_p_L_recon", {"alpha": 5.0}),
-    "L_tc + 5 L_permute + L_recon": ("L_tc_p_5_L_permute_p_L_recon", {"beta": 5.0}),
-}
-BUDGETS = {"quick": 300, "paper": 1500}
-TABLES = ("1", "2", "3", "ladder", "fig5", "demos")
-ENVS = ("panda", "blockworld")
-
-
-@dataclass(frozen=True)
-class ReproduceCommand:
-    """``tpil reproduce``: one paper table, every row, its JSON and markdown.
-
-    :param table: 1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation), ladder (PPO on the
-        env's true reward), fig5 (success vs training trajectories), demos (imitation from many
-        demonstrations, one PPO seed each, the default recipe).
-    :param env: panda or blockworld (the paper's Minecraft column).
-    :param data: dataset (default data/ENV.h5).
-    :param out: runs and JSON (default results/, results/blockworld/ for the block world).
-    :param budget: quick (300 steps) or paper (1500 steps, the default) per representation.
-    :param steps: representation training steps per row (overrides budget).
-    :param imitation_steps: training steps of the representations the imitation tables use (Table 3,
-        ladder, fig5; default: --steps or the budget's). With --all, Tables 1 and 2 and the imitation tables
-        may want different budgets.
-    :param seeds: seeds per row, comma-separated.
-    :param jobs: Tables 1 and 2: rows trained at once.
-    :param ppo_steps: Table 3, ladder, fig5: PPO steps (default: the paper's, 100000 on panda, 50000 on
-        blockworld).
-    :param best_reward: Table 3's non-paper reward rows.
-    :param policy_width: Table 3, fig5: policy width (0: the paper's, two layers of the input's width).
-    :param fig5_reward: fig5's reward (the paper's figure uses its own reward).
-    :param rows: Table 3, ladder: only these row slugs, comma-separated (all when empty).
-    :param unseen_data: Table 1: a dataset of cameras the training rig does not have (``tpil collect panda
-        --rig unseen``); every row is also evaluated on all its trajectories, and the linear probes and
-        permutation reconstructions are added as columns. Default: ENV-unseen.h5 beside the dataset, when it
-        exists.
-    :param force: rerun rows whose result exists.
-    :param plan: print, per table, how many (row, seed)s are recorded and which would run; run nothing.
-    :param all: everything: collect what is missing, Tables I, II and III, Fig. 5, the figures and the
-        report (resumable; env may be both).
-    :param fig5_data: Fig. 5's dataset (Panda, 50 trajectories, 10 for test; collected when missing).
-    :param fig5_trajectories: Fig. 5's training-trajectory counts.
-    :param demo_data: demos: more datasets whose test trajectories are demonstrations too (each with its
-        own representations), comma-separated.
-    :param demos: demos: test trajectories per dataset.
-    :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
-        during PPO. :param final_episodes: episodes of each row's final evaluation."""
-
-    table: str = ""
-    env: str = "panda"
-    data: str | None = None
-    out: str | None = None
-    budget: str = "paper"
-    steps: int | None = None
-    imitation_steps: int | None = None
-    seeds: tuple[int, ...] = (0, 1, 2)
-    jobs: int = 2
-    ppo_steps: int | None = None
-    best_reward: str = "progress"
-    policy_width: int = 0
-    fig5_reward: str = "paper"
-    rows: tuple[str, ...] = ()
-    unseen_data: str | None = None
-    force: bool = False
-    plan: bool = False
-    all: bool = False
-    fig5_data: str = "data/panda-fig5.h5"
-    fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
-    demo_data: tuple[str, ...] = ()
-    demos: int = 5
-    n_envs: int = 8
-    eval_episodes: int = 40
-    final_episodes: int = 100
-
-    def __post_init__(self) -> None:
-        if self.all:
-            if self.table:
-                raise TpilError("--all runs every table; drop --table")
-            if self.env not in (*ENVS, "both"):
-                raise TpilError(f"--env must be one of {', '.join(ENVS)} or both, got {self.env!r}")
-            return self._check_numbers()
-        if not self.table:
-            raise TpilError(f"--table: give one of {', '.join(TABLES)}, or --all for everything")
-        if self.table not in TABLES:
-            raise TpilError(f"--table must be one of {', '.join(TABLES)}, got {self.table!r}")
-        if self.env not in ENVS:
-            raise TpilError(f"--env must be one of {', '.join(ENVS)}, got {self.env!r}")
-        self._check_numbers()
-
-    def _check_numbers(self) -> None:
-        if self.budget not in BUDGETS:
-            raise TpilError(f"--budget must be one of {', '.join(BUDGETS)}, got {self.budget!r}")
-        for name in ("steps", "imitation_steps", "ppo_steps"):
-            if getattr(self, name) is not None and getattr(self, name) < 1:
-                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
-        if not self.seeds or any(s < 0 for s in self.seeds):
-            raise TpilError(
-                f"--seeds: expected comma-separated integers >= 0 such as 0,1,2, got {self.seeds}"
-            )
-        if not self.fig5_trajectories or min(self.fig5_trajectories) < 1:
-            raise TpilError(f"--fig5-trajectories: counts must be at least 1, got {self.fig5_trajectories}")
-        for name in ("n_envs", "eval_episodes", "final_episodes"):
-            if getattr(self, name) < 1:
-                raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
-        if self.jobs < 1:
-            raise TpilError(f"--jobs must be at least 1, got {self.jobs}")
-        if self.policy_width < 0:
-            raise TpilError(f"--policy-width must be 0 (the paper's) or more, got {self.policy_width}")
-
-    @property
-    def data_path(self) -> str:
-        return self.data or f"data/{self.env}.h5"
-
-    @property
-    def out_dir(self) -> str:
-        return self.out or ("results" if self.env == "panda" else f"results/{self.env}")
-
-    @property
-    def rep_steps(self) -> int:
-        return self.steps if self.steps is not None else BUDGETS[self.budget]
-
-    @property
-    def imitation_rep_steps(self) -> int:
-        return self.imitation_steps if self.imitation_steps is not None else self.rep_steps
-
-    @property
-    def ppo_budget(self) -> int:
-        return self.ppo_steps or (50_000 if self.env == "blockworld" else 100_000)
-
-    @property
-    def unseen_path(self) -> str:
-        """Table I's unseen-camera dataset: the one given (it must exist), else ENV-unseen.h5 beside the
-        dataset if it exists, else none (the table then has no unseen column)."""
-        if self.unseen_data is not None:
-            if not Path(self.unseen_data).is_file():
-                how = f"tpil collect {self.env} --rig unseen --test-fraction 0 --out {self.unseen_data}"
-                raise TpilError(f"--unseen-data: {self.unseen_data} does not exist; collect it with `{how}`")
-            return self.unseen_data
-        default = Path(self.data_path).parent / f"{self.env}-unseen.h5"
-        return str(default) if default.is_file() else ""
-
-    def representation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ReproduceConfig:
-        return ReproduceConfig(
-            table=self.table, data=self.data_path, out=self.out_dir, steps=self.rep_steps, seeds=self.seeds,
-            jobs=self.jobs, overrides=overrides, env=self.env, force=self.force,
-            unseen=self.unseen_path if self.table == "1" else "",
-        )  # fmt: skip
+from tpil.reproduce.rows import (
+    PAPER_TABLE1,
+    PAPER_TABLE2,
+    TABLE1_ROWS,
+    TABLE2_ROWS,
+)
 
 
 @dataclass(frozen=True)
@@ -222,9 +50,15 @@ class ReproduceConfig:
 
 
 RESULT_KEYS = ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")
+
+
 PROBE_COLUMNS = ("v_to_camera_accuracy", "h_to_camera_accuracy", "h_to_time_r2", "v_to_time_r2",
                  "recon_mse", "view_swap_mse", "time_swap_mse")  # fmt: skip
+
+
 UNSEEN_KEYS = ("unseen_alignment_error", "probes", "unseen_probes")
+
+
 NOT_THE_RESULT = (
     "out",
     "threads",
@@ -289,6 +123,9 @@ def unseen_columns(run: Path, unseen: str) -> dict[str, Any]:
             "unseen_probes": _probe_columns(other["probes"])}  # fmt: skip
 
 
+Job = tuple[str, int, dict[str, Any]]  # (row, seed, TrainConfig fields)
+
+
 def _run_one(job: Job, unseen: str = "") -> tuple[str, int, dict[str, Any]]:
     """Train one (row, seed) (in a worker process) and, with ``unseen``, evaluate it there too."""
     from tpil.train import TrainConfig, train
@@ -299,9 +136,6 @@ def _run_one(job: Job, unseen: str = "") -> tuple[str, int, dict[str, Any]]:
     if unseen:
         out |= unseen_columns(Path(kw["out"]), unseen)
     return row, seed, out
-
-
-Job = tuple[str, int, dict[str, Any]]  # (row, seed, TrainConfig fields)
 
 
 def _table_rows(table: str) -> dict[str, tuple[str, dict[str, Any]]]:
@@ -509,45 +343,3 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
     summary = _table(cfg, results, jobs, time.perf_counter() - t0)
     ckpt.write_json(path, summary)
     return summary
-
-
-def format_markdown(summary: dict[str, Any]) -> str:
-    n = len(summary["seeds"])
-    unseen = bool(summary.get("unseen_data"))
-    head = f"| row | ours (mean +- std over {n} seeds) | per seed | paper |"
-    rule = "|---|---|---|---|"
-    if unseen:
-        head += (
-            " unseen cameras | unseen / rig | v -> camera | h -> camera | h -> time R^2 | v-swap / recon |"
-        )
-        rule += "---|---|---|---|---|---|"
-    lines = [head, rule]
-    for r in summary["rows"]:
-        seeds = ", ".join(f"{e:.4f}" for e in r["per_seed"])
-        line = (f"| {r['row']} | {r['alignment_error_mean']:.4f} +- {r['alignment_error_std']:.4f} | {seeds} "
-                f"| {r['paper']:.4f} |")  # fmt: skip
-        if unseen and "probes" in r:
-            p = {
-                k: float("nan") if v["mean"] is None else v["mean"] for k, v in r["probes"].items()
-            }  # JSON null
-            ratio = p["view_swap_mse"] / p["recon_mse"] if p["recon_mse"] == p["recon_mse"] else float("nan")
-            line += (f" {r['unseen_alignment_error_mean']:.4f} +- {r['unseen_alignment_error_std']:.4f} "
-                     f"| {r['unseen_over_rig']:.2f}x | {_cell(p['v_to_camera_accuracy'])} "
-                     f"| {_cell(p['h_to_camera_accuracy'])} | {_cell(p['h_to_time_r2'])} "
-                     f"| {_cell(ratio, 2)} |")  # fmt: skip
-        lines.append(line)
-    return "\n".join(lines)
-
-
-def _cell(x: float, digits: int = 3) -> str:
-    return "-" if x != x else f"{x:.{digits}f}"  # nan: the model has no v (or no decoder)
-
-
-def with_steps(cfg: ReproduceConfig, budget: str | None, steps: int | None) -> ReproduceConfig:
-    if steps is not None:
-        return replace(cfg, steps=steps)
-    if budget is not None:
-        if budget not in BUDGETS:
-            raise TpilError(f"--budget must be one of {', '.join(BUDGETS)}, got {budget!r}")
-        return replace(cfg, steps=BUDGETS[budget])
-    return cfg

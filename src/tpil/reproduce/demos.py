@@ -25,17 +25,14 @@ import numpy as np
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
-from tpil.reproduce_imitation import REPRESENTATIONS, Row
-from tpil.rl.config import PRESETS
+from tpil.reproduce.rows import (
+    DEMO_ROWS,
+    PAIRS,
+    RECIPE,
+    REPRESENTATIONS,
+    Row,
+)
 
-_RECIPE: dict[str, Any] = dict(PRESETS["default"])
-DEMO_ROWS = [
-    Row("ours (third-person)", "ours-tpv", "ours", "tpv", **_RECIPE),
-    Row("multi-view TCN (third-person)", "tcn-multi-tpv", "tcn-multi", "tpv", **_RECIPE),
-    Row("ours (first-person)", "ours-fpv", "ours", "fpv", **_RECIPE),
-    Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", **_RECIPE),
-]
-PAIRS = {"ours-tpv": "tcn-multi-tpv", "ours-fpv": "tcn-single-fpv"}  # ours -> the TCN it is compared with
 CHECK_STATS = ("auc_success", "gap_expert_30", "expert_path_spearman")
 
 
@@ -233,22 +230,5 @@ def summarise(cfg: DemosTableConfig, wall: float) -> dict[str, Any]:
     found = _found(cfg)
     rows = [row_summary(r, found[r.slug], found) for r in DEMO_ROWS if found.get(r.slug)]
     return {"table": "demos", "datasets": [str(d) for d in cfg.datasets], "demos_per_dataset": cfg.demos,
-            "ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps, "seed": cfg.seed, "recipe": _RECIPE,
+            "ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps, "seed": cfg.seed, "recipe": RECIPE,
             "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip
-
-
-def format_demos_table(summary: dict[str, Any]) -> str:
-    """The markdown table: one line per row, then each row's demonstrations."""
-    head = "| row | demonstrations | success mean | median | reach 0.5 | final policy (mean) | "
-    lines = [head + "learned-return selection (mean) | beats TCN on |", "|---|---|---|---|---|---|---|---|"]
-    for r in summary["rows"]:
-        p = r.get("paired")
-        vs = f"{p['wins']} of {p['n']}" if p else "-"
-        last = "-" if r["last_mean"] is None else f"{r['last_mean']:.2f}"
-        lr = "-" if r["learned-return_mean"] is None else f"{r['learned-return_mean']:.2f}"
-        lines.append(f"| {r['row']} | {r['n']} | {r['success_mean']:.2f} | {r['success_median']:.2f} | "
-                     f"{r['at_least_half']} of {r['n']} | {last} | {lr} | {vs} |")  # fmt: skip
-    for r in summary["rows"]:
-        per = ", ".join(f"{d['data']}/{d['traj']} {d['success_rate']:.2f}" for d in r["demos"])
-        lines.append(f"\n{r['row']}: {per}")
-    return "\n".join(lines)

@@ -16,10 +16,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tpil.errors import TpilError
-from tpil.reproduce import TABLE1_ROWS, TABLE2_ROWS, ReproduceCommand, ReproduceConfig, reproduce
+from tpil.reproduce.command import ReproduceCommand
+from tpil.reproduce.representation import ReproduceConfig, reproduce
+from tpil.reproduce.rows import (
+    PAPER_ROWS,
+    TABLE1_ROWS,
+    TABLE2_ROWS,
+)
 
 if TYPE_CHECKING:
-    from tpil.reproduce_imitation import ImitationTableConfig
+    from tpil.reproduce.imitation import ImitationTableConfig
 
 
 @dataclass
@@ -62,14 +68,11 @@ def _collect_missing(env: str, data: str, fig5: str | None, unseen: bool) -> Non
             collect(cfg)
 
 
-PAPER_ROWS = ("random", "tcn-single-fpv", "ours-fpv", "tcn-multi-tpv", "ours-tpv")
-
-
 def table3_plan(cmd: ReproduceCommand) -> list[tuple[int, tuple[str, ...]]]:
     """Table III as BENCHMARKS.md gives it: the paper's rows with the paper's policy (or ``--policy-width``),
     and the rows beyond the paper (the env-reward ceiling, the best reward for every representation) with
     the 64-64 policy the learnability ladder showed PPO needs."""
-    from tpil.reproduce_imitation import table3_rows
+    from tpil.reproduce.imitation import table3_rows
 
     wide = [r.slug for r in table3_rows(cmd.best_reward, 64) if r.rep is not None and
             (r.reward == "env" or r.reward == cmd.best_reward)]  # fmt: skip
@@ -81,7 +84,7 @@ Stage = tuple[str, "ReproduceConfig | ImitationTableConfig"]  # (name, the confi
 
 def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ...] = ()) -> list[Stage]:
     """The stages of one env in the order they run, each with the config of its table."""
-    from tpil.reproduce_imitation import ImitationTableConfig
+    from tpil.reproduce.imitation import ImitationTableConfig
 
     one = replace(cmd, env=env, all=False, table="1")
     out: list[Stage] = [(f"table {t}", replace(one, table=t).representation_table(overrides)) for t in "12"]
@@ -104,7 +107,7 @@ def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ..
 
 def stage_rows(cfg: ReproduceConfig | ImitationTableConfig) -> int:
     """(row, seed)s of one stage (for the progress line)."""
-    from tpil.reproduce_imitation import ImitationTableConfig, selected_rows
+    from tpil.reproduce.imitation import ImitationTableConfig, selected_rows
 
     if not isinstance(cfg, ImitationTableConfig):
         return len(TABLE1_ROWS if cfg.table == "1" else TABLE2_ROWS) * len(cfg.seeds)
@@ -120,8 +123,8 @@ def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:
 
 def stage_pending(cfg: ReproduceConfig | ImitationTableConfig) -> list[tuple[str, int]]:
     """The (row, seed)s of a stage that would run now; a stage whose dataset is missing runs whole."""
-    from tpil.reproduce import pending
-    from tpil.reproduce_imitation import ImitationTableConfig, pending_rows
+    from tpil.reproduce.imitation import ImitationTableConfig, pending_rows
+    from tpil.reproduce.representation import pending
 
     if not Path(cfg.data).exists():
         return [("(dataset not collected yet)", -1)] * stage_rows(cfg)
@@ -149,7 +152,7 @@ def show_stage(name: str, cfg: ReproduceConfig | ImitationTableConfig) -> dict[s
 
 def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] = ()) -> dict[str, Any]:
     from tpil.report import ReportConfig, build_report
-    from tpil.reproduce_imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
 
     envs = ["panda", "blockworld"] if cmd.env == "both" else [cmd.env]
     if cmd.data and len(envs) > 1:

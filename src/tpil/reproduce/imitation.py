@@ -1,6 +1,6 @@
 """``tpil reproduce --table 3 | ladder | fig5``: the imitation tables, row by row, resumable.
 
-Every row is declared once in this file: its name, the representation it uses (by name), the
+Every row is declared once, in :mod:`tpil.reproduce.rows`: its name, the representation it uses (by name), the
 demonstration, the reward and the observation. Each (row, PPO seed) writes its own ``imitate.json`` as
 soon as it finishes and is skipped when that file exists (``--force`` reruns it), so an interrupted
 reproduction loses at most the row in progress. The table's JSON is rewritten after every row.
@@ -27,77 +27,13 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.envs import ENV_IDS
 from tpil.errors import TpilError
-
-PAPER_TABLE3 = {  # (success, reward mean, reward std): Minecraft, Panda
-    "random policy": ((0.0, 10.3, 9.47), (0.0, 48.4, 11.0)),
-    "single-view TCN (first-person)": ((0.12, 12.6, 8.33), (0.16, 64.0, 8.42)),
-    "ours (first-person)": ((0.46, 19.8, 9.34), (0.36, 69.3, 8.45)),
-    "multi-view TCN (third-person)": ((0.31, 18.9, 12.4), (0.32, 66.4, 9.00)),
-    "ours (third-person)": ((0.52, 21.9, 10.5), (0.44, 71.2, 7.01)),
-}
-
-# representation name -> (model, v_dim)
-REPRESENTATIONS = {"ours": ("dual-ae", 8), "tcn-multi": ("tcn-multi", 0), "tcn-single": ("tcn-single", 0)}
-
-
-@dataclass(frozen=True)
-class Row:
-    """One row: ``rep`` None is the random policy; ``obs``/``reward``/``policy_width`` as in imitate."""
-
-    name: str
-    slug: str
-    rep: str | None
-    demo: str = "tpv"
-    reward: str = "paper"
-    obs: str = "h"
-    policy_width: int = 0
-    same_as: str = ""  # a ladder row with the identical settings: its runs are this row's results
-
-
-def ladder_rows() -> list[Row]:
-    return [
-        Row(
-            "(a) privileged state, 64-64 MLP",
-            "a-state-w64",
-            "ours",
-            reward="env",
-            obs="state",
-            policy_width=64,
-        ),
-        Row("(b) ours' h, paper MLP (16-16)", "b-ours-h-w16", "ours", reward="env"),
-        Row("(b) ours' h, 64-64 MLP", "b-ours-h-w64", "ours", reward="env", policy_width=64),
-        Row("(c) multi-view TCN's h, paper MLP (16-16)", "c-tcn-h-w16", "tcn-multi", reward="env"),
-        Row("(c) multi-view TCN's h, 64-64 MLP", "c-tcn-h-w64", "tcn-multi", reward="env", policy_width=64),
-    ]
-
-
-def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
-    """Table III's rows; with a policy width other than the paper's, every row says so in its name and
-    slug (so the paper-policy rows and the wider ones never share a result)."""
-    w = policy_width
-    rows = [
-        Row("random policy", "random", None),
-        Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", policy_width=w),
-        Row("ours (first-person)", "ours-fpv", "ours", "fpv", policy_width=w),
-        Row("multi-view TCN (third-person)", "tcn-multi-tpv", "tcn-multi", "tpv", policy_width=w),
-        Row("ours (third-person)", "ours-tpv", "ours", "tpv", policy_width=w),
-        Row("ceiling: env's dense reward, ours' h", "ceiling-ours", "ours", reward="env", policy_width=w,
-            same_as=f"b-ours-h-w{w or 16}"),
-        Row(f"single-view TCN (first-person), {best_reward} reward", f"tcn-single-fpv-{best_reward}",
-            "tcn-single", "fpv", best_reward, policy_width=w),
-        Row(f"ours (first-person), {best_reward} reward", f"ours-fpv-{best_reward}", "ours", "fpv",
-            best_reward, policy_width=w),
-        Row(f"multi-view TCN (third-person), {best_reward} reward", f"tcn-multi-tpv-{best_reward}",
-            "tcn-multi", "tpv", best_reward, policy_width=w),
-        Row(f"ours (third-person), {best_reward} reward", f"ours-tpv-{best_reward}", "ours", "tpv",
-            best_reward, policy_width=w),
-    ]  # fmt: skip
-    if not w:
-        return rows
-    return [
-        r if r.rep is None else replace(r, name=f"{r.name}, {w}-{w} policy", slug=f"{r.slug}-w{w}")
-        for r in rows
-    ]
+from tpil.reproduce.rows import (
+    PAPER_TABLE3,
+    REPRESENTATIONS,
+    Row,
+    ladder_rows,
+    table3_rows,
+)
 
 
 @dataclass(frozen=True)
@@ -155,6 +91,9 @@ def _where(row: Row, folder: Path) -> tuple[Path, str]:
     return folder, row.slug
 
 
+Records = dict[str, dict[int, dict[str, Any]]]  # row slug -> PPO seed -> seed_record
+
+
 def _collect(cfg: ImitationTableConfig, rows: list[Row], folder: Path) -> tuple[Records, dict[str, Any]]:
     """Every (row, seed) record of ``rows``: the runs in ``folder``, whichever call wrote them, then the
     seeds the table's JSON already holds whose run folder is gone (deleted, or run on another machine);
@@ -195,9 +134,6 @@ def seed_record(result: dict[str, Any]) -> dict[str, Any]:
     return {"success_rate": float(result["success_rate"]),
             "continuous_reward_mean": float(result["continuous_reward_mean"]),
             "train_seconds": float(result.get("train_seconds", 0.0)), "curve": curve}  # fmt: skip
-
-
-Records = dict[str, dict[int, dict[str, Any]]]  # row slug -> PPO seed -> seed_record
 
 
 def _recorded(cfg: ImitationTableConfig, folder: Path) -> tuple[Records, dict[str, Any]]:
@@ -458,42 +394,3 @@ def _fig5_points(folder: Path, tag: str) -> list[dict[str, Any]]:
                        "success_mean": float(np.mean(succ)), "success_per_seed": succ,
                        "continuous_reward_mean": reward})  # fmt: skip
     return points
-
-
-def format_imitation_table(summary: dict[str, Any]) -> str:
-    if summary["table"] == "fig5":
-        head = "| training trajectories | success (mean over seeds) | per seed | continuous reward |"
-        lines = [head, "|---|---|---|---|"]
-        for p in summary["points"]:
-            reward = p.get("continuous_reward_mean")
-            lines.append(f"| {p['train_trajectories']} | {p['success_mean']:.2f} | "
-                         f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} | "
-                         f"{'-' if reward is None else f'{reward:.1f}'} |")  # fmt: skip
-        return "\n".join(lines)
-    if summary["table"] == "ladder":
-        every = int(summary.get("ppo_steps", 100_000)) // 5  # five points along the budget
-        marks = [every * i for i in range(1, 6)]
-        head = "| row | final success (mean +- std over its seeds) | per seed | evaluation success at "
-        head += " / ".join(f"{m // 1000}k" for m in marks) + " steps (mean over seeds) |"
-        lines = [head, "|---|---|---|---|"]
-        for r in summary["rows"]:
-            curve = {int(k): v for k, v in r["curve"].items()}
-            pts = " / ".join(f"{curve[k]:.2f}" if k in curve else "-" for k in marks)
-            lines.append(f"| {r['row']} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | "
-                         f"{', '.join(f'{s:.2f}' for s in r['success_per_seed'])} | {pts} |")  # fmt: skip
-        return "\n".join(lines)
-    head = "| row | success (mean +- std over its seeds) | per seed | continuous reward |"
-    if summary["table"] == "3":
-        head += f" paper ({summary['paper_column']}) |"
-    lines = [head, "|---|---|---|---|" + ("---|" if summary["table"] == "3" else "")]
-    for r in summary["rows"]:
-        line = (
-            f"| {r['row']} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | "
-            f"{', '.join(f'{s:.2f}' for s in r['success_per_seed'])} | "
-            f"{r['continuous_reward_mean']:.1f} +- {r['continuous_reward_std']:.1f} |"
-        )
-        if summary["table"] == "3":
-            p = r["paper"]
-            line += f" {p[0]:.2f} / {p[1]:.1f} +- {p[2]:.2f} |" if p else " - |"
-        lines.append(line)
-    return "\n".join(lines)
