@@ -13,15 +13,17 @@ from typing import Any
 
 import pytest
 
-from tpil.cli import DemoConfig, ExportVideoConfig, build_parser
+from tpil.cli import build_parser
 from tpil.cliconfig import parse_override
 from tpil.data.collect import CollectConfig
+from tpil.demo import DemoConfig
 from tpil.errors import TpilError
 from tpil.evaluate import EvaluateConfig
 from tpil.models import ModelSpec
 from tpil.reproduce.command import ReproduceCommand
 from tpil.rl.config import ImitateConfig, RewardCheckConfig
 from tpil.train import TrainConfig
+from tpil.viz.video import ExportVideoConfig
 
 NAN = math.nan
 # config -> (the required fields, {field: an out-of-range value}, {field: why any value is fine})
@@ -166,9 +168,10 @@ def _command_configs() -> dict[str, type]:
     from tpil.data.importers import ImportConfig
     from tpil.data.merge import MergeConfig
     from tpil.report import ReportConfig
+    from tpil.train.command import TrainCommand
     from tpil.viz.figures import FiguresConfig
 
-    return {"collect": CollectConfig, "train": TrainConfig, "evaluate": EvaluateConfig,
+    return {"collect": CollectConfig, "train": TrainCommand, "evaluate": EvaluateConfig,
             "imitate": ImitateConfig, "reward-check": RewardCheckConfig, "reproduce": ReproduceCommand,
             "demo": DemoConfig, "export-video": ExportVideoConfig, "import": ImportConfig,
             "figures": FiguresConfig, "report": ReportConfig, "merge": MergeConfig}  # fmt: skip

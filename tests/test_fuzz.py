@@ -39,7 +39,7 @@ FIXED: dict[str, list[str]] = {
     "import": ["ftpv", MISSING, "--out", "new.h5", "--quiet"],
 }
 WOULD_RUN = {"collect", "demo", "reproduce"}  # an accepted value would start real work: stop at the config
-EXTRA_FLAGS = {"train": ["--nproc"]}  # numeric flags that are not config fields
+EXTRA_FLAGS: dict[str, list[str]] = {}  # numeric flags that are not config fields (none left)
 
 VALUES = st.one_of(
     st.integers(-(10**12), 10**12).map(str),

@@ -1,8 +1,10 @@
 """Command-line flags generated from a config dataclass: one flag per field, its help text from the field's
 ``:param name:`` docstring entry, its default from the field. A field without a default is a required flag
 (or a positional argument); booleans that default to False become ``--name``, those that default to True
-``--no-name``; a tuple takes comma-separated values (``--seeds 0,1,2``). ``--set KEY=VALUE`` overrides go
-through the same conversion (:func:`parse_override`). The config's own checks run when it is built.
+``--no-name``; a tuple takes comma-separated values (``--seeds 0,1,2``). A field with
+``metadata={"append": True}`` is a repeatable flag (``--set a=1 --set b=2``). ``--set KEY=VALUE``
+overrides go through the same conversion (:func:`parse_override`). The config's own checks run when it is
+built.
 """
 
 from __future__ import annotations
@@ -22,13 +24,15 @@ T = TypeVar("T")
 
 
 def field_docs(cls: type) -> dict[str, str]:
-    """``{field: help}`` parsed from the ``:param a: ... :param b: ...`` entries of ``cls``'s docstring."""
-    doc = " ".join((cls.__doc__ or "").split())
-    parts = re.split(r":param (\w+):", doc)
+    """``{field: help}`` parsed from the ``:param a: ... :param b: ...`` entries of the docstrings of
+    ``cls`` and its bases (a subclass's entry wins)."""
     out = {}
-    for i in range(1, len(parts) - 1, 2):
-        text = re.sub(r":\w+:`~?([\w.]+)`", lambda m: m.group(1).split(".")[-1], parts[i + 1])
-        out[parts[i]] = text.replace("``", "").replace("%", "%%").strip()
+    for klass in reversed(cls.__mro__):
+        doc = " ".join((klass.__dict__.get("__doc__") or "").split())
+        parts = re.split(r":param (\w+):", doc)
+        for i in range(1, len(parts) - 1, 2):
+            text = re.sub(r":\w+:`~?([\w.]+)`", lambda m: m.group(1).split(".")[-1], parts[i + 1])
+            out[parts[i]] = text.replace("``", "").replace("%", "%%").strip()
     return out
 
 
@@ -95,7 +99,10 @@ def add_config_args(
         help_text = docs.get(f.name, "")
         has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
         default = f.default if f.default is not dataclasses.MISSING else None
-        if f.name in positional:
+        if f.metadata.get("append"):  # a repeatable flag: --set a=1 --set b=2 -> ("a=1", "b=2")
+            parser.add_argument(flag(f.name), dest=f.name, action="append", default=None,
+                                metavar=f.metadata.get("metavar"), help=help_text)  # fmt: skip
+        elif f.name in positional:
             if is_tuple:
                 elem = _scalar(typing.get_args(typ)[0], f.name)
                 parser.add_argument(f.name, type=_wrap(elem), nargs="+", help=help_text)
@@ -136,8 +143,12 @@ def _wrap(conv: Callable[[str], Any]) -> Callable[[str], Any]:
 
 def config_from_args(cls: type[T], ns: argparse.Namespace, **extra: Any) -> T:
     """Build ``cls`` from the parsed namespace (its fields only), plus ``extra`` fields."""
-    names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
-    return cls(**{n: getattr(ns, n) for n in names if hasattr(ns, n)}, **extra)
+    values = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        if hasattr(ns, f.name):
+            v = getattr(ns, f.name)
+            values[f.name] = tuple(v or ()) if f.metadata.get("append") else v
+    return cls(**values, **extra)
 
 
 def parse_override(cls: type, item: str, what: str = "--set") -> tuple[str, Any]:

@@ -198,3 +198,16 @@ def format_probes(rows: list[tuple[str, dict[str, Any]]]) -> str:
     lines.append(f"camera chance level {rows[0][1]['probes']['camera_chance']:.3f}; nan: the model has no v"
                  if rows else "")  # fmt: skip
     return "\n".join(lines)
+
+
+def run_evaluate(cfg: EvaluateConfig) -> None:
+    """``tpil evaluate``: every run's alignment (and probes) as one table."""
+    rows = [
+        (run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split, cfg.probes, cfg.device))
+        for run in cfg.runs
+    ]
+    print(format_table(rows))
+    if cfg.probes:
+        print(format_probes(rows))
+    print(f"{cfg.split} split: alignment = mean |i - nn(i)| / L over trajectories and TPV views "
+          "(lower is better)")  # fmt: skip

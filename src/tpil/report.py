@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import base64
 import html
+import importlib.metadata as md
 import io
 import json
 import os
@@ -16,7 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
+from tpil.viz.common import pyplot
 
 
 @dataclass(frozen=True)
@@ -118,10 +123,6 @@ def reward_check_section(checks: dict[str, dict[str, Any]]) -> str:
 
 def dataset_section(path: str) -> str:
     """The dataset's summary and one frame (the middle timestep) of every view of its first trajectory."""
-    import numpy as np
-
-    from tpil.data.dataset import open_dataset
-    from tpil.viz.common import pyplot
 
     with open_dataset(path) as ds:
         s = ds.summary()
@@ -146,8 +147,6 @@ def dataset_section(path: str) -> str:
 
 
 def machine_section() -> str:
-    import importlib.metadata as md
-
     versions = []
     for pkg in (
         "tpil",
@@ -228,3 +227,9 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
     except OSError as e:
         raise TpilError(f"--out: cannot write {out} ({e.strerror}); choose another path") from None
     return {"path": str(out), "sections": sections, "images": page.count("<img "), "bytes": len(page)}
+
+
+def run_report(cfg: ReportConfig) -> None:
+    """``tpil report``: write the page, then say what it holds."""
+    r = build_report(cfg)
+    print(f"wrote {r['path']} ({r['bytes'] // 1024} KiB, {r['images']} images; {', '.join(r['sections'])})")

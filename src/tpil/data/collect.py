@@ -16,8 +16,10 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from tpil.data.dataset import DatasetWriter, assign_split
-from tpil.envs import ENV_IDS
+from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
+from tpil.data.summary import format_summary
+from tpil.envs import ENV_IDS, env_class
+from tpil.envs import make_expert as expert_of
 from tpil.envs.cameras import rig_to_json
 from tpil.errors import TpilError
 
@@ -35,6 +37,7 @@ class CollectConfig:
     :param test_fraction: share of trajectories kept for test (the paper keeps 20%).
     :param workers: worker processes (0: all cores, at most one per trajectory).
     :param overwrite: replace an existing ``out``.
+    :param quiet: no progress bar.
     :param env_kwargs: extra keyword arguments for the environment.
     :param rig: the third-person rig of an env with fixed cameras: ``train`` (the one models train on)
         or ``unseen`` (other poses, to measure generalisation; Panda).
@@ -55,6 +58,7 @@ class CollectConfig:
     test_fraction: float = 0.2
     workers: int = 0
     overwrite: bool = False
+    quiet: bool = False
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     after_success: int | None = None
     rig: str = "train"
@@ -113,8 +117,6 @@ def make_env(env_id: str, size: int, env_kwargs: dict[str, Any]) -> Any:
 
 
 def make_expert(env: Any) -> Any:
-    from tpil.envs import make_expert as expert_of
-
     try:
         return expert_of(env)
     except ValueError as e:
@@ -123,8 +125,6 @@ def make_expert(env: Any) -> Any:
 
 def env_rigs(env_id: str) -> tuple[str, ...]:
     """The named fixed rigs of an env (without building it)."""
-    from tpil.envs import env_class
-
     return tuple(getattr(env_class(env_id), "rigs", ()))
 
 
@@ -267,6 +267,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     probe.close()
     config = {**asdict(cfg), "env_id": env_id, "after_success": -1 if after is None else after}
     config.pop("shard")  # a shard's file describes the run it is part of; its attrs say which shard
+    config.pop("quiet")  # how the command printed, not what it recorded
     attrs = {"tpv_rig": rig_kind, "split_seed": cfg.seed, "test_fraction": cfg.test_fraction, "rig": cfg.rig}
     if rig_kind == "fixed":
         attrs["tpv_cameras"] = rig
@@ -302,7 +303,11 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
         finally:
             rollouts.close()  # an interrupt stops the worker pool here, not at garbage collection
         bar.close()
-    from tpil.data.dataset import open_dataset
 
     with open_dataset(cfg.out) as ds:
         return ds.summary()
+
+
+def run_collect(cfg: CollectConfig) -> None:
+    """``tpil collect``: record, then print the dataset's summary."""
+    print(format_summary(collect(cfg, progress=not cfg.quiet)))

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
+from tpil.data.summary import format_summary
 from tpil.errors import TpilError
 
 IMPORT_ENV = "import"
@@ -43,7 +44,8 @@ class ImportConfig:
     :param seed: seed of the split.
     :param fps: frames per second recorded in the file.
     :param trim: cut every view of a trajectory to its shortest view instead of refusing it.
-    :param overwrite: replace an existing tpil dataset at out."""
+    :param overwrite: replace an existing tpil dataset at out.
+    :param quiet: print no progress."""
 
     format: str
     src: str
@@ -54,6 +56,7 @@ class ImportConfig:
     fps: float = 10.0
     trim: bool = False
     overwrite: bool = False
+    quiet: bool = False
 
     def __post_init__(self) -> None:
         if self.format not in FORMATS:
@@ -198,3 +201,27 @@ def export_ftpv(file: str, dest: str) -> int:
                     iio.imwrite(d / f"{i:06d}.png", f, plugin="pillow")
             n += fpv.shape[0] * (1 + tpv.shape[0])
     return n
+
+
+@dataclass(frozen=True)
+class ExportConfig:
+    """``tpil export``. :param format: ftpv (the only one). :param file: the dataset.
+    :param dest: a new folder for the frames (PNG, lossless)."""
+
+    format: str
+    file: str
+    dest: str
+
+    def __post_init__(self) -> None:
+        if self.format != "ftpv":
+            raise TpilError(f"format: only ftpv can be exported, got {self.format!r}")
+
+
+def run_import(cfg: ImportConfig) -> None:
+    """``tpil import``: read the recordings, then print the dataset's summary."""
+    print(format_summary(import_dataset(cfg)))
+
+
+def run_export(cfg: ExportConfig) -> None:
+    n = export_ftpv(cfg.file, cfg.dest)
+    print(f"wrote {n} frames into {cfg.dest} (ftpv layout)")

@@ -12,6 +12,7 @@ import h5py
 import numpy as np
 
 from tpil.data.dataset import DatasetWriter, open_dataset
+from tpil.data.summary import format_summary
 from tpil.errors import TpilError
 
 MUST_MATCH = ("env_id", "image_size", "fps", "tpv_rig", "rig", "tpv_cameras", "split_seed", "test_fraction")
@@ -75,3 +76,8 @@ def merge(cfg: MergeConfig) -> dict[str, Any]:
 def _copy(src: h5py.Group, dest_parent: h5py.Group, name: str) -> None:
     """Copy one trajectory group with its datasets' chunking and compression."""
     dest_parent.file.copy(src, dest_parent, name=name)
+
+
+def run_merge(cfg: MergeConfig) -> None:
+    """``tpil merge``: join the shards, then print the dataset's summary."""
+    print(format_summary(merge(cfg)))

@@ -36,9 +36,9 @@ def resolve_device(name: str) -> torch.device:
 
 
 def native_bf16(device: torch.device) -> bool:
-    """Whether ``device`` runs bf16 convolutions natively: a CPU with AVX512-BF16 or AMX. There bf16
-    autocast trains the dual AE at 1.65x fp32 (2.13x with channels-last); on AVX2 CPUs without it, at
-    0.1x (BENCHMARKS.md). GPUs answer False: bf16 was not measured on them, so ``auto`` keeps fp32."""
+    """Whether ``device`` runs bf16 convolutions natively: a CPU with AVX512-BF16 or AMX, where bf16
+    autocast is faster than fp32 (it is far slower without them; BENCHMARKS.md has the ratios). GPUs
+    answer False, so ``auto`` keeps fp32 there."""
     if device.type != "cpu":
         return False
     probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")  # torch.cpu's own CPUID checks
@@ -46,8 +46,8 @@ def native_bf16(device: torch.device) -> bool:
 
 
 def fast_channels_last(device: torch.device) -> bool:
-    """Whether NHWC convolutions are the faster layout: measured on AVX-512 CPUs (fp32 1.02-1.25x,
-    bf16 1.29x); off elsewhere, where it was not measured."""
+    """Whether NHWC convolutions are the faster layout: AVX-512 CPUs (BENCHMARKS.md, "bf16 autocast and
+    channels-last"); off elsewhere."""
     return device.type == "cpu" and torch.backends.cpu.get_cpu_capability().startswith("AVX512")
 
 

@@ -6,5 +6,6 @@
 - :mod:`~tpil.reproduce.imitation`: Table III, the learnability ladder and Fig. 5;
 - :mod:`~tpil.reproduce.demos`: imitation from many demonstrations;
 - :mod:`~tpil.reproduce.plan`: ``--all``'s stages, ``--plan`` and the progress line;
-- :mod:`~tpil.reproduce.markdown`: the tables as markdown.
+- :mod:`~tpil.reproduce.markdown`: the tables as markdown;
+- :mod:`~tpil.reproduce.run`: the command, one table or all.
 """

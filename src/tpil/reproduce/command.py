@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from tpil.cliconfig import parse_override
 from tpil.errors import TpilError
 from tpil.reproduce.representation import ReproduceConfig
 from tpil.reproduce.rows import (
@@ -13,6 +14,7 @@ from tpil.reproduce.rows import (
     ENVS,
     TABLES,
 )
+from tpil.train import TrainConfig
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,7 @@ class ReproduceCommand:
     :param demo_data: demos: more datasets whose test trajectories are demonstrations too (each with its
         own representations), comma-separated.
     :param demos: demos: test trajectories per dataset.
+    :param set: a tpil train field for every row's representation, KEY=VALUE (repeatable).
     :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
         during PPO. :param final_episodes: episodes of each row's final evaluation."""
 
@@ -76,6 +79,7 @@ class ReproduceCommand:
     fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
     demo_data: tuple[str, ...] = ()
     demos: int = 5
+    set: tuple[str, ...] = field(default=(), metadata={"append": True, "metavar": "KEY=VALUE"})
     n_envs: int = 8
     eval_episodes: int = 40
     final_episodes: int = 100
@@ -153,3 +157,9 @@ class ReproduceCommand:
             jobs=self.jobs, overrides=overrides, env=self.env, force=self.force,
             unseen=self.unseen_path if self.table == "1" else "",
         )  # fmt: skip
+
+    def overrides(self) -> tuple[tuple[str, Any], ...]:
+        """``--set``'s (key, value)s, converted like the train flags; out of range is refused here."""
+        pairs = tuple(parse_override(TrainConfig, item) for item in self.set)
+        TrainConfig(data="-", out="-", **dict(pairs))  # an out-of-range --set is refused before any work
+        return pairs

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from tpil import checkpoint as ckpt
+from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.reproduce.rows import (
     DEMO_ROWS,
@@ -32,6 +33,9 @@ from tpil.reproduce.rows import (
     REPRESENTATIONS,
     Row,
 )
+from tpil.rl.config import ImitateConfig
+from tpil.rl.imitate import imitate
+from tpil.train import TrainConfig, train
 
 CHECK_STATS = ("auc_success", "gap_expert_30", "expert_path_spearman")
 
@@ -77,8 +81,6 @@ class DemosTableConfig:
 
 def _demonstrations(cfg: DemosTableConfig) -> list[tuple[str, str]]:
     """(dataset, test trajectory) of every demonstration, the datasets in order."""
-    from tpil.data.dataset import open_dataset
-
     out = []
     for data in cfg.datasets:
         if not Path(data).is_file():
@@ -99,8 +101,6 @@ def run_dir(cfg: DemosTableConfig, row: Row, data: str, traj: str) -> Path:
 def representation(cfg: DemosTableConfig, name: str, data: str) -> str:
     """The run of representation ``name`` on ``data`` (trained here once when missing; fp32 NCHW, the
     setting imitation was measured with on every CPU)."""
-    from tpil.train import TrainConfig, train
-
     model, v_dim = REPRESENTATIONS[name]
     path = cfg.folder / "reps" / f"{name}-{Path(data).stem}-{cfg.rep_steps}"
     if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
@@ -136,9 +136,6 @@ def pending(cfg: DemosTableConfig) -> list[tuple[str, int]]:
 
 def reproduce_demos(cfg: DemosTableConfig) -> dict[str, Any]:
     """Every (row, demonstration) of the table; rewrites ``out/demos.json`` after each one."""
-    from tpil.rl.config import ImitateConfig
-    from tpil.rl.imitate import imitate
-
     demos = _demonstrations(cfg)
     t0 = time.perf_counter()
     summary = summarise(cfg, time.perf_counter() - t0)

@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 
 from tpil import checkpoint as ckpt
+from tpil.data.dataset import open_dataset
+from tpil.data.subset import write_subset
 from tpil.envs import ENV_IDS
 from tpil.errors import TpilError
 from tpil.reproduce.rows import (
@@ -34,6 +36,10 @@ from tpil.reproduce.rows import (
     ladder_rows,
     table3_rows,
 )
+from tpil.rl.config import ImitateConfig
+from tpil.rl.envs import episode_length, evaluate_random
+from tpil.rl.imitate import imitate
+from tpil.train import TrainConfig, train
 
 
 @dataclass(frozen=True)
@@ -69,8 +75,6 @@ class ImitationTableConfig:
 
 def representation(cfg: ImitationTableConfig, name: str, data: str | None = None, tag: str = "") -> str:
     """The run of representation ``name`` (trained here once when missing)."""
-    from tpil.train import TrainConfig, train
-
     model, v_dim = REPRESENTATIONS[name]
     path = Path(cfg.out) / "reps" / f"{name}{tag}-{cfg.rep_steps}"
     if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
@@ -168,10 +172,6 @@ def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
 
 
 def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
-    from tpil.rl.config import ImitateConfig
-    from tpil.rl.envs import episode_length, evaluate_random
-    from tpil.rl.imitate import imitate
-
     where, slug = _where(row, folder)
     out = where / f"{slug}-s{seed}"
     result_file = out / ("random.json" if row.rep is None else "imitate.json")
@@ -180,8 +180,6 @@ def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: 
             return dict(json.loads(result_file.read_text()))
         return dict(_record(cfg, row, seed, folder) or {})
     if row.rep is None:
-        from tpil.data.dataset import open_dataset
-
         with open_dataset(cfg.data) as ds:
             env_id, size = ds.env_id, ds.image_size
         base = ImitateConfig(run="-", seed=seed)
@@ -281,7 +279,6 @@ def reproduce_imitation(
         raise TpilError(
             f"--data: {cfg.data} does not exist; collect it with `tpil collect ... --out {cfg.data}`"
         )
-    from tpil.data.dataset import open_dataset
 
     with open_dataset(cfg.data) as ds:
         env_id = ds.env_id
@@ -345,8 +342,6 @@ def _fig5(
     """Ours (third-person) against the number of training trajectories: the dataset's first N training
     trajectories (a subset file per N), the same test split and demonstration. ``fig5.json`` holds every
     count whose runs exist in the folder, whichever call made them (one count per call resumes)."""
-    from tpil.data.subset import write_subset
-
     folder = Path(cfg.out) / "fig5"
     t0 = time.perf_counter()
     tag = _fig5_row(cfg, 0).slug.removeprefix("ours-tpv-n0")

@@ -13,19 +13,27 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from tpil.data.collect import CollectConfig, collect
 from tpil.errors import TpilError
+from tpil.report import ReportConfig, build_report
 from tpil.reproduce.command import ReproduceCommand
-from tpil.reproduce.representation import ReproduceConfig, reproduce
+from tpil.reproduce.imitation import (
+    ImitationTableConfig,
+    pending_rows,
+    reproduce_imitation,
+    selected_rows,
+    table3_rows,
+)
+from tpil.reproduce.representation import ReproduceConfig, pending, reproduce
 from tpil.reproduce.rows import (
     PAPER_ROWS,
     TABLE1_ROWS,
     TABLE2_ROWS,
 )
-
-if TYPE_CHECKING:
-    from tpil.reproduce.imitation import ImitationTableConfig
+from tpil.viz.figures import FiguresConfig, make_figures
+from tpil.viz.reward import plot_fig5
 
 
 @dataclass
@@ -51,8 +59,6 @@ class Progress:
 
 
 def _collect_missing(env: str, data: str, fig5: str | None, unseen: bool) -> None:
-    from tpil.data.collect import CollectConfig, collect
-
     wanted = [(data, CollectConfig(env=env, trajectories=30 if env == "panda" else 8,
                                    views=9 if env == "panda" else 8, out=data))]  # fmt: skip
     if fig5:
@@ -72,8 +78,6 @@ def table3_plan(cmd: ReproduceCommand) -> list[tuple[int, tuple[str, ...]]]:
     """Table III as BENCHMARKS.md gives it: the paper's rows with the paper's policy (or ``--policy-width``),
     and the rows beyond the paper (the env-reward ceiling, the best reward for every representation) with
     the 64-64 policy the learnability ladder showed PPO needs."""
-    from tpil.reproduce.imitation import table3_rows
-
     wide = [r.slug for r in table3_rows(cmd.best_reward, 64) if r.rep is not None and
             (r.reward == "env" or r.reward == cmd.best_reward)]  # fmt: skip
     return [(cmd.policy_width, PAPER_ROWS), (64, tuple(wide))]
@@ -84,8 +88,6 @@ Stage = tuple[str, "ReproduceConfig | ImitationTableConfig"]  # (name, the confi
 
 def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ...] = ()) -> list[Stage]:
     """The stages of one env in the order they run, each with the config of its table."""
-    from tpil.reproduce.imitation import ImitationTableConfig
-
     one = replace(cmd, env=env, all=False, table="1")
     out: list[Stage] = [(f"table {t}", replace(one, table=t).representation_table(overrides)) for t in "12"]
     base = ImitationTableConfig(
@@ -107,8 +109,6 @@ def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ..
 
 def stage_rows(cfg: ReproduceConfig | ImitationTableConfig) -> int:
     """(row, seed)s of one stage (for the progress line)."""
-    from tpil.reproduce.imitation import ImitationTableConfig, selected_rows
-
     if not isinstance(cfg, ImitationTableConfig):
         return len(TABLE1_ROWS if cfg.table == "1" else TABLE2_ROWS) * len(cfg.seeds)
     if cfg.table == "fig5":
@@ -123,9 +123,6 @@ def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:
 
 def stage_pending(cfg: ReproduceConfig | ImitationTableConfig) -> list[tuple[str, int]]:
     """The (row, seed)s of a stage that would run now; a stage whose dataset is missing runs whole."""
-    from tpil.reproduce.imitation import ImitationTableConfig, pending_rows
-    from tpil.reproduce.representation import pending
-
     if not Path(cfg.data).exists():
         return [("(dataset not collected yet)", -1)] * stage_rows(cfg)
     return pending_rows(cfg) if isinstance(cfg, ImitationTableConfig) else pending(cfg)
@@ -151,9 +148,6 @@ def show_stage(name: str, cfg: ReproduceConfig | ImitationTableConfig) -> dict[s
 
 
 def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] = ()) -> dict[str, Any]:
-    from tpil.report import ReportConfig, build_report
-    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
-
     envs = ["panda", "blockworld"] if cmd.env == "both" else [cmd.env]
     if cmd.data and len(envs) > 1:
         raise TpilError("--data names one dataset; with --env both each env uses data/ENV.h5")
@@ -174,8 +168,6 @@ def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] 
                 continue
             summary = reproduce_imitation(cfg, progress)
             if name == "fig5":
-                from tpil.viz.reward import plot_fig5
-
                 plot_fig5(summary, Path(one.out_dir) / "fig5.png")
         _figures(one, cmd.best_reward)
         reports[env] = build_report(ReportConfig(one.out_dir, data=one.data_path))["path"]
@@ -186,8 +178,6 @@ def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] 
 
 def _figures(cmd: ReproduceCommand, best_reward: str) -> None:
     """The representation figures (ours beside multi-view TCN) and one imitation run's, under out/figures."""
-    from tpil.viz.figures import FiguresConfig, make_figures
-
     out = Path(cmd.out_dir)
     steps = cmd.imitation_rep_steps  # the representations the imitation tables trained
     ours, tcn = out / "reps" / f"ours-{steps}", out / "reps" / f"tcn-multi-{steps}"

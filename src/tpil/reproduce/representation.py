@@ -19,12 +19,14 @@ import numpy as np
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
+from tpil.evaluate import evaluate_run, result_path
 from tpil.reproduce.rows import (
     PAPER_TABLE1,
     PAPER_TABLE2,
     TABLE1_ROWS,
     TABLE2_ROWS,
 )
+from tpil.train import TrainConfig, train
 
 
 @dataclass(frozen=True)
@@ -71,15 +73,11 @@ NOT_THE_RESULT = (
 def fingerprint(kw: dict[str, Any]) -> dict[str, Any]:
     """The TrainConfig fields that decide a run's numbers, with the precision and layout this machine
     resolves them to (a run, and a table's record of it, is reused only for exactly these)."""
-    from tpil.train import TrainConfig
-
     return {k: v for k, v in vars(TrainConfig(**kw).resolved()).items() if k not in NOT_THE_RESULT}
 
 
 def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
     """The result of a finished run at ``kw["out"]`` with exactly these TrainConfig fields, or None."""
-    from tpil.train import TrainConfig
-
     run = Path(kw["out"])
     if not (run / "train_summary.json").exists() or not (run / "config.json").exists():
         return None
@@ -97,8 +95,6 @@ def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
 def _evaluation(run: Path, data: str | None, split: str) -> dict[str, Any]:
     """``evaluate_run(run, data, split, probes=True)``, read back from the run when it was made for these
     weights (an interrupted table does not evaluate twice)."""
-    from tpil.evaluate import evaluate_run, result_path
-
     path = result_path(run, data, split)
     weights = run / ckpt.WEIGHTS
     if path.exists() and path.stat().st_mtime >= weights.stat().st_mtime:
@@ -128,8 +124,6 @@ Job = tuple[str, int, dict[str, Any]]  # (row, seed, TrainConfig fields)
 
 def _run_one(job: Job, unseen: str = "") -> tuple[str, int, dict[str, Any]]:
     """Train one (row, seed) (in a worker process) and, with ``unseen``, evaluate it there too."""
-    from tpil.train import TrainConfig, train
-
     row, seed, kw = job
     res = train(TrainConfig(**kw), overwrite=True, progress=False)
     out = {k: res[k] for k in RESULT_KEYS}

@@ -95,6 +95,8 @@ class ImitateConfig:
         ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
     :param device: where the frozen encoders run: auto (CUDA when torch sees a GPU), cpu or cuda (PPO's
         small MLP stays on the CPU).
+    :param overwrite: replace an output written by tpil (never an input).
+    :param quiet: no progress bar.
     """
 
     run: str
@@ -130,6 +132,8 @@ class ImitateConfig:
     auto_grasp: bool = True
     device: str = "auto"
     episode_length: int | None = None
+    overwrite: bool = False
+    quiet: bool = False
 
     def __post_init__(self) -> None:
         """Every field's range, checked before anything is read or written."""
@@ -194,7 +198,7 @@ class RewardCheckConfig:
     :param demo_view: TPV view of the demonstration: a camera index, or ``all`` (codes averaged over cameras).
     :param reward: one learned reward (``paper``, ``cosine``, ``progress``, ``goal``) or ``all`` of them.
     :param data: dataset to take the demonstration from (default: the run's; must be of the run's env).
-    :param episodes: episodes per behaviour (at least 10 for the issue's table).
+    :param episodes: episodes per behaviour.
     :param seed: seed of the first episode; the rollouts use seeds seed, seed + 1, ... (the datasets use
         0..29, so the default 10000 gives new object positions and layouts).
     :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
@@ -205,6 +209,7 @@ class RewardCheckConfig:
     :param gamma: the discount of that absorbing payment (default: ``tpil imitate``'s for the env).
     :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
     :param device: where the encoders run: auto (CUDA when torch sees a GPU), cpu or cuda.
+    :param overwrite: replace an output written by tpil (never an input).
     """
 
     run: str
@@ -222,6 +227,7 @@ class RewardCheckConfig:
     gamma: float | None = None
     out: str | None = None
     device: str = "auto"
+    overwrite: bool = False
 
     def __post_init__(self) -> None:
         resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here

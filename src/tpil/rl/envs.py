@@ -63,7 +63,7 @@ def make_vec_env(
 def greedy(action_space: spaces.Space[Any]) -> bool:
     """Whether evaluation takes the policy's most likely action: yes for continuous actions (the Gaussian's
     mean), no for discrete ones, which are sampled: an argmax over a few discrete moves can repeat one
-    that is blocked forever (measured in the block world: the argmax policy 0.60, its own samples 0.91)."""
+    that is blocked forever (docs/imitation.md, "Evaluation")."""
     return isinstance(action_space, spaces.Box)
 
 

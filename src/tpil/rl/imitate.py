@@ -82,7 +82,9 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
             "learned_return": {k: b["learned_return_mean"] for k, b in r["behaviours"].items()}}  # fmt: skip
 
 
-def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) -> dict[str, Any]:
+def imitate(
+    cfg: ImitateConfig, overwrite: bool | None = None, progress: bool | None = None
+) -> dict[str, Any]:
     """The reward check, then PPO from one demonstration; writes the reward, the demonstration's codes,
     the selected policy and ``imitate.json`` into the output directory (:func:`load_imitation` reads them
     back).
@@ -90,7 +92,10 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
     The directory is built under a temporary sibling name and moved into place only when ``imitate.json``
     is written (:func:`tpil.outputs.staged_output_dir`): Ctrl-C, SIGTERM or an error leave no output
     directory, a kill -9's leftover is removed by the next run, and an unfinished directory of tpil's
-    (no ``imitate.json``) is replaced without ``--overwrite``."""
+    (no ``imitate.json``) is replaced without ``--overwrite``. ``overwrite`` and ``progress``: default
+    ``cfg.overwrite`` and not ``cfg.quiet``."""
+    overwrite = cfg.overwrite if overwrite is None else overwrite
+    progress = not cfg.quiet if progress is None else progress
     enc, demo = _encoders_and_demo(cfg)
     cfg = replace(cfg, gamma=env_gamma(demo["env_id"], cfg.gamma))  # the env's discount unless given
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
@@ -107,7 +112,8 @@ def imitate(cfg: ImitateConfig, overwrite: bool = False, progress: bool = True) 
         save_file(demo_tensors, str(out / "demo.safetensors"))  # the frames: figures need no dataset either
         result, policy = train_policy(cfg, train_env, eval_env, out, progress)
         save_file(policy.tensors(), str(out / "policy.safetensors"))
-        result |= {"xi_r": xi_r, "demo_traj": demo["name"], "reward_check": check, "config": asdict(cfg)}
+        config = {k: v for k, v in asdict(cfg).items() if k not in ("overwrite", "quiet")}  # how it ran
+        result |= {"xi_r": xi_r, "demo_traj": demo["name"], "reward_check": check, "config": config}
         ckpt.write_json(out / "imitate.json", result)
     return result
 
@@ -117,3 +123,15 @@ def format_result(name: str, r: dict[str, Any]) -> str:
         f"{name:<34} success {r['success_rate']:.2f}   continuous reward "
         f"{r['continuous_reward_mean']:.1f} +- {r['continuous_reward_std']:.1f}   ({r['episodes']} episodes)"
     )
+
+
+def run_imitate(cfg: ImitateConfig) -> None:
+    """``tpil imitate``: the result of the selected policy, and every selection's success."""
+    result = imitate(cfg)
+    xi = f" (xi_r {result['xi_r']:.3f})" if result["xi_r"] is not None else ""
+    label = f"{cfg.demo} demo, {result['config']['reward']} reward{xi}"
+    print(format_result(label, result))
+    others = ", ".join(f"{name} (step {r['step']}) {r['success_rate']:.2f}"
+                       for name, r in result["selections"].items())  # fmt: skip
+    print(f"kept the {cfg.select} policy, step {result['best_step']}; every selection: {others}; "
+          f"{result['env_steps_per_s']:.0f} env steps/s")  # fmt: skip

@@ -13,7 +13,7 @@ The frozen FPV encoder F_theta turns every agent frame into ``h^F_t``; the obser
   for reaching the demonstration's end sooner (episodes end on success); a positive version paid a random
   policy for every step it lived. Without the ``xi_r`` gate PPO found frames whose *nearest* demonstration
   frame was the last one at cosine 0.8 (the hand pulled back from the cube, high above the tray), and
-  collected nearly the whole reward without touching the cube (measured, BENCHMARKS.md);
+  collected nearly the whole reward without touching the cube (docs/imitation.md);
 - ``goal``: ``-|u(h^F_t) - g| / |u(h^E_0) - g|`` with ``u`` the unit-norm code and ``g`` the mean unit code
   of the demonstration's last :data:`GOAL_FRAMES` frames: XIRL's distance to the goal embedding, normalised
   by this demonstration's own start-to-goal distance (0 at the goal, -1 as far as the demonstration's start);

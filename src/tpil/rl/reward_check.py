@@ -11,12 +11,15 @@ correlation).
 from __future__ import annotations
 
 from dataclasses import asdict, replace
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from tpil import checkpoint as ckpt
 from tpil.envs import make_expert
+from tpil.outputs import check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
@@ -240,3 +243,17 @@ def verdict(s: dict[str, Any], kind: str) -> tuple[bool, str]:
         line = ("warning: the reward does not order expert > 30% noisy > 60% noisy > random; PPO may "
                 f"optimise something else (try another --demo-traj or --demo-view). {line}")  # fmt: skip
     return bool(r["ordered"]), line
+
+
+def staged_reward_check(cfg: RewardCheckConfig) -> tuple[dict[str, Any], Path]:
+    """``tpil reward-check``'s outputs: the check, with ``reward_check.json`` written into ``cfg.out``
+    (default ``RUN/reward-check-DEMO``) only after every check on the output passed. Returns the summary
+    and the output directory."""
+    ckpt.read_config(cfg.run)
+    out_arg = cfg.out or str(Path(cfg.run) / f"reward-check-{cfg.demo}")
+    inputs = [cfg.run] + ([cfg.data] if cfg.data else [])
+    check_output_dir(out_arg, "reward-check", inputs, cfg.overwrite)
+    summary = reward_check(cfg)
+    out = prepare_output_dir(out_arg, "reward-check", inputs, cfg.overwrite)
+    ckpt.write_json(out / "reward_check.json", summary)
+    return summary, out

@@ -2,6 +2,6 @@
 
 import sys
 
-from tpil.cli import main
+from tpil.train.command import main
 
-sys.exit(main(["train", *sys.argv[1:]]))
+sys.exit(main(sys.argv[1:]))

@@ -40,9 +40,8 @@ class TrainConfig:
     :param recon: include ``L_recon`` (Table II: off in "L_tc + L_permute").
     :param permute: ``permute`` (the paper's), ``vmatch`` (Table II ablation) or ``none``.
     :param pixel_scale: ``pixel`` (default): L_recon and L_permute per pixel value (MSE and RMSE);
-        ``image``: the per-image sum of squared errors and L2 norm as the paper writes them. Measured on
-        Panda 64x64: with ``image`` the recon term is ~500x L_tc and L_tc does not move in 600 steps
-        (alignment 0.35, chance level); with ``pixel`` it learns (BENCHMARKS.md).
+        ``image``: the per-image sum of squared errors and L2 norm as the paper writes them (on Panda
+        64x64 that recon term swamps L_tc: docs/representation.md).
     :param shift: camera-jitter augmentation in pixels (0: off, the paper has none); see
         :class:`~tpil.data.samplers.MultiViewSampler`. Against overfitting few trajectories.
     :param seed: seeds the weights, the sampler and the permutations.
@@ -53,11 +52,10 @@ class TrainConfig:
         evaluation stays on the test split.
     :param ckpt_every: steps between checkpoints.
     :param precision: ``auto`` (bf16 where the CPU has native bf16, AVX512-BF16 or AMX, else fp32),
-        ``fp32`` or ``bf16`` (autocast for the convolutions; code heads, critic and losses stay fp32).
-        Measured on an AMX CPU over 3 seeds: bf16's alignment within fp32's seed spread at 1.87x its
-        training speed; give ``fp32`` for numbers comparable across machines.
-    :param channels_last: NHWC memory format for the convolutions: ``auto`` (on where it measured
-        faster, AVX-512 CPUs), ``on`` or ``off``.
+        ``fp32`` or ``bf16`` (autocast for the convolutions; code heads, critic and losses stay fp32);
+        ``fp32`` gives numbers comparable across machines.
+    :param channels_last: NHWC memory format for the convolutions: ``auto`` (on for AVX-512 CPUs, where
+        it is faster), ``on`` or ``off``.
     :param threads: torch threads (0: all cores).
     :param stream: read training frames from the file as they are sampled instead of loading the train
         split: ``auto`` (when the split is larger than half the memory available), ``on`` or ``off``.

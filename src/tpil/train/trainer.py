@@ -316,6 +316,19 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
     return final
 
 
+def _images(batch: Any) -> int:
+    """Frames one step encodes: the contrastive groups' FPV and TPV frames, and the permutation groups'."""
+    return int(batch.fpv.shape[0] * batch.fpv.shape[1] * 2 + batch.h_tpv.shape[0] * batch.h_tpv.shape[1])
+
+
+def _evaluate(writer: Any, model: nn.Module, curve_on: FrameStore, state: _State, done: int) -> None:
+    """The training curve's point at step ``done``: TensorBoard and the run's ``history``."""
+    ev = evaluate_model(model, curve_on)
+    for key in ("alignment_error", "cycle_error", "kendall_tau"):
+        writer.add_scalar(f"eval/{key}", ev[key], done)
+    state.history.append({"step": done, "alignment_error": ev["alignment_error"]})
+
+
 def _loop(
     cfg: TrainConfig,
     run: Path,
@@ -337,15 +350,8 @@ def _loop(
     )
     objective = OBJECTIVES[cfg.model]
     good_step = state.start
-
     batches = Prefetch(sampler, cfg.steps - state.start)
     drawn = sampler.state()  # the sampler's state after the batches consumed so far
-
-    def save(step: int) -> None:
-        ckpt.save_weights(run, model)
-        meta = {"step": step, "sampler": drawn, "history": state.history,
-                "loss_history": state.loss_history}  # fmt: skip
-        ckpt.save_trainer(run, optimizer, gen, meta, model)
 
     bar = tqdm(range(state.start, cfg.steps), desc=f"train {cfg.model}", unit="step", disable=not progress,
                initial=state.start, total=cfg.steps)  # fmt: skip
@@ -364,9 +370,7 @@ def _loop(
             optimizer.step()
             metrics = world.mean(metrics)
             state.loss_history.append(metrics["loss/total"])
-            n_images += (
-                batch.fpv.shape[0] * batch.fpv.shape[1] * 2 + batch.h_tpv.shape[0] * batch.h_tpv.shape[1]
-            )
+            n_images += _images(batch)
             done = step + 1
             if done % 10 == 0 or done == cfg.steps:
                 for key, val in metrics.items():
@@ -374,12 +378,12 @@ def _loop(
                 writer.add_scalar("speed/images_per_s", n_images / (time.perf_counter() - t0), done)
                 bar.set_postfix(loss=f"{metrics['loss/total']:.3g}")
             if world.main and (done % cfg.eval_every == 0 or done == cfg.steps):
-                ev = evaluate_model(model, curve_on)
-                for key in ("alignment_error", "cycle_error", "kendall_tau"):
-                    writer.add_scalar(f"eval/{key}", ev[key], done)
-                state.history.append({"step": done, "alignment_error": ev["alignment_error"]})
+                _evaluate(writer, model, curve_on, state, done)
             if world.main and (done % cfg.ckpt_every == 0 or done == cfg.steps):
-                save(done)
+                meta = {"step": done, "sampler": drawn, "history": state.history,
+                        "loss_history": state.loss_history}  # fmt: skip
+                ckpt.save_weights(run, model)
+                ckpt.save_trainer(run, optimizer, gen, meta, model)
                 good_step = done
     finally:
         batches.stop()

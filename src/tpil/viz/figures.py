@@ -7,7 +7,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from tpil import checkpoint as ckpt
+from tpil.data.dataset import open_dataset
+from tpil.data.samplers import FrameStore
 from tpil.errors import TpilError
+from tpil.evaluate import run_dataset
+from tpil.models import load
+from tpil.viz.imitation import plot_imitation
+from tpil.viz.representation import plot_alignment, plot_permutations, plot_training_curves, plot_tsne
+from tpil.viz.reward import plot_fig5
 
 
 @dataclass(frozen=True)
@@ -57,12 +65,6 @@ def _writable(out: Path) -> Path:
 def run_figures(
     model_run: str, out: Path, compare: str | None = None, data: str | None = None
 ) -> dict[str, Any]:
-    from tpil.data.dataset import open_dataset
-    from tpil.data.samplers import FrameStore
-    from tpil.evaluate import run_dataset
-    from tpil.models import load
-    from tpil.viz.representation import plot_alignment, plot_permutations, plot_training_curves, plot_tsne
-
     model, config = load(model_run)
     with open_dataset(data or run_dataset(model_run, config)) as ds:
         store = FrameStore.load(ds, "test")
@@ -87,10 +89,11 @@ def make_figures(cfg: FiguresConfig) -> dict[str, Any]:
     if kind == "run":
         return run_figures(cfg.path, out, cfg.compare, cfg.data)
     if kind == "imitation":
-        from tpil.viz.imitation import plot_imitation
-
         return {"imitation": plot_imitation(cfg.path, out / "imitation.png")}
-    from tpil import checkpoint as ckpt
-    from tpil.viz.reward import plot_fig5
-
     return {"fig5": {"path": str(plot_fig5(ckpt.read_json(Path(cfg.path) / "fig5.json"), out / "fig5.png"))}}
+
+
+def run_figures_command(cfg: FiguresConfig) -> None:
+    """``tpil figures``: draw, then list what was drawn."""
+    for name, f in make_figures(cfg).items():
+        print(f"{name:<16} {f['path']}")

@@ -1,4 +1,4 @@
-"""Plots of learned rewards (matplotlib, no display needed)."""
+"""Plots of learned rewards (matplotlib, no display needed), and ``tpil reward-check``, which draws one."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from tpil.rl.config import RewardCheckConfig
+from tpil.rl.reward_check import format_reward_check, staged_reward_check
 from tpil.viz.common import pyplot, save_figure
 
 
@@ -49,3 +51,11 @@ def plot_fig5(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     ax.legend(fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def run_reward_check(cfg: RewardCheckConfig) -> None:
+    """``tpil reward-check``: the check's JSON, the plot of its traces, and its table."""
+    summary, out = staged_reward_check(cfg)
+    plot_reward_traces(summary, out / "reward_trace.png")
+    print(format_reward_check(summary))
+    print(f"wrote {out}/reward_check.json and reward_trace.png")

@@ -1,14 +1,16 @@
-"""Write a trajectory's views side by side as an mp4 (ffmpeg from imageio-ffmpeg) or a GIF (Pillow)."""
+"""Write a trajectory's views side by side as an mp4 (ffmpeg from imageio-ffmpeg) or a GIF (Pillow):
+``tpil export-video``."""
 
 from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from tpil.data.dataset import Trajectory
+from tpil.data.dataset import Trajectory, open_dataset
 from tpil.errors import TpilError
 
 
@@ -64,3 +66,39 @@ def write_video(frames: np.ndarray, out: str | os.PathLike[str], fps: float) -> 
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+@dataclass(frozen=True)
+class ExportVideoConfig:
+    """:param file: dataset. :param traj: trajectory name (``tpil info`` lists the count; names are
+    ``traj_0000``...). :param out: .mp4 or .gif (default: next to the dataset). :param scale: pixel
+    upscaling. :param fps: playback rate (default: the dataset's). :param frame: with a .png ``out``,
+    the timestep to draw (default: the middle one)."""
+
+    file: str
+    traj: str
+    out: str | None = None
+    scale: int = 2
+    fps: float | None = None
+    frame: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.scale < 1:
+            raise TpilError(f"--scale must be at least 1, got {self.scale}")
+        if self.fps is not None and not self.fps > 0:
+            raise TpilError(f"--fps must be a positive number, got {self.fps}")
+
+
+def run_export_video(cfg: ExportVideoConfig) -> None:
+    with open_dataset(cfg.file) as ds:
+        traj = ds[cfg.traj]
+        frames = trajectory_grid_frames(traj, cfg.scale)
+        fps = cfg.fps or float(ds.attrs.get("fps", 10.0)) or 10.0
+    if cfg.out and cfg.out.lower().endswith(".png"):
+        t = frames.shape[0] // 2 if cfg.frame is None else cfg.frame
+        if not 0 <= t < frames.shape[0]:
+            raise TpilError(f"--frame must be in [0, {frames.shape[0] - 1}] for {cfg.traj}, got {t}")
+        frames = frames[t : t + 1]
+    out = cfg.out or str(Path(cfg.file).with_name(f"{Path(cfg.file).stem}-{cfg.traj}.mp4"))
+    path = write_video(frames, out, fps)
+    print(f"wrote {path} ({frames.shape[0]} frames, {frames.shape[2]}x{frames.shape[1]}, FPV + TPV grid)")

@@ -1,0 +1,92 @@
+"""``tpil train`` as a command: the training config plus how the command runs (processes, resume,
+overwrite, progress), and the torchrun relaunch for several processes on this machine."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass, fields
+from typing import Any
+
+from tpil.errors import TpilError
+from tpil.evaluate import format_table
+from tpil.train.config import TrainConfig, uses_h_groups
+from tpil.train.trainer import train
+
+
+@dataclass(frozen=True)
+class TrainCommand(TrainConfig):
+    """:param nproc: processes (torchrun on this machine).
+    :param tc_only: L_tc alone (Table II): --no-recon --permute none.
+    :param resume: continue the run in --out up to --steps.
+    :param overwrite: replace an output written by tpil (never an input).
+    :param quiet: no progress bar."""
+
+    nproc: int = 1
+    tc_only: bool = False
+    resume: bool = False
+    overwrite: bool = False
+    quiet: bool = False
+
+    def __post_init__(self) -> None:
+        if self.tc_only:  # frozen: the preset's values are the ones the run records
+            object.__setattr__(self, "recon", False)
+            object.__setattr__(self, "permute", "none")
+        if self.nproc < 1:
+            raise TpilError(f"--nproc must be at least 1, got {self.nproc}")
+        super().__post_init__()
+
+    def train_config(self) -> TrainConfig:
+        """The training's own config (what the run records), without the command's settings."""
+        return TrainConfig(**{f.name: getattr(self, f.name) for f in fields(TrainConfig)})
+
+
+def _torchrun(nproc: int, argv: list[str]) -> None:
+    """Run this same training under torchrun with ``nproc`` processes on this machine."""
+    i = argv.index("--nproc")
+    argv = argv[:i] + argv[i + 2 :]
+    argv = argv[1:] if argv[:1] == ["train"] else argv  # tpil train ARGS -> python -m tpil.train ARGS
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}",
+           "-m", "tpil.train", *argv]  # fmt: skip
+    code = subprocess.run(cmd).returncode
+    if code:
+        raise SystemExit(code)
+
+
+def run_train(cmd: TrainCommand, argv: list[str] | None = None) -> dict[str, Any] | None:
+    """``tpil train``; with ``nproc`` > 1 (and not already under torchrun) relaunches ``argv`` (default:
+    this process's arguments) under torchrun."""
+    cfg = cmd.train_config()
+    if cmd.nproc > 1 and "WORLD_SIZE" not in os.environ:
+        h_groups = cfg.h_groups if uses_h_groups(cfg) else 0
+        if cfg.groups % cmd.nproc or h_groups % cmd.nproc:
+            raise TpilError(f"--groups {cfg.groups} and --h-groups {h_groups} must be multiples of "
+                            f"{cmd.nproc} (--nproc): each process trains an equal slice of the global "
+                            "batch")  # fmt: skip
+        _torchrun(cmd.nproc, list(sys.argv[1:] if argv is None else argv))
+        return None
+    result = train(cfg, resume=cmd.resume, overwrite=cmd.overwrite, progress=not cmd.quiet)
+    if not result:  # a rank other than 0 of a distributed run: rank 0 reports
+        return None
+    print(format_table([(cfg.out, result)]))
+    print(f"run saved in {cfg.out} ({result['train_seconds']:.0f} s)")
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m tpil.train ARGS`` (what torchrun runs): ``tpil train ARGS``."""
+    import argparse
+
+    from tpil.cliconfig import add_config_args, config_from_args
+    from tpil.errors import TpilError as Error
+
+    ap = argparse.ArgumentParser(prog="tpil train")
+    add_config_args(ap, TrainCommand)
+    args = ap.parse_args(argv)
+    try:
+        run_train(config_from_args(TrainCommand, args), argv)
+    except Error as e:
+        print(f"tpil train: error: {e}", file=sys.stderr)
+        return 2
+    return 0
