@@ -8,6 +8,7 @@ from typing import Any
 
 from tpil.cliconfig import parse_override
 from tpil.errors import TpilError
+from tpil.reproduce.ledger import parse_shard
 from tpil.reproduce.representation import ReproduceConfig
 from tpil.reproduce.rows import (
     BUDGETS,
@@ -53,6 +54,8 @@ class ReproduceCommand:
     :param demo_data: demos: more datasets whose test trajectories are demonstrations too (each with its
         own representations), comma-separated.
     :param demos: demos: test trajectories per dataset.
+    :param shard: i/n: run only every n-th (row, seed) still to run, so that n processes (a job array)
+        share one table; they may write into one results folder at once (the ledger merges their records).
     :param set: a tpil train field for every row's representation, KEY=VALUE (repeatable).
     :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
         during PPO. :param final_episodes: episodes of each row's final evaluation."""
@@ -79,6 +82,7 @@ class ReproduceCommand:
     fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
     demo_data: tuple[str, ...] = ()
     demos: int = 5
+    shard: str = ""
     set: tuple[str, ...] = field(default=(), metadata={"append": True, "metavar": "KEY=VALUE"})
     n_envs: int = 8
     eval_episodes: int = 40
@@ -114,6 +118,7 @@ class ReproduceCommand:
         for name in ("n_envs", "eval_episodes", "final_episodes", "demos"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        parse_shard(self.shard)
         if self.jobs < 1:
             raise TpilError(f"--jobs must be at least 1, got {self.jobs}")
         if self.policy_width < 0:
@@ -154,7 +159,7 @@ class ReproduceCommand:
     def representation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ReproduceConfig:
         return ReproduceConfig(
             table=self.table, data=self.data_path, out=self.out_dir, steps=self.rep_steps, seeds=self.seeds,
-            jobs=self.jobs, overrides=overrides, env=self.env, force=self.force,
+            jobs=self.jobs, overrides=overrides, env=self.env, force=self.force, shard=self.shard,
             unseen=self.unseen_path if self.table == "1" else "",
         )  # fmt: skip
 

@@ -26,6 +26,7 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
+from tpil.reproduce.ledger import Ledger, Records, shard_of
 from tpil.reproduce.rows import (
     DEMO_ROWS,
     PAIRS,
@@ -47,7 +48,7 @@ class DemosTableConfig:
     :param demos: test trajectories per dataset. :param rep_steps: representation training steps.
     :param ppo_steps: PPO steps per run. :param seed: the PPO seed of every run. :param rows: only these
     row slugs (all when empty). :param force: rerun runs that finished. :param overrides: TrainConfig fields
-    for the representations."""
+    for the representations. :param shard: ``i/n``: run only every n-th demonstration still to run."""
 
     datasets: tuple[str, ...]
     out: str = "results"
@@ -61,6 +62,7 @@ class DemosTableConfig:
     eval_episodes: int = 40
     final_episodes: int = 100
     overrides: tuple[tuple[str, Any], ...] = field(default=())
+    shard: str = ""
 
     def __post_init__(self) -> None:
         if not self.datasets:
@@ -128,58 +130,101 @@ def demo_record(result: dict[str, Any], data: str, traj: str) -> dict[str, Any]:
     }
 
 
+def _key(row: Row, data: str, traj: str) -> str:
+    """A demonstration run's name in the table: ROW-DATASET-TRAJ (its folder adds the seed)."""
+    return f"{row.slug}-{Path(data).stem}-{traj}"
+
+
+def _fingerprint(cfg: DemosTableConfig) -> dict[str, int]:
+    return {"ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps, "seed": cfg.seed}
+
+
+def _from_folder(cfg: DemosTableConfig, folder: Path) -> dict[str, Any] | None:
+    """The record of a finished run folder, with the fingerprint of what made it (None: unfinished)."""
+    f = folder / "imitate.json"
+    if not f.exists():
+        return None
+    res = json.loads(f.read_text())
+    rep = Path(str(res["config"]["run"])).name  # REP-DATASET-STEPS, as representation() names it
+    row = next((r for r in DEMO_ROWS if folder.name.startswith(f"{r.slug}-") and rep.startswith(f"{r.rep}-")),
+               None)  # fmt: skip
+    if row is None:
+        return None
+    steps = int(rep.rsplit("-", 1)[1]) if rep.rsplit("-", 1)[-1].isdigit() else -1
+    ds = rep.removeprefix(f"{row.rep}-").rsplit("-", 1)[0]
+    fp = {"ppo_steps": int(res.get("steps", -1)), "rep_steps": steps, "seed": int(res["config"]["seed"])}
+    return {**demo_record(res, ds, res["demo_traj"]), "slug": row.slug, "fingerprint": fp}
+
+
+def book(cfg: DemosTableConfig) -> Ledger:
+    """The table's records: run folders, the ledger, then ``demos.json`` (made with these budgets)."""
+
+    def legacy() -> Records:
+        try:
+            old = json.loads((Path(cfg.out) / "demos.json").read_text())
+            fp = {"ppo_steps": old["ppo_steps"], "rep_steps": old["rep_steps"], "seed": old["seed"]}
+            return {f"{r['slug']}-{rec['data']}-{rec['traj']}": {int(old["seed"]): {
+                        **rec, "slug": r["slug"], "row": f"{r['slug']}-{rec['data']}-{rec['traj']}",
+                        "seed": int(old["seed"]), "fingerprint": fp}}
+                    for r in old["rows"] for rec in r["demos"]}  # fmt: skip
+        except (OSError, ValueError, KeyError, TypeError):
+            return {}
+
+    return Ledger(cfg.out, "demos", legacy=legacy,
+                  from_run=lambda key, seed: _from_folder(cfg, cfg.folder / f"{key}-s{seed}"))  # fmt: skip
+
+
 def pending(cfg: DemosTableConfig) -> list[tuple[str, int]]:
-    """(row slug, PPO seed) per demonstration still to run (``--plan``)."""
-    return [(r.slug, cfg.seed) for r in cfg.selected() for data, traj in _demonstrations(cfg)
-            if cfg.force or not (run_dir(cfg, r, data, traj) / "imitate.json").exists()]  # fmt: skip
+    """(row slug, PPO seed) per demonstration still to run (``--plan``; all shards)."""
+    ledger, fp = book(cfg), _fingerprint(cfg)
+    return [(r.slug, cfg.seed) for r, data, traj in _runs(cfg)
+            if cfg.force or ledger.get(_key(r, data, traj), cfg.seed, fp) is None]  # fmt: skip
+
+
+def _runs(cfg: DemosTableConfig) -> list[tuple[Row, str, str]]:
+    return [(row, data, traj) for row in cfg.selected() for data, traj in _demonstrations(cfg)]
 
 
 def reproduce_demos(cfg: DemosTableConfig) -> dict[str, Any]:
-    """Every (row, demonstration) of the table; rewrites ``out/demos.json`` after each one."""
-    demos = _demonstrations(cfg)
+    """This shard's (row, demonstration)s still to run; rewrites ``out/demos.json`` after each one."""
+    ledger, fp = book(cfg), _fingerprint(cfg)
+    todo = [r for r in _runs(cfg) if cfg.force or ledger.get(_key(*r), cfg.seed, fp) is None]
     t0 = time.perf_counter()
-    summary = summarise(cfg, time.perf_counter() - t0)
-    for row in cfg.selected():
-        for data, traj in demos:
-            out = run_dir(cfg, row, data, traj)
-            if (out / "imitate.json").exists() and not cfg.force:
-                continue
+    for row, data, traj in shard_of(todo, cfg.shard):
+        key = _key(row, data, traj)
+        if not ledger.acquire(key, cfg.seed):
+            print(f"  {row.name}, {Path(data).stem} {traj}: claimed by another process, skipped", flush=True)
+            continue
+        try:
             assert row.rep is not None
             run = representation(cfg, row.rep, data)
             ic = ImitateConfig(
                 run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_steps, reward=row.reward,
-                policy_width=row.policy_width, seed=cfg.seed, out=str(out), n_envs=cfg.n_envs,
-                eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
+                policy_width=row.policy_width, seed=cfg.seed, out=str(run_dir(cfg, row, data, traj)),
+                n_envs=cfg.n_envs, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
             )  # fmt: skip
             res = imitate(ic, overwrite=True, progress=False)
-            print(f"  {row.name}, {Path(data).stem} {traj}: success {res['success_rate']:.2f}", flush=True)
-            summary = summarise(cfg, time.perf_counter() - t0)
-            ckpt.write_json(Path(cfg.out) / "demos.json", summary)
+            rec = {**demo_record(res, Path(data).stem, traj), "slug": row.slug}
+            ledger.put(key, cfg.seed, fp, rec)
+        finally:
+            ledger.release(key, cfg.seed)
+        print(f"  {row.name}, {Path(data).stem} {traj}: success {res['success_rate']:.2f}", flush=True)
+        ckpt.write_json(Path(cfg.out) / "demos.json", summarise(cfg, time.perf_counter() - t0))
     summary = summarise(cfg, time.perf_counter() - t0)
     ckpt.write_json(Path(cfg.out) / "demos.json", summary)
     return summary
 
 
 def _found(cfg: DemosTableConfig) -> dict[str, list[dict[str, Any]]]:
-    """Every finished run of the folder (any dataset, any call) at this table's PPO budget, by row, then the
-    records of the table's JSON whose run folder is gone (another machine, or deleted)."""
+    """Every record at this table's budgets, by row: the finished run folders (any dataset, any call),
+    then the ledger's and ``demos.json``'s (run folders deleted, or run on another machine)."""
+    fp = _fingerprint(cfg)
     found: dict[str, dict[tuple[str, str], dict[str, Any]]] = {}
-    for row in DEMO_ROWS:
-        for f in sorted(cfg.folder.glob(f"{row.slug}-*-s{cfg.seed}/imitate.json")):
-            res = json.loads(f.read_text())
-            rep = Path(str(res["config"]["run"])).name  # REP-DATASET-STEPS, as representation() names it
-            if int(res.get("steps", -1)) != cfg.ppo_steps or not rep.endswith(f"-{cfg.rep_steps}"):
-                continue
-            ds = rep.removeprefix(f"{row.rep}-").removesuffix(f"-{cfg.rep_steps}")
-            found.setdefault(row.slug, {})[(ds, res["demo_traj"])] = demo_record(res, ds, res["demo_traj"])
-    try:
-        old = json.loads((Path(cfg.out) / "demos.json").read_text())
-        if (old["ppo_steps"], old["rep_steps"], old["seed"]) == (cfg.ppo_steps, cfg.rep_steps, cfg.seed):
-            for r in old["rows"]:
-                for rec in r["demos"]:
-                    found.setdefault(r["slug"], {}).setdefault((rec["data"], rec["traj"]), rec)
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
+    folders = [_from_folder(cfg, d) for d in sorted(cfg.folder.glob(f"*-s{cfg.seed}"))]
+    recorded = [rec for seeds in book(cfg).records().values() for rec in seeds.values()]
+    for rec in [r for r in folders if r is not None] + recorded:
+        if rec.get("fingerprint") == fp:
+            found.setdefault(rec["slug"], {}).setdefault((rec["data"], rec["traj"]), rec)
     return {slug: [recs[k] for k in sorted(recs)] for slug, recs in found.items()}
 
 

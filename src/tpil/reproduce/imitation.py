@@ -29,6 +29,7 @@ from tpil.data.dataset import open_dataset
 from tpil.data.subset import write_subset
 from tpil.envs import ENV_IDS
 from tpil.errors import TpilError
+from tpil.reproduce.ledger import Ledger, Record, Records, shard_of
 from tpil.reproduce.rows import (
     PAPER_TABLE3,
     REPRESENTATIONS,
@@ -51,7 +52,8 @@ class ImitationTableConfig:
     :param eval_every: env steps between evaluations. :param force: rerun rows whose result exists.
     :param rows: only the rows whose slug is listed (all when empty).
     :param fig5_trajectories: training-trajectory counts of Fig. 5. :param fig5_reward: Fig. 5's reward.
-    :param overrides: TrainConfig fields for the representations."""
+    :param overrides: TrainConfig fields for the representations. :param shard: ``i/n``: run only every
+    n-th (row, seed) still to run (see :mod:`tpil.reproduce.ledger`)."""
 
     table: str
     data: str
@@ -71,6 +73,7 @@ class ImitationTableConfig:
     eval_episodes: int = 40
     final_episodes: int = 100
     overrides: tuple[tuple[str, Any], ...] = field(default=())
+    shard: str = ""
 
 
 def representation(cfg: ImitationTableConfig, name: str, data: str | None = None, tag: str = "") -> str:
@@ -95,28 +98,47 @@ def _where(row: Row, folder: Path) -> tuple[Path, str]:
     return folder, row.slug
 
 
-Records = dict[str, dict[int, dict[str, Any]]]  # row slug -> PPO seed -> seed_record
+def _fingerprint(cfg: ImitationTableConfig) -> dict[str, int]:
+    """What an imitation record was made with: the PPO and representation budgets."""
+    return {"ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps}
+
+
+def _result_file(folder: Path, slug: str, seed: int) -> Path:
+    return folder / f"{slug}-s{seed}" / ("random.json" if slug == "random" else "imitate.json")
+
+
+def book(cfg: ImitationTableConfig, folder: Path) -> Ledger:
+    """The records of the table whose runs are in ``folder`` (``out/table3``, ``out/tableladder``,
+    ``out/fig5``): a finished run folder counts whatever call made it; the table's JSON only when made
+    with this call's budgets."""
+    fp = _fingerprint(cfg)
+
+    def from_run(slug: str, seed: int) -> Record | None:
+        f = _result_file(folder, slug, seed)
+        return {**seed_record(json.loads(f.read_text())), "fingerprint": fp} if f.exists() else None
+
+    def legacy() -> Records:
+        return {slug: {k: {**rec, "row": slug, "seed": k, "fingerprint": fp} for k, rec in seeds.items()}
+                for slug, seeds in _recorded(cfg, folder)[0].items()}  # fmt: skip
+
+    return Ledger(cfg.out, folder.name, legacy=legacy, from_run=from_run)
 
 
 def _collect(cfg: ImitationTableConfig, rows: list[Row], folder: Path) -> tuple[Records, dict[str, Any]]:
     """Every (row, seed) record of ``rows``: the runs in ``folder``, whichever call wrote them, then the
-    seeds the table's JSON already holds whose run folder is gone (deleted, or run on another machine);
-    and that JSON's rows without per-seed records (one read of it for both)."""
-    found: dict[str, dict[int, dict[str, Any]]] = {}
+    ledger's and the table JSON's (run folders deleted, or run on another machine; a same_as row has the
+    ladder's); and that JSON's rows without per-seed records (one read of it for both)."""
+    found: Records = {}
+    fp = _fingerprint(cfg)
     for row in rows:
         name = "random.json" if row.rep is None else "imitate.json"
         where, slug = _where(row, folder)
         for run_slug, seed, result in _seed_runs(where, slug, name):
             if run_slug == slug:
                 found.setdefault(row.slug, {})[seed] = seed_record(result)
-    recorded, kept = _recorded(cfg, folder)
-    for slug, records in recorded.items():
-        for k, rec in records.items():
-            found.setdefault(slug, {}).setdefault(k, rec)
-    for row in rows:  # a same_as row also has the records of the ladder's table
-        if row.same_as:
-            for k, rec in _recorded(cfg, _where(row, folder)[0])[0].get(row.same_as, {}).items():
-                found.setdefault(row.slug, {}).setdefault(k, rec)
+        for k, rec in book(cfg, where).records(lambda r, s: fp).get(slug, {}).items():
+            found.setdefault(row.slug, {}).setdefault(k, rec)
+    kept = _recorded(cfg, folder)[1]
     return {row.slug: dict(sorted(found[row.slug].items())) for row in rows if row.slug in found}, kept
 
 
@@ -156,36 +178,44 @@ def _recorded(cfg: ImitationTableConfig, folder: Path) -> tuple[Records, dict[st
 
 
 def _record(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> dict[str, Any] | None:
-    """The (row, seed) record of the table's JSON, or for a same_as row of the ladder's JSON."""
-    rec = _recorded(cfg, folder)[0].get(row.slug, {}).get(seed)
-    if rec is None and row.same_as:
-        rec = _recorded(cfg, _where(row, folder)[0])[0].get(row.same_as, {}).get(seed)
-    return rec
+    """The (row, seed)'s record: its run folder, the ledger or the table's JSON (for a same_as row, the
+    ladder's)."""
+    where, slug = _where(row, folder)
+    return book(cfg, where).get(slug, seed, _fingerprint(cfg))
 
 
 def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
-    name = "random.json" if row.rep is None else "imitate.json"
-    where, slug = _where(row, folder)
-    if cfg.force:
-        return False
-    return (where / f"{slug}-s{seed}" / name).exists() or _record(cfg, row, seed, folder) is not None
+    return not cfg.force and _record(cfg, row, seed, folder) is not None
 
 
-def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None) -> dict[str, Any]:
+def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None
+             ) -> dict[str, Any] | None:  # fmt: skip
+    """The (row, seed)'s result: recorded, or run now and recorded; None when another process (a shard)
+    holds its claim."""
     where, slug = _where(row, folder)
-    out = where / f"{slug}-s{seed}"
-    result_file = out / ("random.json" if row.rep is None else "imitate.json")
-    if _done(cfg, row, seed, folder):  # its run folder, or the table's record when that folder is gone
-        if result_file.exists():
-            return dict(json.loads(result_file.read_text()))
-        return dict(_record(cfg, row, seed, folder) or {})
+    if _done(cfg, row, seed, folder):  # its run folder, or a record when that folder is gone
+        return _record(cfg, row, seed, folder)
+    ledger = book(cfg, where)
+    if not ledger.acquire(slug, seed):
+        print(f"  {row.name} seed {seed}: claimed by another process, skipped", flush=True)
+        return None
+    try:
+        res = _run(cfg, row, seed, where / f"{slug}-s{seed}", run)
+        ledger.put(slug, seed, _fingerprint(cfg), seed_record(res))
+    finally:
+        ledger.release(slug, seed)
+    return res
+
+
+def _run(cfg: ImitationTableConfig, row: Row, seed: int, out: Path, run: str | None) -> dict[str, Any]:
+    """One (row, seed) now: PPO from the row's demonstration, or the random policy's episodes."""
     if row.rep is None:
         with open_dataset(cfg.data) as ds:
             env_id, size = ds.env_id, ds.image_size
         base = ImitateConfig(run="-", seed=seed)
         res = evaluate_random(env_id, size, episode_length(env_id), cfg.final_episodes, seed + 20_000, base)
         out.mkdir(parents=True, exist_ok=True)
-        ckpt.write_json(result_file, res)
+        ckpt.write_json(out / "random.json", res)
         return res
     assert run is not None, f"{row.slug} needs its representation"
     ic = ImitateConfig(
@@ -289,16 +319,20 @@ def reproduce_imitation(
         return _fig5(cfg, env, on_row)
     rows, all_rows = selected_rows(cfg)
     folder = Path(cfg.out) / f"table{cfg.table}"
+    mine = set(shard_of(pending_rows(cfg), cfg.shard))
     t0 = time.perf_counter()
     summary: dict[str, Any] = {}
     for row in rows:
         run = None
         for seed in cfg.seeds:
-            if row.rep and run is None and not _done(cfg, row, seed, folder):
-                run = representation(cfg, row.rep)  # trained only when a row still needs it
             skipped = _done(cfg, row, seed, folder)
+            if not skipped and (row.slug, seed) not in mine:
+                continue  # another shard's
+            if row.rep and run is None and not skipped:
+                run = representation(cfg, row.rep)  # trained only when a row still needs it
             res = _run_row(cfg, row, seed, folder, run)
-            print(f"  {row.name} seed {seed}: success {res['success_rate']:.2f}", flush=True)
+            if res is not None:
+                print(f"  {row.name} seed {seed}: success {res['success_rate']:.2f}", flush=True)
             if on_row:
                 on_row(skipped)
             # the table holds every row's results found on disk (this call's and other calls'), so
@@ -357,7 +391,8 @@ def _fig5(
             res = _run_row(cfg, row, s, folder, run)
             if on_row:
                 on_row(skipped)
-        print(f"  {n} training trajectories, seed {s}: success {res['success_rate']:.2f}", flush=True)
+            if res is not None:
+                print(f"  {n} training trajectories, seed {s}: success {res['success_rate']:.2f}", flush=True)
         summary = {
             "table": "fig5",
             "env": env,

@@ -94,7 +94,7 @@ def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ..
         table="ladder", data=one.data_path, out=one.out_dir, rep_steps=one.imitation_rep_steps,
         ppo_steps=one.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
         policy_width=cmd.policy_width, force=cmd.force, overrides=overrides, n_envs=cmd.n_envs,
-        eval_episodes=cmd.eval_episodes, final_episodes=cmd.final_episodes,
+        eval_episodes=cmd.eval_episodes, final_episodes=cmd.final_episodes, shard=cmd.shard,
     )  # fmt: skip
     out.append(("ladder", base))
     for width, rows in table3_plan(cmd):

@@ -20,6 +20,7 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.evaluate import evaluate_run, result_path
+from tpil.reproduce.ledger import Ledger, Records, shard_of
 from tpil.reproduce.rows import (
     PAPER_TABLE1,
     PAPER_TABLE2,
@@ -37,7 +38,8 @@ class ReproduceConfig:
     :param overrides: TrainConfig fields applied to every row. :param force: retrain runs that finished
     (by default a (row, seed) whose run holds ``train_summary.json`` with the same config is read, not
     retrained: an interrupted table resumes). :param unseen: Table I: a dataset of unseen cameras to
-    evaluate every run on, with the probes (empty: no such column)."""
+    evaluate every run on, with the probes (empty: no such column). :param shard: ``i/n``: train only
+    every n-th (row, seed) still to run (see :mod:`tpil.reproduce.ledger`)."""
 
     table: str
     data: str
@@ -49,6 +51,7 @@ class ReproduceConfig:
     env: str = "panda"
     force: bool = False
     unseen: str = ""
+    shard: str = ""
 
 
 RESULT_KEYS = ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")
@@ -158,49 +161,55 @@ def _jobs(cfg: ReproduceConfig) -> list[Job]:
     return jobs
 
 
-Results = dict[str, dict[int, dict[str, Any]]]  # row -> seed -> result
+Results = Records  # row -> seed -> result
 
 
-def _records(path: Path) -> Results:
-    """Every seed's record in an existing table JSON (``seed_results``), NaN restored."""
-    try:
-        rows = json.loads(path.read_text())["rows"] if path.exists() else []
-    except (json.JSONDecodeError, KeyError, TypeError):
-        return {}
-    out: Results = {}
-    for r in rows:
-        for seed, rec in (r.get("seed_results") or {}).items():
-            for key in ("probes", "unseen_probes"):
-                if key in rec:
-                    rec[key] = _probe_columns(rec[key])
-            out.setdefault(r["row"], {})[int(seed)] = rec
-    return out
+def _legacy(path: Path) -> Callable[[], Records]:
+    """The records of an existing table JSON (``seed_results``), NaN restored; their fingerprint is the
+    config they record."""
+
+    def read() -> Records:
+        try:
+            rows = json.loads(path.read_text())["rows"] if path.exists() else []
+        except (json.JSONDecodeError, KeyError, TypeError):
+            return {}
+        out: Records = {}
+        for r in rows:
+            for seed, rec in (r.get("seed_results") or {}).items():
+                rec = {**_restore(rec), "row": r["row"], "seed": int(seed), "fingerprint": rec.get("config")}
+                out.setdefault(r["row"], {})[int(seed)] = rec
+        return out
+
+    return read
 
 
-def _sibling_records(cfg: ReproduceConfig) -> list[dict[str, Any]]:
-    """Every seed record of the other representation tables in ``cfg.out``."""
-    other = [t for t in ("1", "2") if t != cfg.table]
-    return [rec for t in other for seeds in _records(Path(cfg.out) / f"table{t}.json").values()
-            for rec in seeds.values()]  # fmt: skip
+def _restore(rec: dict[str, Any]) -> dict[str, Any]:
+    """A record as measured: the probes' NaN (null in JSON) back."""
+    return {**rec, **{k: _probe_columns(rec[k]) for k in ("probes", "unseen_probes") if k in rec}}
 
 
-def _source(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[str, dict[str, Any] | None]:
+def ledger(out: str | Path, table: str) -> Ledger:
+    """The records of representation table ``table`` in results folder ``out``."""
+    return Ledger(out, f"table{table}", legacy=_legacy(Path(out) / f"table{table}.json"), restore=_restore)
+
+
+def _source(cfg: ReproduceConfig, book: Ledger, job: Job) -> tuple[str, dict[str, Any] | None]:
     """Where a (row, seed)'s result comes from, measuring nothing: "finished before" (its run folder, with
     the table's record when that holds the unseen-camera columns for this dataset), "recorded in the
     table" or "recorded by another table" (a record of a run with the same fingerprint: run folders
     deleted, or another machine; Table II's full loss is Table I's ours 8-d v), or "" (to be trained)."""
     row, seed, kw = job
     want = fingerprint(kw)
-    rec = records.get(row, {}).get(seed)
-    if rec is not None and rec.get("config") != want:
-        rec = None
+    rec = book.get(row, seed, want)
     has_unseen = rec is not None and rec.get("unseen_data") == cfg.unseen and "unseen_probes" in rec
     if finished_run(kw) is not None:
         return "finished before", rec if has_unseen else None
     if rec is not None and (has_unseen or not cfg.unseen):
         return "recorded in the table", rec
     if not cfg.unseen:
-        other = next((r for r in _sibling_records(cfg) if r.get("config") == want), None)
+        others = [r for t in ("1", "2") if t != cfg.table for seeds in ledger(cfg.out, t).records().values()
+                  for r in seeds.values()]  # fmt: skip
+        other = next((r for r in others if r.get("fingerprint") == want), None)
         if other is not None:
             return "recorded by another table", {
                 k: v for k, v in other.items() if k not in (*UNSEEN_KEYS, "unseen_data")
@@ -208,10 +217,10 @@ def _source(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[str, dict
     return "", None
 
 
-def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, Any] | None, str]:
+def _reuse(cfg: ReproduceConfig, book: Ledger, job: Job) -> tuple[dict[str, Any] | None, str]:
     """A finished (row, seed)'s result and where it came from (:func:`_source`), or (None, "") when it
     must be trained. A finished run's unseen-camera columns are measured when no record has them."""
-    how, rec = _source(cfg, records, job)
+    how, rec = _source(cfg, book, job)
     if how != "finished before":
         return rec, how
     old = finished_run(job[2])
@@ -222,19 +231,19 @@ def _reuse(cfg: ReproduceConfig, records: Results, job: Job) -> tuple[dict[str, 
 
 
 def pending(cfg: ReproduceConfig) -> list[tuple[str, int]]:
-    """The (row, seed)s of the table that :func:`reproduce` would train now (``--plan``)."""
-    records = {} if cfg.force else _records(Path(cfg.out) / f"table{cfg.table}.json")
-    jobs = _jobs(cfg)
-    return [(j[0], j[1]) for j in jobs if cfg.force or not _source(cfg, records, j)[0]]
+    """The (row, seed)s of the table that :func:`reproduce` would train now (``--plan``; all shards)."""
+    book = ledger(cfg.out, cfg.table)
+    return [(j[0], j[1]) for j in _jobs(cfg) if cfg.force or not _source(cfg, book, j)[0]]
 
 
 def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], keep: Callable[[str, int, dict[str, Any]], None],
               on_row: Callable[[bool], None] | None) -> None:  # fmt: skip
-    """Reuse finished (row, seed)s, train the others (``cfg.jobs`` at once); ``keep`` each result."""
-    records = {} if cfg.force else _records(Path(cfg.out) / f"table{cfg.table}.json")
+    """Reuse finished (row, seed)s, train this shard's share of the others (``cfg.jobs`` at once), each
+    claimed in the ledger first; ``keep`` each result."""
+    book = ledger(cfg.out, cfg.table)
     todo = []
     for job in jobs:
-        old, how = (None, "") if cfg.force else _reuse(cfg, records, job)
+        old, how = (None, "") if cfg.force else _reuse(cfg, book, job)
         if old is None:
             todo.append(job)
             continue
@@ -242,22 +251,33 @@ def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], keep: Callable[[str, int, d
         print(f"  {job[0]:<32} seed {job[1]}: alignment {old['alignment_error']:.4f} ({how})", flush=True)
         if on_row:
             on_row(True)
+    mine = []
+    for job in shard_of(todo, cfg.shard):
+        if book.acquire(job[0], job[1]):
+            mine.append(job)
+        else:
+            print(f"  {job[0]:<32} seed {job[1]}: claimed by another process, skipped", flush=True)
     done: Iterator[tuple[str, int, dict[str, Any]]]
     pool = None
     work = partial(_run_one, unseen=cfg.unseen)
-    if cfg.jobs <= 1:
-        done = map(work, todo)
-    else:  # spawn, not fork: forking a process that has run torch's thread pools can deadlock
-        pool = ProcessPoolExecutor(max_workers=cfg.jobs, mp_context=multiprocessing.get_context("spawn"))
-        done = pool.map(work, todo)
-    for row, seed, res in done:
-        keep(row, seed, res)
-        extra = f", unseen cameras {res['unseen_alignment_error']:.4f}" if cfg.unseen else ""
-        print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}{extra}", flush=True)
-        if on_row:
-            on_row(False)
-    if pool is not None:
-        pool.shutdown()
+    try:
+        if cfg.jobs <= 1:
+            done = map(work, mine)
+        else:  # spawn, not fork: forking a process that has run torch's thread pools can deadlock
+            pool = ProcessPoolExecutor(max_workers=cfg.jobs, mp_context=multiprocessing.get_context("spawn"))
+            done = pool.map(work, mine)
+        for row, seed, res in done:
+            keep(row, seed, res)
+            book.release(row, seed)
+            extra = f", unseen cameras {res['unseen_alignment_error']:.4f}" if cfg.unseen else ""
+            print(f"  {row:<32} seed {seed}: alignment {res['alignment_error']:.4f}{extra}", flush=True)
+            if on_row:
+                on_row(False)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        for row, seed, _ in mine:
+            book.release(row, seed)
 
 
 def _spread(values: list[float]) -> dict[str, float]:
@@ -315,6 +335,15 @@ def _table(cfg: ReproduceConfig, results: Results, jobs: list[Job], wall: float)
     }
 
 
+def _merge_shards(cfg: ReproduceConfig, book: Ledger, jobs: list[Job], results: Results) -> None:
+    """Add to ``results`` the (row, seed)s other processes (shards) recorded in the ledger meanwhile."""
+    for row, seed, kw in jobs:
+        if seed not in results.get(row, {}):
+            rec = book.get(row, seed, fingerprint(kw))
+            if rec is not None and (not cfg.unseen or rec.get("unseen_data") == cfg.unseen):
+                results.setdefault(row, {})[seed] = rec
+
+
 def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
     """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one. The table's
     JSON is rewritten as each (row, seed) finishes and keeps each seed's record, so an interrupted table,
@@ -329,11 +358,18 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
     jobs = _jobs(cfg)
     results: Results = {}
 
+    book = ledger(cfg.out, cfg.table)
+    configs = {(row, seed): fingerprint(kw) for row, seed, kw in jobs}
+
     def keep(row: str, seed: int, res: dict[str, Any]) -> None:
-        results.setdefault(row, {})[seed] = res
+        extra = {"unseen_data": cfg.unseen} if cfg.unseen else {}
+        kept = {k: v for k, v in res.items() if k in (*RESULT_KEYS, *UNSEEN_KEYS)} | extra
+        results.setdefault(row, {})[seed] = book.put(row, seed, configs[(row, seed)], kept)
+        _merge_shards(cfg, book, jobs, results)
         ckpt.write_json(path, _table(cfg, results, jobs, time.perf_counter() - t0))  # atomic: temp, rename
 
     _run_jobs(cfg, jobs, keep, on_row)
+    _merge_shards(cfg, book, jobs, results)
     summary = _table(cfg, results, jobs, time.perf_counter() - t0)
     ckpt.write_json(path, summary)
     return summary

@@ -42,7 +42,7 @@ def run_reproduce(cmd: ReproduceCommand) -> None:
         ppo_steps=cmd.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
         policy_width=cmd.policy_width, force=cmd.force, rows=cmd.rows, fig5_reward=cmd.fig5_reward,
         overrides=overrides, n_envs=cmd.n_envs, eval_episodes=cmd.eval_episodes,
-        final_episodes=cmd.final_episodes, fig5_trajectories=cmd.fig5_trajectories,
+        final_episodes=cmd.final_episodes, fig5_trajectories=cmd.fig5_trajectories, shard=cmd.shard,
     )  # fmt: skip
     if cmd.plan:
         show_stage(f"table {cmd.table}", cfg3)
@@ -59,7 +59,7 @@ def _reproduce_demos(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ..
         datasets=(cmd.data_path, *cmd.demo_data), out=cmd.out_dir, demos=cmd.demos,
         rep_steps=cmd.imitation_rep_steps, ppo_steps=cmd.ppo_budget, seed=cmd.seeds[0], rows=cmd.rows,
         force=cmd.force, n_envs=cmd.n_envs, eval_episodes=cmd.eval_episodes,
-        final_episodes=cmd.final_episodes, overrides=overrides,
+        final_episodes=cmd.final_episodes, overrides=overrides, shard=cmd.shard,
     )  # fmt: skip
     if cmd.plan:
         todo = pending(cfg)
