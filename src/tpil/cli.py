@@ -8,12 +8,17 @@ nor PyBullet. The flags, their help and their defaults come from the config's fi
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
+import os
+import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
+from tpil import __version__
+from tpil.cliconfig import add_config_args, config_from_args
 from tpil.errors import TpilError
 
 
@@ -76,9 +81,6 @@ def _load(entry: str) -> Any:
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser of every command, or with ``only`` of that one command's flags (the others are listed
     with their help line, and their configs are not imported)."""
-    from tpil import __version__
-    from tpil.cliconfig import add_config_args
-
     ap = _Parser(prog="tpil", description="Third-person imitation learning with egomotion.")
     ap.add_argument("--version", action="version", version=f"tpil {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -115,9 +117,6 @@ def _terminate(signum: int, frame: object) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    import signal
-
-    from tpil.cliconfig import config_from_args
 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser(_command_of(argv) or "").parse_args(argv)  # "": no command: no configs imported
@@ -141,9 +140,6 @@ def entry() -> None:
     CPython keeps a flag when a KeyboardInterrupt passes through certain C-level calls (measured: 1 in 5
     Ctrl-Cs landing 0.6-0.85 s into ``imitate``) and then ends the process by SIGINT after the exception
     was handled, whatever ``main`` returned."""
-    import atexit
-    import os
-
     code = main()
     if code in (130, 143):
         try:  # what a normal exit would run: multiprocessing joins its workers and frees its semaphores

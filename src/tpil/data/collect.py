@@ -196,8 +196,6 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any]) -> None:
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent alone unwinds
     env = make_env(env_id, size, env_kwargs)
     _WORKER["env"] = env

@@ -16,8 +16,10 @@ from typing import Any
 import h5py
 import numpy as np
 
+from tpil._version import __version__
 from tpil.data.layout import COMPRESSIONS, FORMAT, FORMAT_VERSION, SPLITS
 from tpil.errors import TpilError
+from tpil.outputs import stale_temps
 
 
 def assign_split(names: list[str], test_fraction: float = 0.2, seed: int = 0) -> dict[str, str]:
@@ -52,8 +54,6 @@ def _is_tpil_dataset(path: Path) -> bool:
 def remove_stale_temps(path: Path) -> list[Path]:
     """Delete ``path.tmp-<pid>`` files left by writers that were killed (their pid is gone): a kill -9
     cannot clean up after itself, the next write to the same path does."""
-    from tpil.outputs import stale_temps
-
     removed = stale_temps(path.parent, f"{path.name}.tmp-*")
     for tmp in removed:
         tmp.unlink(missing_ok=True)
@@ -102,7 +102,6 @@ class DatasetWriter:
                 f"--out: {self.path} is not a tpil dataset; --overwrite only replaces tpil's own files: "
                 "remove it yourself or pick another name"
             )
-        from tpil._version import __version__
 
         self.tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
         try:

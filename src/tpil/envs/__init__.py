@@ -7,6 +7,7 @@ points: PyBullet is imported only when an env is made.
 from __future__ import annotations
 
 import importlib
+import inspect
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,7 +58,6 @@ def make_expert(env: Any) -> Any:
 
 def default_max_steps(env_id: str) -> int:
     """The episode length an env id uses when ``max_steps`` is not given."""
-    import inspect
 
     from gymnasium.envs.registration import load_env_creator
 

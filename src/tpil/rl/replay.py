@@ -6,6 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from safetensors.numpy import load_file
+
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.rl.config import ImitateConfig
@@ -23,7 +25,6 @@ def replay_episode(out: str | Path, seed: int = 30_000) -> dict[str, Any]:
     cfg = ImitateConfig(**ckpt.read_json(Path(out) / "imitate.json")["config"])
     if cfg.obs == "state":
         raise TpilError(f"{out}: trained on the privileged state: there is no learned reward to replay")
-    from safetensors.numpy import load_file
 
     demo_h = load_file(str(Path(out) / "demo.safetensors"))["demo_h"]
     enc = Encoders(rc["run"], "cpu")

@@ -3,13 +3,16 @@ overwrite, progress), and the torchrun relaunch for several processes on this ma
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
 from dataclasses import dataclass, fields
 from typing import Any
 
+from tpil.cliconfig import add_config_args, config_from_args
 from tpil.errors import TpilError
+from tpil.errors import TpilError as Error
 from tpil.evaluate import format_table
 from tpil.train.config import TrainConfig, uses_h_groups
 from tpil.train.trainer import train
@@ -76,10 +79,6 @@ def run_train(cmd: TrainCommand, argv: list[str] | None = None) -> dict[str, Any
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m tpil.train ARGS`` (what torchrun runs): ``tpil train ARGS``."""
-    import argparse
-
-    from tpil.cliconfig import add_config_args, config_from_args
-    from tpil.errors import TpilError as Error
 
     ap = argparse.ArgumentParser(prog="tpil train")
     add_config_args(ap, TrainCommand)

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 import os
+import queue
+import threading
 import time
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -37,9 +39,6 @@ class Prefetch:
     sampler's state after its draw, which the checkpoint saves: the numbers are those of drawing inline."""
 
     def __init__(self, sampler: MultiViewSampler, count: int, depth: int = 2) -> None:
-        import queue
-        import threading
-
         self.queue: queue.Queue[Any] = queue.Queue(maxsize=depth)
         self.halt = threading.Event()
 

@@ -8,8 +8,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from safetensors.numpy import load_file
 
 from tpil import checkpoint as ckpt
+from tpil.rl.replay import replay_episode
 from tpil.viz.common import pyplot, save_figure
 
 
@@ -19,9 +21,6 @@ def plot_imitation(
     """One PNG: top, up to 8 frames of the demonstration; bottom left, the learned reward and the cosine
     to the demonstration at every step of one episode of the best policy; bottom right, the evaluation
     success rate against env steps."""
-    from safetensors.numpy import load_file
-
-    from tpil.rl.replay import replay_episode
 
     result = ckpt.read_json(Path(out) / "imitate.json")
     demo = load_file(str(Path(out) / "demo.safetensors"))
