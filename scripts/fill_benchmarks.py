@@ -55,7 +55,7 @@ def unseen_detail(summary: dict) -> str:
 
 
 def representation_tables() -> dict[str, str]:
-    """TABLE1_TABLE, TABLE1_UNSEEN and TABLE2_TABLE from tables that keep their seeds (those with ``seed_results``)."""
+    """TABLE1_TABLE, TABLE1_UNSEEN and TABLE2_TABLE from tables that keep their seeds (``seed_results``)."""
     fills = {}
     for marker, name in (("TABLE1_TABLE", "table1.json"), ("TABLE2_TABLE", "table2.json")):
         f = ROOT / "results" / name
