@@ -23,7 +23,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("tpil.rl",),
     ("tpil.viz",),
     ("tpil.reproduce", "tpil.report"),
-    ("tpil.cli", "tpil", "tpil.api", "tpil.train.__main__"),  # the facade re-exports (lazily) from below
+    ("tpil.cli", "tpil", "tpil.api", "tpil.demo"),  # the facade re-exports (lazily) from below
 ]
 
 

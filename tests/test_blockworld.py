@@ -153,7 +153,7 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     from safetensors.numpy import load_file
 
     policy = load_file(str(run / "imitate-tpv" / "policy.safetensors"))
-    assert policy["policy.action_net.weight"].shape == (6, 16)  # categorical over the 6 actions
+    assert policy["policy.action_net.weight"].shape == (6, 64)  # categorical over the 6 actions, 64-64 policy
     assert "policy.log_std" not in policy
 
 

@@ -120,7 +120,8 @@ def test_imitation_table_keeps_seeds_whose_run_folders_are_gone(tiny_dataset: Pa
     legacy = next(r for r in old["rows"] if r["slug"] == "random")
     del legacy["seed_results"]  # as a table written before per-seed records existed
     table.write_text(json.dumps(old))
-    shutil.rmtree(tmp_path / "table3")
+    shutil.rmtree(tmp_path / "table3")  # the run folders and the ledger stay behind: only the JSON travels
+    shutil.rmtree(tmp_path / "ledger")
     both = {r["slug"]: r for r in reproduce_imitation(replace(cfg, rows=("ours-tpv",), seeds=(0, 1)))["rows"]}
     assert not (tmp_path / "table3" / "ours-tpv-s0").exists()  # seed 0 was not rerun
     assert (tmp_path / "table3" / "ours-tpv-s1" / "imitate.json").exists()

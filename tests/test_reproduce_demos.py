@@ -25,7 +25,8 @@ def _fake_run(folder: Path, slug: str, rep: str, ds: str, traj: str, success: fl
     check = {"ordered": auc > 0.9, "auc_success": auc, "gap_expert_30": 10 * auc, "expert_path_spearman": auc}
     res: dict[str, Any] = {
         "steps": steps, "demo_traj": traj, "success_rate": success, "continuous_reward_mean": 50.0,
-        "best_step": 40, "train_seconds": 1.0, "config": {"run": f"results/demos/reps/{rep}-{ds}-50", "seed": 0},
+        "best_step": 40, "train_seconds": 1.0,
+        "config": {"run": f"results/demos/reps/{rep}-{ds}-50", "seed": 0},
         "selections": {"best": {"success_rate": success}, "last": {"success_rate": last},
                        "learned-return": {"success_rate": last}},
         "reward_check": check,

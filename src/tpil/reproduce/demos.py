@@ -26,7 +26,7 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
-from tpil.reproduce.ledger import Ledger, Records, shard_of
+from tpil.reproduce.ledger import Ledger, Records, bare, shard_of
 from tpil.reproduce.rows import (
     DEMO_ROWS,
     PAIRS,
@@ -221,10 +221,10 @@ def _found(cfg: DemosTableConfig) -> dict[str, list[dict[str, Any]]]:
     fp = _fingerprint(cfg)
     found: dict[str, dict[tuple[str, str], dict[str, Any]]] = {}
     folders = [_from_folder(cfg, d) for d in sorted(cfg.folder.glob(f"*-s{cfg.seed}"))]
-    recorded = [rec for seeds in book(cfg).records().values() for rec in seeds.values()]
-    for rec in [r for r in folders if r is not None] + recorded:
-        if rec.get("fingerprint") == fp:
-            found.setdefault(rec["slug"], {}).setdefault((rec["data"], rec["traj"]), rec)
+    mine = [bare(r) for r in folders if r is not None and r["fingerprint"] == fp]
+    recorded = [rec for seeds in book(cfg).bare_records(lambda r, s: fp).values() for rec in seeds.values()]
+    for rec in mine + recorded:
+        found.setdefault(rec["slug"], {}).setdefault((rec["data"], rec["traj"]), rec)
     return {slug: [recs[k] for k in sorted(recs)] for slug, recs in found.items()}
 
 

@@ -136,7 +136,7 @@ def _collect(cfg: ImitationTableConfig, rows: list[Row], folder: Path) -> tuple[
         for run_slug, seed, result in _seed_runs(where, slug, name):
             if run_slug == slug:
                 found.setdefault(row.slug, {})[seed] = seed_record(result)
-        for k, rec in book(cfg, where).records(lambda r, s: fp).get(slug, {}).items():
+        for k, rec in book(cfg, where).bare_records(lambda r, s: fp).get(slug, {}).items():
             found.setdefault(row.slug, {}).setdefault(k, rec)
     kept = _recorded(cfg, folder)[1]
     return {row.slug: dict(sorted(found[row.slug].items())) for row in rows if row.slug in found}, kept

@@ -29,6 +29,7 @@ from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 
 Record = dict[str, Any]
+BOOK_KEYS = ("row", "seed", "fingerprint")  # the ledger's own fields of a record, not the table's
 Records = dict[str, dict[int, Record]]  # row -> seed -> record
 RunReader = Callable[[str, int], "Record | None"]  # (row, seed) -> the record its run folder holds
 
@@ -84,7 +85,7 @@ class Ledger:
         """The (row, seed)'s record made with ``fingerprint``, from the first source that has one."""
         for rec in self._candidates(row, seed):
             if rec is not None and rec.get("fingerprint") == fingerprint:
-                return rec
+                return bare(rec)
         return None
 
     def _candidates(self, row: str, seed: int) -> Iterator[Record | None]:
@@ -105,7 +106,7 @@ class Ledger:
         rec = {**record, "row": row, "seed": seed, "fingerprint": fingerprint}
         self.dir.mkdir(parents=True, exist_ok=True)
         ckpt.write_json(self.path(row, seed), rec)
-        return rec
+        return bare(rec)
 
     def records(self, fingerprint_of: Callable[[str, int], Any] | None = None) -> Records:
         """Every record of the ledger folder and the table's JSON (the folder's first), each counted only
@@ -120,6 +121,12 @@ class Ledger:
                 continue
             out.setdefault(row, {}).setdefault(seed, rec)
         return out
+
+    def bare_records(self, fingerprint_of: Callable[[str, int], Any]) -> Records:
+        """:meth:`records` with ``fingerprint_of``, without the ledger's own fields."""
+        return {
+            r: {s: bare(rec) for s, rec in seeds.items()} for r, seeds in self.records(fingerprint_of).items()
+        }
 
     def acquire(self, row: str, seed: int) -> bool:
         """Claim (row, seed) before running it: True for exactly one process until it releases it."""
@@ -139,6 +146,11 @@ class Ledger:
         finally:
             if mine:
                 self.release(row, seed)
+
+
+def bare(rec: Record) -> Record:
+    """A record as its table keeps it: without the ledger's row, seed and fingerprint."""
+    return {k: v for k, v in rec.items() if k not in BOOK_KEYS}
 
 
 def _owner() -> str:

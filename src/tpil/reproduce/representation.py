@@ -20,7 +20,7 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.evaluate import evaluate_run, result_path
-from tpil.reproduce.ledger import Ledger, Records, shard_of
+from tpil.reproduce.ledger import Ledger, Records, bare, shard_of
 from tpil.reproduce.rows import (
     PAPER_TABLE1,
     PAPER_TABLE2,
@@ -212,7 +212,7 @@ def _source(cfg: ReproduceConfig, book: Ledger, job: Job) -> tuple[str, dict[str
         other = next((r for r in others if r.get("fingerprint") == want), None)
         if other is not None:
             return "recorded by another table", {
-                k: v for k, v in other.items() if k not in (*UNSEEN_KEYS, "unseen_data")
+                k: v for k, v in bare(other).items() if k not in (*UNSEEN_KEYS, "unseen_data")
             }
     return "", None
 
