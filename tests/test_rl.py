@@ -180,13 +180,10 @@ def _reload_without_the_dataset(out: Path, r: dict[str, Any], w: dict[str, np.nd
 
 
 def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
-    def cli(*a: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            [sys.executable, "-m", "tpil.cli", *a], capture_output=True, text=True, timeout=300
-        )
+    """In-process (the CLI's main, no interpreter per case): one line, exit 2, nothing written."""
+    from cli_harness import assert_refused, cli
 
-    r = cli("imitate", str(tmp_path))
-    assert r.returncode == 2 and "not a run directory" in r.stderr
+    assert_refused(cli("imitate", str(tmp_path)), "not a run directory")
     from tpil.train import TrainConfig, train
 
     run = tmp_path / "rep"
@@ -197,12 +194,10 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
         progress=False,
     )
     r = cli("imitate", str(run), "--demo-traj", "nope", "--steps", "10")
-    assert r.returncode == 2 and "nope is not a trajectory of" in r.stderr and len(r.stderr.splitlines()) == 1
-    assert "pick a test one: traj_0002" in r.stderr
-    r = cli("imitate", str(run), "--demo-traj", "traj_0000", "--out", str(tmp_path / "im"))
-    assert r.returncode == 2 and "traj_0000 is in the train split" in r.stderr and "traj_0002" in r.stderr
-    r = cli("imitate", str(run), "--demo", "side")
-    assert r.returncode == 2 and "--demo" in r.stderr
+    assert_refused(r, "nope is not a trajectory of", "pick a test one: traj_0002")
+    assert_refused(cli("imitate", str(run), "--demo-traj", "traj_0000", "--out", str(tmp_path / "im")),
+                   "traj_0000 is in the train split", "traj_0002")  # fmt: skip
+    assert_refused(cli("imitate", str(run), "--demo", "side"), "--demo")
     for bad, needle in (
         (["--reward", "bogus"], "--reward must be one of paper, cosine, progress, goal, env"),
         (["--select", "oracle"], "--select must be one of best, last, learned-return"),
@@ -214,8 +209,7 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
         (["--xi-r", "nan"], "--xi-r"),
         (["--policy-width", "-1"], "--policy-width"),
     ):
-        r = cli("imitate", str(run), *bad, "--out", str(tmp_path / "im"))
-        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr
+        assert_refused(cli("imitate", str(run), *bad, "--out", str(tmp_path / "im")), needle)
         assert not (tmp_path / "im").exists()
 
 
