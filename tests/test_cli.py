@@ -81,10 +81,13 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
         "64",
         "--episodes",
         "4",
+        "--check-episodes",
+        "2",
     )
     assert r.returncode == 0, r.stderr[-2000:]
     for needle in (
         "[demo 1/5]",
+        "reward check (progress, 2 episodes each)",
         "expert success",
         "dual-ae-v8",
         "tcn-multi",

@@ -24,7 +24,8 @@ class DemoConfig:
     """``tpil demo``. :param out: where the demo dataset goes. :param runs: where the demo's runs go.
     :param steps: representation training steps. :param ppo_steps: PPO steps.
     :param reward: imitation reward (default: tpil imitate's). :param policy_width: policy width (0: the
-    paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy."""
+    paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy.
+    :param check_episodes: episodes per behaviour of the reward check before PPO."""
 
     out: str = "data/demo-panda.h5"
     runs: str = "runs/demo"
@@ -33,6 +34,7 @@ class DemoConfig:
     reward: str | None = None
     policy_width: int | None = None
     episodes: int = 40
+    check_episodes: int = 6
 
     def __post_init__(self) -> None:
         for name in ("steps", "ppo_steps", "episodes"):
@@ -40,6 +42,8 @@ class DemoConfig:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.reward is not None and self.reward not in REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if self.check_episodes < 0 or self.check_episodes == 1:
+            raise TpilError(f"--check-episodes must be 0 (no check) or at least 2, got {self.check_episodes}")
         if self.policy_width is not None and self.policy_width < 0:
             raise TpilError(f"--policy-width must be 0 (the paper's) or more, got {self.policy_width}")
 
@@ -71,6 +75,7 @@ def run_demo(args: DemoConfig) -> None:
         eval_every=max(args.ppo_steps // 2, 1),
         eval_episodes=min(20, args.episodes),
         final_episodes=args.episodes,
+        check_episodes=args.check_episodes,
     )
     print(
         f"[demo 4/5] PPO from one third-person demonstration ({icfg.reward} reward), {args.ppo_steps} steps"
