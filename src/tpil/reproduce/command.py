@@ -8,6 +8,8 @@ from typing import Any
 
 from tpil.cliconfig import parse_override
 from tpil.errors import TpilError
+from tpil.reproduce.demos import DemosTableConfig
+from tpil.reproduce.imitation import ImitationTableConfig
 from tpil.reproduce.ledger import parse_shard
 from tpil.reproduce.representation import ReproduceConfig
 from tpil.reproduce.rows import (
@@ -161,6 +163,25 @@ class ReproduceCommand:
             table=self.table, data=self.data_path, out=self.out_dir, steps=self.rep_steps, seeds=self.seeds,
             jobs=self.jobs, overrides=overrides, env=self.env, force=self.force, shard=self.shard,
             unseen=self.unseen_path if self.table == "1" else "",
+        )  # fmt: skip
+
+    def imitation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ImitationTableConfig:
+        """The settings of Table III, the ladder or Fig. 5 that this command gives."""
+        return ImitationTableConfig(
+            table=self.table, data=self.data_path, out=self.out_dir, rep_steps=self.imitation_rep_steps,
+            ppo_steps=self.ppo_budget, seeds=self.seeds, best_reward=self.best_reward,
+            policy_width=self.policy_width, force=self.force, rows=self.rows, fig5_reward=self.fig5_reward,
+            overrides=overrides, n_envs=self.n_envs, eval_episodes=self.eval_episodes,
+            final_episodes=self.final_episodes, fig5_trajectories=self.fig5_trajectories, shard=self.shard,
+        )  # fmt: skip
+
+    def demos_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> DemosTableConfig:
+        """The settings of the demonstration sweep that this command gives (PPO seed: the first seed)."""
+        return DemosTableConfig(
+            datasets=(self.data_path, *self.demo_data), out=self.out_dir, demos=self.demos,
+            rep_steps=self.imitation_rep_steps, ppo_steps=self.ppo_budget, seed=self.seeds[0], rows=self.rows,
+            force=self.force, n_envs=self.n_envs, eval_episodes=self.eval_episodes,
+            final_episodes=self.final_episodes, overrides=overrides, shard=self.shard,
         )  # fmt: skip
 
     def overrides(self) -> tuple[tuple[str, Any], ...]:

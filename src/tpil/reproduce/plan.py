@@ -90,12 +90,7 @@ def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ..
     """The stages of one env in the order they run, each with the config of its table."""
     one = replace(cmd, env=env, all=False, table="1")
     out: list[Stage] = [(f"table {t}", replace(one, table=t).representation_table(overrides)) for t in "12"]
-    base = ImitationTableConfig(
-        table="ladder", data=one.data_path, out=one.out_dir, rep_steps=one.imitation_rep_steps,
-        ppo_steps=one.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
-        policy_width=cmd.policy_width, force=cmd.force, overrides=overrides, n_envs=cmd.n_envs,
-        eval_episodes=cmd.eval_episodes, final_episodes=cmd.final_episodes, shard=cmd.shard,
-    )  # fmt: skip
+    base = replace(one, table="ladder", rows=()).imitation_table(overrides)
     out.append(("ladder", base))
     for width, rows in table3_plan(cmd):
         policy = f"{width}-{width}" if width else "paper"

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Any
 
 from tpil.reproduce.command import ReproduceCommand
-from tpil.reproduce.demos import DemosTableConfig, pending, reproduce_demos
-from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+from tpil.reproduce.demos import pending, reproduce_demos
+from tpil.reproduce.imitation import reproduce_imitation
 from tpil.reproduce.markdown import format_demos_table, format_imitation_table, format_markdown
 from tpil.reproduce.plan import reproduce_all, show_stage
 from tpil.reproduce.representation import reproduce
@@ -37,13 +37,7 @@ def run_reproduce(cmd: ReproduceCommand) -> None:
         _reproduce_demos(cmd, overrides)
         return
 
-    cfg3 = ImitationTableConfig(
-        table=cmd.table, data=cmd.data_path, out=cmd.out_dir, rep_steps=cmd.imitation_rep_steps,
-        ppo_steps=cmd.ppo_budget, seeds=cmd.seeds, best_reward=cmd.best_reward,
-        policy_width=cmd.policy_width, force=cmd.force, rows=cmd.rows, fig5_reward=cmd.fig5_reward,
-        overrides=overrides, n_envs=cmd.n_envs, eval_episodes=cmd.eval_episodes,
-        final_episodes=cmd.final_episodes, fig5_trajectories=cmd.fig5_trajectories, shard=cmd.shard,
-    )  # fmt: skip
+    cfg3 = cmd.imitation_table(overrides)
     if cmd.plan:
         show_stage(f"table {cmd.table}", cfg3)
         return
@@ -55,12 +49,7 @@ def run_reproduce(cmd: ReproduceCommand) -> None:
 
 
 def _reproduce_demos(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...]) -> None:
-    cfg = DemosTableConfig(
-        datasets=(cmd.data_path, *cmd.demo_data), out=cmd.out_dir, demos=cmd.demos,
-        rep_steps=cmd.imitation_rep_steps, ppo_steps=cmd.ppo_budget, seed=cmd.seeds[0], rows=cmd.rows,
-        force=cmd.force, n_envs=cmd.n_envs, eval_episodes=cmd.eval_episodes,
-        final_episodes=cmd.final_episodes, overrides=overrides, shard=cmd.shard,
-    )  # fmt: skip
+    cfg = cmd.demos_table(overrides)
     if cmd.plan:
         todo = pending(cfg)
         n = len(cfg.selected()) * cfg.demos * len(cfg.datasets)
