@@ -21,7 +21,7 @@ lint: $(STAMP)
 	$(BIN)/mypy src/tpil
 
 test: lint
-	$(BIN)/pytest -q -n 2
+	$(BIN)/pytest -q -n 2 --durations=10
 
 test-slow: $(STAMP)
 	$(BIN)/pytest -q -n 2 -m slow || test $$? -eq 5  # 5: no slow tests collected
