@@ -53,6 +53,7 @@ def test_table3_prints_the_paper_column_of_its_env() -> None:
         r = {**row, "paper": list(PAPER_TABLE3["random policy"][col])}
         text = format_imitation_table({"table": "3", "seeds": [0, 1], "paper_column": column, "rows": [r]})
         assert f"paper ({column})" in text and paper in text and "0.00, 0.00" in text
+        assert "run the paper's settings (`tpil imitate --preset paper`" in text  # each table says so
     assert PAPER_TABLE3["ours (third-person)"][0] == (0.52, 21.9, 10.5)
 
 
