@@ -74,11 +74,15 @@ def format_imitation_table(summary: dict[str, Any]) -> str:
             line += f" {p[0]:.2f} / {p[1]:.1f} +- {p[2]:.2f} |" if p else " - |"
         lines.append(line)
     if summary["table"] == "3":
-        lines.append("\nRows that name no reward and no policy run the paper's settings (`tpil imitate "
-                     "--preset paper`: the thresholded time-indexed reward, an MLP as wide as its input); the "
-                     "others name what they change. `tpil imitate`'s default is the progress reward with a "
-                     "64-64 policy.")  # fmt: skip
+        lines.append(PRESET_NOTE)
     return "\n".join(lines)
+
+
+PRESET_NOTE = (
+    "\nRows that name no reward and no policy run the paper's settings (`tpil imitate --preset paper`: the "
+    "thresholded time-indexed reward, an MLP as wide as its input); the others name what they change. "
+    "`tpil imitate`'s default is the progress reward with a 64-64 policy."
+)
 
 
 def format_demos_table(summary: dict[str, Any]) -> str:
