@@ -425,3 +425,55 @@ def test_evaluation_is_greedy_for_continuous_actions_and_sampled_for_discrete() 
 
     assert greedy(spaces.Box(-1.0, 1.0, (4,)))
     assert not greedy(spaces.Discrete(6))
+
+
+def _rewrite(src: Path, dest: Path, edit: Any) -> Path:
+    """A copy of dataset ``src`` whose every trajectory group went through ``edit(name, group)``."""
+    import shutil
+
+    import h5py
+
+    shutil.copy(src, dest)
+    with h5py.File(dest, "r+") as f:
+        for name, g in f["trajectories"].items():
+            edit(name, g)
+    return dest
+
+
+def _cut(g: Any, frames: slice, views: slice = slice(None)) -> None:
+    """Cut every per-step array of trajectory group ``g`` to ``frames`` (and its TPV views to ``views``)."""
+
+    def each(name: str, obj: Any) -> None:
+        if hasattr(obj, "shape") and obj.shape:
+            data = obj[views, frames] if name == "tpv" else obj[frames]
+            del g[name]
+            g.create_dataset(name, data=data)
+
+    names: list[str] = []
+    g.visit(names.append)
+    for name in names:
+        obj = g.get(name)
+        if obj is not None and hasattr(obj, "shape"):
+            each(name, obj)
+
+
+def test_a_one_frame_demonstration_and_all_views_of_one_are_refused(
+    tiny_dataset: Path, tmp_path: Path
+) -> None:
+    from tpil.rl.demo import Encoders, load_demo
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path / "rep"
+    train(TrainConfig(data=str(tiny_dataset), out=str(run), steps=1, k=4, xi=2, groups=1, h_groups=1,
+                      h_views=2, width=4), progress=False)  # fmt: skip
+    enc = Encoders(str(run))
+    short = _rewrite(tiny_dataset, tmp_path / "short.h5",
+                     lambda n, g: _cut(g, slice(0, 1)) if g.attrs["split"] == "test" else None)  # fmt: skip
+    with pytest.raises(
+        TpilError, match=r"--demo-traj: traj_0002 of .*short.h5 has 1 frame\(s\); a demonstration"
+    ):
+        load_demo(enc, "tpv", None, "0", data=str(short))
+    one = _rewrite(tiny_dataset, tmp_path / "one.h5", lambda n, g: _cut(g, slice(None), slice(0, 1)))
+    with pytest.raises(TpilError, match=r"--demo-view all: .*one.h5 has 1 TPV view; give a camera index"):
+        load_demo(enc, "tpv", None, "all", data=str(one))
+    assert load_demo(enc, "tpv", None, "0", data=str(one))["h"].shape[0] == 12  # one camera is fine
