@@ -109,3 +109,17 @@ def test_demos_table_end_to_end(tiny_dataset: Path, tmp_path: Path) -> None:
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert r.returncode == 0 and "table demos: 1 of 1 recorded; 0 to run" in r.stdout, r.stderr
+
+
+def test_the_report_shows_the_demos_table(tmp_path: Path) -> None:
+    from tpil.report import ReportConfig, build_report
+
+    folder = tmp_path / "demos"
+    for traj, s in (("traj_0001", 0.75), ("traj_0002", 0.25)):
+        _fake_run(folder, "ours-tpv", "ours", "a", traj, s, s, 0.95)
+    cfg = DemosTableConfig(datasets=("a.h5",), out=str(tmp_path), demos=2, rep_steps=50, ppo_steps=100)
+    ckpt.write_json(tmp_path / "demos.json", summarise(cfg, 0.0))
+    r = build_report(ReportConfig(str(tmp_path)))
+    page = Path(r["path"]).read_text()
+    assert "demos" in r["sections"] and "Imitation from many demonstrations" in page
+    assert "a/traj_0001 0.75, a/traj_0002 0.25" in page and "<td>1 of 2</td>" in page

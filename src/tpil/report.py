@@ -110,6 +110,24 @@ def fig5_section(t: dict[str, Any], png: bytes | None) -> str:
             + (_img(png, "Fig. 5") if png else ""))  # fmt: skip
 
 
+def demos_section(t: dict[str, Any]) -> str:
+    """Imitation from many demonstrations: per row its spread over demonstrations, then each one."""
+    rows = []
+    for r in t["rows"]:
+        paired = r.get("paired")
+        vs = f"{paired['wins']} of {paired['n']}" if paired else "-"
+        last = "-" if r.get("last_mean") is None else f"{r['last_mean']:.2f}"
+        each = ", ".join(f"{d['data']}/{d['traj']} {d['success_rate']:.2f}" for d in r["demos"])
+        rows.append([r["row"], r["n"], f"{r['success_mean']:.2f}", f"{r['success_median']:.2f}",
+                     f"{r['at_least_half']} of {r['n']}", last, vs, each])  # fmt: skip
+    head = ["row", "demonstrations", "mean", "median", "reach 0.5", "final policy", "beats TCN on", "each"]
+    cmd = (f"tpil reproduce --table demos --data DATA --demo-data OTHER --demos {t['demos_per_dataset']} "
+           f"--imitation-steps {t['rep_steps']} --ppo-steps {t['ppo_steps']} "
+           f"--seeds {t['seed']}")  # fmt: skip
+    return ("<h2>Imitation from many demonstrations (one PPO seed each, the default recipe)</h2>"
+            + _table(head, rows) + f"<p class=note>Command: <code>{html.escape(cmd)}</code></p>")  # fmt: skip
+
+
 def reward_check_section(checks: dict[str, dict[str, Any]]) -> str:
     rows = []
     for name, c in sorted(checks.items()):
@@ -179,7 +197,13 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         p.parent.name: json.loads(p.read_text()) for p in sorted(res.glob("reward-check/*/reward_check.json"))
     }
     figures = sorted(res.glob("figures/**/*.png"))
-    if not tables and fig5 is None and not figures and not (res / "demo.json").exists():
+    if (
+        not tables
+        and fig5 is None
+        and not figures
+        and not (res / "demo.json").exists()
+        and not (res / "demos.json").exists()
+    ):
         raise TpilError(
             f"{res}: holds no table*.json, fig5.json or figures/*.png; make them with `tpil reproduce --all "
             f"--out {res}` (or one table: `tpil reproduce --table 1 --out {res}`)"
@@ -206,6 +230,9 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         if name in tables:
             parts.append(imitation_section(tables[name]))
             sections.append(name)
+    if (res / "demos.json").exists():
+        parts.append(demos_section(json.loads((res / "demos.json").read_text())))
+        sections.append("demos")
     if fig5 is not None:
         png = (res / "fig5.png").read_bytes() if (res / "fig5.png").exists() else None
         parts.append(fig5_section(fig5, png))
