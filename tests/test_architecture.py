@@ -135,3 +135,19 @@ def test_light_modules_do_not_load_pybullet(module: str) -> None:
     code = f"import sys, {module}; print('pybullet' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_no_module_over_400_lines_no_function_over_60() -> None:
+    """A module that grows past 400 lines, or a function past 60, has grown a second job: split it."""
+    long_files, long_functions = [], []
+    for module, path in modules().items():
+        text = path.read_text()
+        if text.count("\n") > 400:
+            long_files.append(f"{module}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > 60:
+                    long_functions.append(f"{module}.{node.name}: {n} lines")
+    assert not long_files and not long_functions, long_files + long_functions
+    assert (SRC / "tpil" / "cli.py").read_text().count("\n") <= 250  # the parser and its table

@@ -110,6 +110,10 @@ def fig5_section(t: dict[str, Any], png: bytes | None) -> str:
             + (_img(png, "Fig. 5") if png else ""))  # fmt: skip
 
 
+def demo_section(headline: list[list[str]]) -> str:
+    return "<h2>Demo: headline numbers</h2>" + _table(["", ""], headline)
+
+
 def demos_section(t: dict[str, Any]) -> str:
     """Imitation from many demonstrations: per row its spread over demonstrations, then each one."""
     rows = []
@@ -213,8 +217,7 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
     parts = [f"<h1>tpil reproduction: {html.escape(str(res))}</h1>", f"<p class=note>{intro}</p>"]
     sections = []
     if (res / "demo.json").exists():
-        rows = json.loads((res / "demo.json").read_text())["headline"]
-        parts.append("<h2>Demo: headline numbers</h2>" + _table(["", ""], rows))
+        parts.append(demo_section(json.loads((res / "demo.json").read_text())["headline"]))
         sections.append("demo")
     data = cfg.data or next(
         (str(t["data"]) for t in tables.values() if Path(str(t.get("data", ""))).exists()), None
@@ -245,7 +248,12 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
     parts.append(machine_section())
     page = (f"<!doctype html><html><head><meta charset=utf-8><title>tpil report</title><style>{CSS}</style>"
             f"<script>{LOADED_JS}</script></head><body>{''.join(parts)}</body></html>")  # fmt: skip
-    out = Path(cfg.out) if cfg.out else res / "report.html"
+    out = _write(page, Path(cfg.out) if cfg.out else res / "report.html")
+    return {"path": str(out), "sections": sections, "images": page.count("<img "), "bytes": len(page)}
+
+
+def _write(page: str, out: Path) -> Path:
+    """The page into ``out`` atomically (a temporary name, then a rename)."""
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
@@ -253,7 +261,7 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         os.replace(tmp, out)
     except OSError as e:
         raise TpilError(f"--out: cannot write {out} ({e.strerror}); choose another path") from None
-    return {"path": str(out), "sections": sections, "images": page.count("<img "), "bytes": len(page)}
+    return out
 
 
 def run_report(cfg: ReportConfig) -> None:
