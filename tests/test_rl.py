@@ -128,6 +128,7 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
         }
         means = list(check["learned_return"].values())
         assert check["ordered"] == all(a > b for a, b in zip(means, means[1:], strict=False))
+        assert saved["reward_exploit"]["policy_return"] == saved["return_mean"]
     else:
         assert saved["reward_check"] is None
     assert r["demo_traj"] == "traj_0002"  # the tiny set's only test trajectory (seeded split)
@@ -477,3 +478,16 @@ def test_a_one_frame_demonstration_and_all_views_of_one_are_refused(
     with pytest.raises(TpilError, match=r"--demo-view all: .*one.h5 has 1 TPV view; give a camera index"):
         load_demo(enc, "tpv", None, "all", data=str(one))
     assert load_demo(enc, "tpv", None, "0", data=str(one))["h"].shape[0] == 12  # one camera is fine
+
+
+def test_a_policy_far_above_the_expert_on_its_own_reward_is_flagged() -> None:
+    """The numbers of two sweep runs (BENCHMARKS.md): traj_0002 imitated (0.93 success) at about the
+    expert's return; traj_0004 failed (0.00) with a return near the reward's maximum, 0."""
+    from tpil.rl.imitate import reward_exploit
+
+    check = {"learned_return": {"expert": -20.2, "random": -39.4}}
+    ok = reward_exploit(check, -19.4)
+    assert ok is not None and not ok["suspected"] and abs(ok["bound"] - (-20.2 + 0.5 * 19.2)) < 1e-9
+    hacked = reward_exploit({"learned_return": {"expert": -18.9, "random": -34.1}}, -0.3)
+    assert hacked is not None and hacked["suspected"]
+    assert reward_exploit(None, 0.0) is None  # no check, no verdict

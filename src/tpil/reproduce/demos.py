@@ -125,6 +125,7 @@ def demo_record(result: dict[str, Any], data: str, traj: str) -> dict[str, Any]:
         "best_step": int(result.get("best_step", 0)),
         "selections": {k: float(v["success_rate"]) for k, v in sel.items()},
         "reward_check": result.get("reward_check"),
+        "reward_exploit": result.get("reward_exploit"),
         "train_seconds": float(result.get("train_seconds", 0.0)),
         "ppo_steps": int(result.get("steps", 0)),
     }

@@ -82,6 +82,19 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
             "learned_return": {k: b["learned_return_mean"] for k, b in r["behaviours"].items()}}  # fmt: skip
 
 
+def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[str, Any] | None:
+    """Whether the policy scores far above the expert on its own learned reward: past the expert's return
+    by half the expert-to-random gap of the reward check. A policy that beats the demonstrator at looking
+    like the demonstration has most likely found frames the reward overpays (BENCHMARKS.md, "Imitation
+    from any demonstration"): no oracle is needed to see it."""
+    if check is None:
+        return None
+    expert, random = check["learned_return"]["expert"], check["learned_return"]["random"]
+    bound = expert + 0.5 * abs(expert - random)
+    return {"policy_return": policy_return, "expert_return": expert, "bound": bound,
+            "suspected": bool(policy_return > bound)}  # fmt: skip
+
+
 def imitate(
     cfg: ImitateConfig, overwrite: bool | None = None, progress: bool | None = None
 ) -> dict[str, Any]:
@@ -113,7 +126,8 @@ def imitate(
         result, policy = train_policy(cfg, train_env, eval_env, out, progress)
         save_file(policy.tensors(), str(out / "policy.safetensors"))
         config = {k: v for k, v in asdict(cfg).items() if k not in ("overwrite", "quiet")}  # how it ran
-        result |= {"xi_r": xi_r, "demo_traj": demo["name"], "reward_check": check, "config": config}
+        result |= {"xi_r": xi_r, "demo_traj": demo["name"], "reward_check": check, "config": config,
+                   "reward_exploit": reward_exploit(check, result["return_mean"])}  # fmt: skip
         ckpt.write_json(out / "imitate.json", result)
     return result
 
@@ -135,3 +149,8 @@ def run_imitate(cfg: ImitateConfig) -> None:
                        for name, r in result["selections"].items())  # fmt: skip
     print(f"kept the {cfg.select} policy, step {result['best_step']}; every selection: {others}; "
           f"{result['env_steps_per_s']:.0f} env steps/s")  # fmt: skip
+    ex = result.get("reward_exploit")
+    if ex and ex["suspected"]:
+        print(f"warning: the policy's learned return {ex['policy_return']:.1f} is far above the expert's "
+              f"{ex['expert_return']:.1f}: it likely exploits the reward rather than doing the task; try "
+              "a higher gate (--xi-quantile 0.5) or another demonstration")  # fmt: skip
