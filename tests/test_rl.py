@@ -128,7 +128,7 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
         }
         means = list(check["learned_return"].values())
         assert check["ordered"] == all(a > b for a, b in zip(means, means[1:], strict=False))
-        assert saved["reward_exploit"]["policy_return"] == saved["return_mean"]
+        assert saved["reward_exploit"]["policy_return"] == max(h["return_mean"] for h in saved["history"])
     else:
         assert saved["reward_check"] is None
     assert r["demo_traj"] == "traj_0002"  # the tiny set's only test trajectory (seeded split)
@@ -486,8 +486,8 @@ def test_a_policy_far_above_the_expert_on_its_own_reward_is_flagged() -> None:
     from tpil.rl.imitate import reward_exploit
 
     check = {"learned_return": {"expert": -20.2, "random": -39.4}}
-    ok = reward_exploit(check, -19.4)
+    ok = reward_exploit(check, -18.2)
     assert ok is not None and not ok["suspected"] and abs(ok["bound"] - (-20.2 + 0.5 * 19.2)) < 1e-9
-    hacked = reward_exploit({"learned_return": {"expert": -18.9, "random": -34.1}}, -0.3)
+    hacked = reward_exploit({"learned_return": {"expert": -18.9, "random": -34.1}}, -0.25)
     assert hacked is not None and hacked["suspected"]
     assert reward_exploit(None, 0.0) is None  # no check, no verdict

@@ -83,8 +83,9 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
 
 
 def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[str, Any] | None:
-    """Whether the policy scores far above the expert on its own learned reward: past the expert's return
-    by half the expert-to-random gap of the reward check. A policy that beats the demonstrator at looking
+    """Whether PPO's policy scored far above the expert on its own learned reward (``policy_return``: the
+    best evaluation's learned return): past the expert's return by half the expert-to-random gap of the
+    reward check. A policy that beats the demonstrator at looking
     like the demonstration has most likely found frames the reward overpays (BENCHMARKS.md, "Imitation
     from any demonstration"): no oracle is needed to see it."""
     if check is None:
@@ -126,8 +127,9 @@ def imitate(
         result, policy = train_policy(cfg, train_env, eval_env, out, progress)
         save_file(policy.tensors(), str(out / "policy.safetensors"))
         config = {k: v for k, v in asdict(cfg).items() if k not in ("overwrite", "quiet")}  # how it ran
+        best_return = max(h["return_mean"] for h in result["history"])
         result |= {"xi_r": xi_r, "demo_traj": demo["name"], "reward_check": check, "config": config,
-                   "reward_exploit": reward_exploit(check, result["return_mean"])}  # fmt: skip
+                   "reward_exploit": reward_exploit(check, best_return)}  # fmt: skip
         ckpt.write_json(out / "imitate.json", result)
     return result
 
@@ -151,6 +153,6 @@ def run_imitate(cfg: ImitateConfig) -> None:
           f"{result['env_steps_per_s']:.0f} env steps/s")  # fmt: skip
     ex = result.get("reward_exploit")
     if ex and ex["suspected"]:
-        print(f"warning: the policy's learned return {ex['policy_return']:.1f} is far above the expert's "
+        print(f"warning: PPO's learned return reached {ex['policy_return']:.1f}, far above the expert's "
               f"{ex['expert_return']:.1f}: it likely exploits the reward rather than doing the task; try "
               "a higher gate (--xi-quantile 0.5) or another demonstration")  # fmt: skip
