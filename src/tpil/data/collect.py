@@ -39,8 +39,11 @@ class CollectConfig:
     :param overwrite: replace an existing ``out``.
     :param quiet: no progress bar.
     :param env_kwargs: extra keyword arguments for the environment.
-    :param rig: the third-person rig of an env with fixed cameras: ``train`` (the one models train on)
-        or ``unseen`` (other poses, to measure generalisation; Panda).
+    :param rig: the third-person rig of an env with named rigs: ``train`` (the one models train on),
+        ``unseen`` (other fixed poses, to measure generalisation) or ``random`` (each trajectory's own poses,
+        drawn around the workspace; Panda).
+    :param rig_param: ``--rig random``'s distribution, NAME=LO:HI or NAME=VALUE (repeatable): yaw, pitch
+        (degrees), distance (m), jitter (m, of the look-at point), fov (degrees); see docs/panda.md.
     :param shard: ``i/n``: record only trajectories i, i+n, i+2n, ... of the full run (the same names,
         seeds and split); ``tpil merge`` joins the shards into the file one run would have written.
     :param compression: image compression in the file: lzf (fast), gzip (smaller) or none.
@@ -62,6 +65,7 @@ class CollectConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     after_success: int | None = None
     rig: str = "train"
+    rig_param: tuple[str, ...] = field(default=(), metadata={"append": True, "metavar": "NAME=LO:HI"})
     shard: str = ""
     compression: str = "lzf"
     chunk_frames: int = 16
@@ -130,7 +134,49 @@ def env_rigs(env_id: str) -> tuple[str, ...]:
 
 def env_kwargs_of(cfg: CollectConfig) -> dict[str, Any]:
     """The env arguments of a collection: ``env_kwargs`` plus the rig (for envs with named rigs)."""
-    return cfg.env_kwargs | ({"rig": cfg.rig} if cfg.rig != "train" else {})
+    extra: dict[str, Any] = {"rig": cfg.rig} if cfg.rig != "train" else {}
+    if cfg.rig_param:
+        extra["random_rig"] = rig_params(cfg.rig_param)
+    return cfg.env_kwargs | extra
+
+
+def rig_params(items: tuple[str, ...]) -> dict[str, Any]:
+    """``--rig-param``'s NAME=LO:HI / NAME=VALUE items as ``{name: [lo, hi]}`` / ``{name: value}``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            nums = [float(x) for x in value.split(":")] if sep else []
+        except ValueError:
+            nums = []
+        if not nums or len(nums) > 2:
+            raise TpilError(
+                f"--rig-param: expected NAME=LO:HI or NAME=VALUE (such as pitch=-60:-20), got {item!r}"
+            )
+        out[name.strip()] = nums if len(nums) == 2 else nums[0]
+    return out
+
+
+def _check_random_rig(cfg: CollectConfig) -> None:
+    """``--rig-param`` only with ``--rig random``, naming known parameters, and drawing cameras that see
+    the workspace (Panda's tray)."""
+    if cfg.rig_param and cfg.rig != "random":
+        raise TpilError(f"--rig-param: only --rig random has a distribution to set; got --rig {cfg.rig}")
+    if cfg.rig != "random":
+        return
+    from tpil.envs.panda.rigs import RandomRig  # only Panda has a random rig today
+
+    try:
+        dist = RandomRig.from_dict(rig_params(cfg.rig_param))
+    except (ValueError, TypeError) as e:
+        raise TpilError(f"--rig-param {e}") from None
+    blind = dist.blind_parameters()
+    if blind:
+        share = dist.seeing_share()
+        raise TpilError(
+            f"--rig-param {', '.join(blind)}: only {share:.0%} of the cameras this random rig draws see the "
+            "tray (at least 95% must); narrow the range back towards the default (docs/panda.md)"
+        )
 
 
 def rig_size(env_id: str, cfg: CollectConfig | None = None) -> int:
@@ -246,6 +292,7 @@ def validate(cfg: CollectConfig) -> str:
                 else "; its cameras are drawn anew for every trajectory"
             )
         )
+    _check_random_rig(cfg)
     n = rig_size(env_id, cfg)
     if not 1 <= cfg.views <= n:
         raise TpilError(f"--views must be between 1 and {n} (the cameras of {env_id}), got {cfg.views}")

@@ -1,15 +1,8 @@
 """``tpil/PandaPick-v0``: robot (arm and control), scene (desk, tray, object), env (task), expert (oracle)."""
 
-from tpil.envs.panda.env import (
-    FPV_CAMERA,
-    RIGS,
-    PandaPickEnv,
-    PandaState,
-    default_tpv_rig,
-    privileged_vector,
-    unseen_tpv_rig,
-)
+from tpil.envs.panda.env import FPV_CAMERA, PandaPickEnv, PandaState, privileged_vector
 from tpil.envs.panda.expert import PandaPickExpert
+from tpil.envs.panda.rigs import RIGS, RandomRig, default_tpv_rig, sees_tray, unseen_tpv_rig
 from tpil.envs.panda.robot import LIFT_SUCCESS, TRAY_CENTER, PandaRobot
 from tpil.envs.panda.scene import PandaScene
 
@@ -23,7 +16,9 @@ __all__ = [
     "PandaScene",
     "PandaState",
     "RIGS",
+    "RandomRig",
     "default_tpv_rig",
     "privileged_vector",
+    "sees_tray",
     "unseen_tpv_rig",
 ]

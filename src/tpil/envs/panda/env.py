@@ -31,7 +31,8 @@ from gymnasium import spaces
 
 from tpil.envs._quiet import pybullet as p
 from tpil.envs.base import MultiViewEnv
-from tpil.envs.cameras import CameraSpec, EgoCamera, TPVRig, ring_rig
+from tpil.envs.cameras import CameraSpec, EgoCamera, TPVRig
+from tpil.envs.panda.rigs import RIGS, RandomRig
 from tpil.envs.panda.robot import (
     LIFT_SUCCESS,
     OBJECT_HALF,
@@ -41,31 +42,6 @@ from tpil.envs.panda.robot import (
 )
 from tpil.envs.panda.scene import PandaScene
 from tpil.envs.sim import Sim
-
-
-def default_tpv_rig() -> tuple[CameraSpec, ...]:
-    """The 9 fixed third-person cameras shared by every trajectory: three rings of three around the tray."""
-    target = (0.45, 0.0, 0.12)
-    yaws = (30.0, 90.0, 150.0, 0.0, 60.0, 120.0, 180.0, 45.0, 135.0)
-    pitches = (-20.0, -25.0, -20.0, -35.0, -40.0, -40.0, -35.0, -60.0, -60.0)
-    distances = (1.05, 1.0, 1.05, 1.0, 0.95, 0.95, 1.0, 0.9, 0.9)
-    return ring_rig(target, yaws, pitches, distances)
-
-
-def unseen_tpv_rig() -> tuple[CameraSpec, ...]:
-    """9 cameras at poses the training rig does not have, for measuring generalisation to new views
-    (``--rig unseen``): yaws between the training ones and two outside its 0..180 degree half ring,
-    pitches shallower (-15) and steeper (-70) than any training camera's (-20..-60), distances nearer
-    (0.8 m) and farther (1.15 m) than its 0.9..1.05 m."""
-    target = (0.45, 0.0, 0.12)
-    yaws = (15.0, 75.0, 105.0, 165.0, -20.0, 200.0, 45.0, 135.0, 90.0)
-    pitches = (-30.0, -30.0, -30.0, -30.0, -15.0, -15.0, -50.0, -50.0, -70.0)
-    distances = (1.15, 0.85, 0.85, 1.15, 1.0, 1.0, 1.1, 1.1, 0.8)
-    return ring_rig(target, yaws, pitches, distances)
-
-
-RIGS = {"train": default_tpv_rig, "unseen": unseen_tpv_rig}
-
 
 FPV_CAMERA = EgoCamera(offset=(0.07, 0.0, 0.0), forward=(-0.18, 0.0, 1.0), up=(1.0, 0.0, 0.0), fov=80.0)
 
@@ -92,8 +68,12 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
         forces on 11 joints in [-0.5, 0.5]).
     :param image_size: side of the square FPV/TPV images in pixels (at least 16).
     :param tpv_cameras: the third-person rig; default: the named ``rig``.
-    :param rig: ``"train"`` (:func:`default_tpv_rig`, the cameras of the datasets models train on) or
-        ``"unseen"`` (:func:`unseen_tpv_rig`, 9 other poses, for testing generalisation to new views).
+    :param rig: ``"train"`` (:func:`~tpil.envs.panda.rigs.default_tpv_rig`, the cameras of the datasets
+        models train on), ``"unseen"`` (:func:`~tpil.envs.panda.rigs.unseen_tpv_rig`, 9 other poses, for
+        testing generalisation to new views) or ``"random"`` (9 poses drawn anew at every reset from
+        :class:`~tpil.envs.panda.rigs.RandomRig`).
+    :param random_rig: ``rig="random"``'s distribution, as :meth:`RandomRig.from_dict` takes it (default:
+        :class:`RandomRig`'s).
     :param max_steps: episode length; the episode is truncated after it.
     :param object_range: half-width in metres of the square, centred in the tray, where the object starts.
     :param ee_step: metres per step of end-effector motion at |action| = 1 (``"ee"`` mode).
@@ -108,11 +88,11 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 24}
-    tpv_rig: ClassVar[str] = "fixed"  # the same 9 cameras for every trajectory
+    tpv_rig: str = "fixed"  # the same 9 cameras for every trajectory; "per-trajectory" with rig="random"
     # demonstrations end 6 frames after the first success (lift >= 5 cm): the expert's lift is complete ~5
     # frames after it, so at most 2 of ~28 frames show the cube held still (a full 50-step episode had 22)
     demo_after_success: ClassVar[int | None] = 6
-    rigs: ClassVar[tuple[str, ...]] = tuple(RIGS)
+    rigs: ClassVar[tuple[str, ...]] = (*RIGS, "random")
 
     def __init__(
         self,
@@ -120,6 +100,7 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
         image_size: int = 64,
         tpv_cameras: tuple[CameraSpec, ...] | None = None,
         rig: str = "train",
+        random_rig: dict[str, Any] | None = None,
         max_steps: int = 40,
         object_range: float = 0.05,
         ee_step: float = 0.05,
@@ -137,9 +118,13 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
             raise ValueError(f"observation must be 'fpv' or 'state', got {observation!r}")
         self.observation = observation
         self.control = control
-        if rig not in RIGS:
-            raise ValueError(f"rig must be one of {', '.join(RIGS)}, got {rig!r}")
+        if rig not in self.rigs:
+            raise ValueError(f"rig must be one of {', '.join(self.rigs)}, got {rig!r}")
         self.rig_name = rig
+        self.random_rig = RandomRig.from_dict(random_rig or {}) if rig == "random" else None
+        if self.random_rig is not None and tpv_cameras is None:
+            self.tpv_rig = "per-trajectory"
+            tpv_cameras = self.random_rig.draw(np.random.default_rng(0))  # until the first reset draws
         self.tpv_cameras = RIGS[rig]() if tpv_cameras is None else tuple(tpv_cameras)
         self.object_range = float(object_range)
         self.ee_step = float(ee_step)
@@ -204,6 +189,10 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
         ee, _ = self.robot.ee_pose()
         self._start_progress(float(np.linalg.norm(ee - np.asarray(pos))))
         self._continuous = self._progress(self._distance())
+        if self.tpv_rig == "per-trajectory":  # drawn last: the object's pose is the fixed rigs' for a seed
+            assert self.random_rig is not None
+            self.tpv_cameras = self.random_rig.draw(self.np_random)
+            self.rig = TPVRig(self.tpv_cameras)
         state = self.state()
         return self._obs(state), self._info(state)
 
