@@ -67,6 +67,14 @@ def test_match_is_mean_l2_with_fpv_reference() -> None:
     assert ht.grad is not None and hf.grad is None
 
 
+def test_view_spread_by_hand() -> None:
+    # one group of two views, codes (0, 0) and (2, 0): the mean is (1, 0), each view 1 away
+    h = torch.tensor([[[0.0, 0.0], [2.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]]])  # a second group, identical views
+    assert losses.view_spread(h).item() == pytest.approx((1 + 1 + 0 + 0) / 4)
+    h3 = torch.tensor([[[3.0, 0.0], [0.0, 0.0], [0.0, 0.0]]])  # mean (1, 0): distances 2, 1, 1
+    assert losses.view_spread(h3).item() == pytest.approx(4 / 3)
+
+
 def test_reconstruction_is_mean_per_image_sse() -> None:
     r, x = torch.rand(3, 3, 4, 4), torch.rand(3, 3, 4, 4)
     expected = sum(float(((r[i] - x[i]) ** 2).sum()) for i in range(3)) / 3

@@ -91,6 +91,37 @@ def test_camera_jitter_moves_each_group_as_one_camera(tiny_dataset: Path) -> Non
     assert no_views.h_tpv.shape[0] == 0 and no_views.fpv.shape == a.fpv.shape
 
 
+def test_color_image_by_hand() -> None:
+    from tpil.data.samplers import color_image
+
+    f = np.array([[[100, 50, 200], [20, 40, 60]]], dtype=np.uint8)  # (1, 2, 3): two pixels
+    np.testing.assert_array_equal(color_image(f, 1.0, 1.0, 1.0), f)
+    np.testing.assert_array_equal(color_image(f, 0.5, 1.0, 1.0), [[[50, 25, 100], [10, 20, 30]]])
+    grey = color_image(f, 1.0, 1.0, 0.0)  # saturation 0: each pixel its luma, 0.299 r + 0.587 g + 0.114 b
+    np.testing.assert_array_equal(grey[0, :, 0], [82, 36])  # 29.9 + 29.35 + 22.8 = 82.05; 35.8
+    assert np.all(grey[..., 0] == grey[..., 2])
+    flat = color_image(f, 1.0, 0.0, 1.0)  # contrast 0: every pixel the frame's mean luma (59.0)
+    np.testing.assert_array_equal(flat, np.full_like(f, 59))
+
+
+def test_color_jitter_recolours_each_view_on_its_own(tiny_dataset: Path) -> None:
+    from tpil.data.samplers import color_image
+
+    with open_dataset(tiny_dataset) as ds:
+        store = FrameStore.load(ds, "train")
+    kw = {"groups": 3, "k": 6, "xi": 3, "h_groups": 2, "h_views": 3, "seed": 4}
+    a, b = MultiViewSampler(store, **kw).sample(), MultiViewSampler(store, **kw, color=0.4).sample()
+    np.testing.assert_array_equal(a.t, b.t)  # same draws: the factors come after everything else
+    ratios = []
+    for g in range(3):  # one brightness factor per group: the recoloured frames' grey level moves as one
+        lit = a.tpv[g].astype(float).mean(axis=(1, 2, 3)), b.tpv[g].astype(float).mean(axis=(1, 2, 3))
+        ratios.append(lit[1] / lit[0])
+        assert np.ptp(ratios[-1]) < 0.05, ratios[-1]
+    assert np.ptp([r.mean() for r in ratios]) > 0.02  # and another one for another group (view)
+    assert not np.array_equal(a.h_tpv[0, 0], b.h_tpv[0, 0])
+    assert color_image(a.fpv, 1.0, 1.0, 1.0).dtype == np.uint8
+
+
 def test_permutation_never_touches_the_fpv_branch(tiny_dataset: Path) -> None:
     """beta * L_permute alone (alpha = 0, no recon) trains only the TPV auto-encoder."""
     cfg = tiny_cfg(tiny_dataset, Path("unused"), alpha=0.0, recon=False)
@@ -109,6 +140,21 @@ def test_permutation_never_touches_the_fpv_branch(tiny_dataset: Path) -> None:
     assert any(
         g is not None and float(g.abs().sum()) > 0 for n, g in grads.items() if n.startswith("dec_tpv")
     )
+
+
+def test_view_match_adds_its_weighted_spread(tiny_dataset: Path) -> None:
+    with open_dataset(tiny_dataset) as ds:
+        store = FrameStore.load(ds, "train")
+    out = {}
+    for w in (0.0, 2.0):
+        cfg = tiny_cfg(tiny_dataset, Path("unused"), view_match=w)
+        torch.manual_seed(0)
+        model = build(cfg.model_spec(32))
+        sampler = MultiViewSampler(store, 2, 4, 2, h_groups=2, h_views=3, seed=0)
+        out[w] = dual_ae_objective(model, sampler.sample(), cfg, torch.Generator().manual_seed(0))
+    (l0, m0), (l2, m2) = out[0.0], out[2.0]
+    assert "loss/view_spread" not in m0 and m2["loss/view_spread"] > 0
+    assert l2.item() == pytest.approx(l0.item() + 2.0 * m2["loss/view_spread"], rel=1e-5)
 
 
 def test_tc_only_trains_no_decoder(tiny_dataset: Path) -> None:

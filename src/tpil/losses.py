@@ -75,6 +75,12 @@ def match(h_tpv: torch.Tensor, h_fpv: torch.Tensor) -> torch.Tensor:
     return (h_tpv - h_fpv.detach()).norm(dim=1).mean()
 
 
+def view_spread(h: torch.Tensor) -> torch.Tensor:
+    """``E ||h_i - mean_j h_j||_2`` over the M views of each group: (G, M, D) -> scalar, the mean L2
+    distance of a view's code from its group's mean code (0 when every camera gives the same code)."""
+    return (h - h.mean(dim=1, keepdim=True)).norm(dim=-1).mean()
+
+
 @fp32
 def reconstruction(recon: torch.Tensor, target: torch.Tensor, per_pixel: bool = False) -> torch.Tensor:
     """``E_x sum (G(F(x)) - x)^2``: (B, C, H, W) x2 -> mean over B of the per-image sum of squared errors.

@@ -142,6 +142,17 @@ def shift_image(frames: np.ndarray, dy: int, dx: int) -> np.ndarray:
     return padded[..., y0 : y0 + h, x0 : x0 + w, :]
 
 
+def color_image(frames: np.ndarray, brightness: float, contrast: float, saturation: float) -> np.ndarray:
+    """(..., H, W, 3) uint8 frames with their brightness scaled, their contrast about the mean grey of
+    each frame and their saturation about each pixel's grey, by the given factors (1: unchanged)."""
+    x = frames.astype(np.float32)
+    grey = x @ np.array([0.299, 0.587, 0.114], dtype=np.float32)  # ITU-R 601 luma
+    x = grey[..., None] + saturation * (x - grey[..., None])
+    mean = grey.mean(axis=(-2, -1), keepdims=True)[..., None]
+    x = mean + contrast * (x - mean)
+    return np.clip(np.rint(brightness * x), 0, 255).astype(np.uint8)
+
+
 class MultiViewSampler:
     """Draws :class:`Batch` es from a :class:`FrameStore` with its own seeded generator.
 
@@ -152,6 +163,10 @@ class MultiViewSampler:
         frames move by one random (dy, dx) in [-shift, shift] (edge pixels repeated), as if its camera
         had been moved a little; each view of a view group moves on its own (a different viewpoint).
         Drawn after everything else, so ``shift=0`` draws exactly the batches it always did.
+    :param color: colour-jitter augmentation, 0 (off) or the largest relative change: every group's K
+        frames (and each view of a view group on its own) get one brightness, contrast and saturation
+        factor, each uniform in [1 - color, 1 + color], as if filmed by another camera. Drawn after the
+        shift.
     """
 
     def __init__(
@@ -165,9 +180,12 @@ class MultiViewSampler:
         h_views: int = 2,
         seed: int = 0,
         shift: int = 0,
+        color: float = 0.0,
     ) -> None:
         if shift < 0:
             raise ValueError("shift must be >= 0")
+        if not 0.0 <= color < 1.0:
+            raise ValueError("color must be in [0, 1)")
         if k < 2 or k % 2:
             raise ValueError("k must be even and at least 2")
         if store.min_length < k:
@@ -180,6 +198,7 @@ class MultiViewSampler:
         self.store, self.groups, self.k, self.xi = store, groups, k, xi
         self.pos_window, self.h_groups, self.h_views = pos_window, h_groups, h_views
         self.shift = int(shift)
+        self.color = float(color)
         self.rng = np.random.default_rng(seed)
 
     def _timesteps(self, length: int) -> np.ndarray:
@@ -223,6 +242,9 @@ class MultiViewSampler:
         if self.shift:
             fpv, tpv = self._jitter(fpv), self._jitter(tpv)  # one offset per group
             h_tpv = self._jitter(h_tpv.reshape(g2 * m, 1, *h_tpv.shape[2:])).reshape(h_tpv.shape)  # per view
+        if self.color:
+            fpv, tpv = self._recolor(fpv), self._recolor(tpv)
+            h_tpv = self._recolor(h_tpv.reshape(g2 * m, 1, *h_tpv.shape[2:])).reshape(h_tpv.shape)
         return Batch(fpv, tpv, t, view, traj, neg_mask, positive, h_tpv, h_view)
 
     def _jitter(self, frames: np.ndarray) -> np.ndarray:
@@ -231,6 +253,15 @@ class MultiViewSampler:
         if len(frames) == 0:  # no view groups (TCN)
             return frames
         return np.stack([shift_image(f, dy, dx) for f, (dy, dx) in zip(frames, offsets, strict=True)])
+
+    def _recolor(self, frames: np.ndarray) -> np.ndarray:
+        """(N, K, H, W, 3): the K frames of row n with row n's random colour factors."""
+        factors = self.rng.uniform(1.0 - self.color, 1.0 + self.color, size=(len(frames), 3))
+        return (
+            np.stack([color_image(f, *fac) for f, fac in zip(frames, factors, strict=True)])
+            if len(frames)
+            else frames
+        )
 
     def state(self) -> dict[str, Any]:
         return dict(self.rng.bit_generator.state)

@@ -37,6 +37,9 @@ class TrainConfig:
     :param tau: scale of the cosine in the critic (CMC's temperature 0.1 = scale 10).
     :param margin: triplet margin for TCN on unit-norm embeddings.
     :param alpha: weight of ``L_tc``. :param beta: weight of ``L_permute``.
+    :param view_match: weight of a penalty on camera information in ``h``: the mean distance of each
+        view's state code from the mean code of its view group (one instant, ``h_views`` cameras); 0: off
+        (the paper has none). Needs the view groups (``v_dim`` > 0, ``permute`` not ``none``).
     :param recon: include ``L_recon`` (Table II: off in "L_tc + L_permute").
     :param permute: ``permute`` (the paper's), ``vmatch`` (Table II ablation) or ``none``.
     :param pixel_scale: ``pixel`` (default): L_recon and L_permute per pixel value (MSE and RMSE);
@@ -44,6 +47,8 @@ class TrainConfig:
         64x64 that recon term swamps L_tc: docs/representation.md).
     :param shift: camera-jitter augmentation in pixels (0: off, the paper has none); see
         :class:`~tpil.data.samplers.MultiViewSampler`. Against overfitting few trajectories.
+    :param color: colour-jitter augmentation, the largest relative change of brightness, contrast and
+        saturation, drawn per view (0: off, the paper has none).
     :param seed: seeds the weights, the sampler and the permutations.
     :param eval_every: steps between alignment evaluations during training (TensorBoard, the run's
         ``history``): on ``val_data`` when given, else on the test split.
@@ -81,10 +86,12 @@ class TrainConfig:
     margin: float = 0.2
     alpha: float = 1.0
     beta: float = 1.0
+    view_match: float = 0.0
     recon: bool = True
     permute: str = "permute"
     pixel_scale: str = "pixel"
     shift: int = 0
+    color: float = 0.0
     seed: int = 0
     eval_every: int = 250
     val_data: str = ""
@@ -135,6 +142,10 @@ class TrainConfig:
         for name in ("margin", "alpha", "beta"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise TpilError(f"--{name} must be a number >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.view_match < math.inf:  # False for NaN too
+            raise TpilError(f"--view-match must be 0 (off) or a positive weight, got {self.view_match}")
+        if not 0.0 <= self.color < 1.0:  # False for NaN too
+            raise TpilError(f"--color must be in [0, 1) (0: off), got {self.color}")
         if self.shift < 0:
             raise TpilError(f"--shift must be 0 (off) or a positive number of pixels, got {self.shift}")
 

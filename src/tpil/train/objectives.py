@@ -83,6 +83,10 @@ def dual_ae_objective(
         targets.append(x_h)
     l_recon = losses.reconstruction(torch.cat(recons), torch.cat(targets), per_pixel) if cfg.recon else zero
     total = cfg.alpha * l_tc + cfg.beta * l_perm + l_recon
+    if use_h and cfg.view_match:  # the h of one instant from M cameras pulled together
+        l_vs = losses.view_spread(h_h.reshape(*b.h_tpv.shape[:2], -1))
+        total = total + cfg.view_match * l_vs
+        m["loss/view_spread"] = l_vs.item()
     m |= {"loss/tc": l_tc.item(), "loss/permute": l_perm.item(), "loss/recon": l_recon.item()}
     m["loss/total"] = total.item()
     return total, m

@@ -207,6 +207,7 @@ def _sampler(cfg: TrainConfig, store: FrameStore) -> MultiViewSampler:
         h_views=max(2, min(cfg.h_views, store.num_views)),
         seed=cfg.seed,
         shift=cfg.shift,
+        color=cfg.color,
     )
 
 
