@@ -68,11 +68,13 @@ def test_match_is_mean_l2_with_fpv_reference() -> None:
 
 
 def test_view_spread_by_hand() -> None:
-    # one group of two views, codes (0, 0) and (2, 0): the mean is (1, 0), each view 1 away
-    h = torch.tensor([[[0.0, 0.0], [2.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]]])  # a second group, identical views
-    assert losses.view_spread(h).item() == pytest.approx((1 + 1 + 0 + 0) / 4)
-    h3 = torch.tensor([[[3.0, 0.0], [0.0, 0.0], [0.0, 0.0]]])  # mean (1, 0): distances 2, 1, 1
-    assert losses.view_spread(h3).item() == pytest.approx(4 / 3)
+    # one group of two views with unit codes (1, 0) and (0, 1): the mean is (0.5, 0.5), each view
+    # sqrt(0.5) away; a second group whose views point the same way (lengths 1 and 5) spreads 0
+    h = torch.tensor([[[1.0, 0.0], [0.0, 3.0]], [[0.6, 0.8], [3.0, 4.0]]])
+    assert losses.view_spread(h).item() == pytest.approx((2 * 0.5**0.5 + 0 + 0) / 4)
+    h3 = torch.tensor([[[2.0, 0.0], [-1.0, 0.0], [-1.0, 0.0]]])  # units 1, -1, -1: mean -1/3: 4/3, 2/3, 2/3
+    assert losses.view_spread(h3).item() == pytest.approx(8 / 9)
+    assert losses.view_spread(0.01 * h3).item() == pytest.approx(8 / 9)  # scale-free
 
 
 def test_reconstruction_is_mean_per_image_sse() -> None:

@@ -76,9 +76,11 @@ def match(h_tpv: torch.Tensor, h_fpv: torch.Tensor) -> torch.Tensor:
 
 
 def view_spread(h: torch.Tensor) -> torch.Tensor:
-    """``E ||h_i - mean_j h_j||_2`` over the M views of each group: (G, M, D) -> scalar, the mean L2
-    distance of a view's code from its group's mean code (0 when every camera gives the same code)."""
-    return (h - h.mean(dim=1, keepdim=True)).norm(dim=-1).mean()
+    """``E ||u_i - mean_j u_j||_2`` over the M views of each group, ``u = h / ||h||``: (G, M, D) -> scalar,
+    the mean distance of a view's unit code from its group's mean (0 when every camera gives the same
+    direction; on unit codes, so that shrinking ``h`` cannot lower it: the critic is a cosine)."""
+    u = torch.nn.functional.normalize(h, dim=-1)
+    return (u - u.mean(dim=1, keepdim=True)).norm(dim=-1).mean()
 
 
 @fp32
