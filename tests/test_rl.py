@@ -252,6 +252,30 @@ def test_demo_view_all_averages_every_cameras_unit_codes(tiny_dataset: Path, tmp
     np.testing.assert_allclose(unit(one["h"]), per_view[1], atol=1e-6)
 
 
+def test_imitate_takes_its_demonstration_from_another_rig(tiny_dataset: Path, tmp_path: Path) -> None:
+    """``--data``: the same trajectories filmed by other cameras give the demonstration."""
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.data.dataset import open_dataset
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import _encoders_and_demo
+    from tpil.train import TrainConfig, train
+
+    other = tmp_path / "random-rig.h5"
+    collect(CollectConfig(trajectories=5, views=3, size=32, out=str(other), workers=1, rig="random",
+                          env_kwargs={"max_steps": 12}), progress=False)  # fmt: skip
+    run = tmp_path / "rep"
+    train(TrainConfig(data=str(tiny_dataset), out=str(run), steps=1, k=4, xi=2, groups=1, h_groups=1,
+                      h_views=2, width=4), progress=False)  # fmt: skip
+    _, own = _encoders_and_demo(ImitateConfig(run=str(run), demo_view="1"))
+    _, moved = _encoders_and_demo(ImitateConfig(run=str(run), demo_view="1", data=str(other)))
+    assert own["name"] == moved["name"]  # the same seeded split
+    with open_dataset(other) as ds:
+        np.testing.assert_array_equal(moved["frames"], ds[moved["name"]].tpv[1])
+    assert not np.array_equal(own["frames"], moved["frames"])
+    assert not np.allclose(own["h"], moved["h"])
+    np.testing.assert_array_equal(own["held_out_fpv"][0], moved["held_out_fpv"][0])  # the FPV is the same
+
+
 def test_cosine_and_progress_rewards_by_hand() -> None:
     demo = np.array([[0.0, 10.0], [10.0, 10.0], [30.0, 10.0]], dtype=np.float32)
     h = np.array([[5.0, 10.0], [40.0, 10.0], [0.0, 10.0], [15.0, 10.0]], dtype=np.float32)

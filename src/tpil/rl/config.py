@@ -57,6 +57,9 @@ class ImitateConfig:
     :param demo_traj: test-split trajectory used as the demonstration (default: the first).
     :param demo_view: TPV view of the demonstration (``tpv``): a camera index, or ``all`` to average the
         codes of every camera per timestep.
+    :param data: dataset to take the demonstration from (default: the run's; it must be of the run's
+        env): for example the same trajectories filmed by cameras the representation never saw
+        (``tpil collect panda --rig unseen``).
     :param preset: ``default`` (the best recipe measured: the progress reward, a 64-64 policy) or ``paper``
         (the paper's thresholded time-indexed reward and an MLP as wide as its input); ``--reward`` and
         ``--policy-width`` override it.
@@ -105,6 +108,7 @@ class ImitateConfig:
     out: str | None = None
     demo_traj: str | None = None
     demo_view: str = "0"
+    data: str | None = None
     preset: str = "default"
     reward: str | None = None
     obs: str = "h"

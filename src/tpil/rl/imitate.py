@@ -35,7 +35,7 @@ def _encoders_and_demo(cfg: ImitateConfig) -> tuple[Encoders, dict[str, Any]]:
     enc = Encoders(cfg.run, cfg.device)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
-    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view)
+    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
     return enc, demo
 
 
@@ -47,6 +47,7 @@ def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None,
         "demo": cfg.demo,
         "demo_traj": demo["name"],
         "demo_view": cfg.demo_view if cfg.demo == "tpv" else None,
+        "demo_data": cfg.data,
         "xi_r": xi_r,
         "xi_quantile": cfg.xi_quantile if cfg.reward in THRESHOLDED and cfg.xi_r is None else None,
         "reward": cfg.reward,
@@ -69,7 +70,7 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
         return None
     rc = RewardCheckConfig(
         run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, reward=cfg.reward,
-        episodes=cfg.check_episodes, xi_r=xi_r, episode_length=cfg.episode_length,
+        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, episode_length=cfg.episode_length,
         terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma, device=cfg.device,
     )  # fmt: skip
     s = reward_check(rc, enc, demo)
