@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 
 from tpil.errors import TpilError
-from tpil.reproduce.command import ReproduceCommand
+from tpil.reproduce.command import ReproduceConfig
 from tpil.reproduce.markdown import format_markdown
-from tpil.reproduce.representation import ReproduceConfig, reproduce
+from tpil.reproduce.representation import reproduce
 from tpil.reproduce.rows import PAPER_TABLE1
 
-TINY = (("k", 4), ("xi", 2), ("groups", 2), ("h_groups", 2), ("h_views", 2), ("width", 4))
+TINY = ("k=4", "xi=2", "groups=2", "h_groups=2", "h_views=2", "width=4")  # --set, for every representation
 
 
 def test_table1_runs_every_row_with_the_same_budget(tiny_dataset: Path, tmp_path: Path) -> None:
     cfg = ReproduceConfig(
-        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, set=TINY
     )
     summary = reproduce(cfg)
     rows = {r["row"]: r for r in summary["rows"]}
@@ -38,6 +38,8 @@ def test_table1_runs_every_row_with_the_same_budget(tiny_dataset: Path, tmp_path
 def test_bad_table(tiny_dataset: Path, tmp_path: Path) -> None:
     with pytest.raises(TpilError, match="--table"):
         reproduce(ReproduceConfig(table="9", data=str(tiny_dataset), out=str(tmp_path)))
+    with pytest.raises(TpilError, match="--table must be 1 or 2"):  # not a representation table
+        reproduce(ReproduceConfig(table="3", data=str(tiny_dataset), out=str(tmp_path)))
     with pytest.raises(TpilError, match="--data"):
         reproduce(ReproduceConfig(table="1", data=str(tmp_path / "none.h5"), out=str(tmp_path)))
 
@@ -70,13 +72,13 @@ def test_ppo_episodes_last_the_env_episode_or_the_demo() -> None:
 
 
 def test_imitation_tables_resume_row_by_row(tiny_dataset: Path, tmp_path: Path) -> None:
-    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.imitation import reproduce_imitation
     from tpil.reproduce.markdown import format_imitation_table
 
-    cfg = ImitationTableConfig(
-        table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0, 1),
+    cfg = ReproduceConfig(
+        table="3", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, ppo_steps=64, seeds=(0, 1),
         rows=("random", "ours-tpv"), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
-        overrides=TINY,
+        set=TINY,
     )  # fmt: skip
     summary = reproduce_imitation(cfg)
     rows = {r["slug"]: r for r in summary["rows"]}
@@ -105,12 +107,12 @@ def test_imitation_table_keeps_seeds_whose_run_folders_are_gone(tiny_dataset: Pa
     import shutil
     from dataclasses import replace
 
-    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.imitation import reproduce_imitation
 
-    cfg = ImitationTableConfig(
-        table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0,),
+    cfg = ReproduceConfig(
+        table="3", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, ppo_steps=64, seeds=(0,),
         rows=("random", "ours-tpv"), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
-        overrides=TINY,
+        set=TINY,
     )  # fmt: skip
     first = {r["slug"]: r for r in reproduce_imitation(cfg)["rows"]}
     seed0 = first["ours-tpv"]["seed_results"]["0"]
@@ -143,12 +145,12 @@ def test_ceiling_row_reads_the_ladders_record_when_its_runs_are_gone(
     import shutil
     from dataclasses import replace
 
-    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.imitation import reproduce_imitation
 
-    cfg = ImitationTableConfig(
-        table="ladder", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=64, seeds=(0,),
-        rows=("b-ours-h-w64",), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
-        overrides=TINY,
+    cfg = ReproduceConfig(
+        table="ladder", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, ppo_steps=64,
+        seeds=(0,), rows=("b-ours-h-w64",), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2,
+        final_episodes=4, set=TINY,
     )  # fmt: skip
     ladder = reproduce_imitation(cfg)["rows"][0]
     shutil.rmtree(tmp_path / "tableladder")
@@ -162,14 +164,14 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
     from dataclasses import replace
 
     from tpil.data.dataset import open_dataset
-    from tpil.reproduce.imitation import ImitationTableConfig, reproduce_imitation
+    from tpil.reproduce.imitation import reproduce_imitation
     from tpil.reproduce.markdown import format_imitation_table
     from tpil.viz.reward import plot_fig5
 
-    cfg = ImitationTableConfig(
-        table="fig5", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1, ppo_steps=32, seeds=(0,),
-        fig5_trajectories=(2, 4), n_envs=2, vec="dummy", eval_every=32, eval_episodes=2, final_episodes=2,
-        overrides=TINY,
+    cfg = ReproduceConfig(
+        table="fig5", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, ppo_steps=32,
+        seeds=(0,), fig5_trajectories=(2, 4), n_envs=2, vec="dummy", eval_every=32, eval_episodes=2,
+        final_episodes=2, set=TINY,
     )  # fmt: skip
     first = reproduce_imitation(replace(cfg, fig5_trajectories=(4,)))
     assert [p["train_trajectories"] for p in first["points"]] == [4]
@@ -224,7 +226,7 @@ def test_table1_resumes_row_by_row(
     tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     cfg = ReproduceConfig(
-        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, set=TINY
     )
     first = reproduce(cfg)
     marker = tmp_path / "table1" / "ours_8d_v-s0" / "model.safetensors"
@@ -247,7 +249,7 @@ def test_table1_keeps_each_seed_so_deleted_runs_are_not_retrained(
     import shutil
 
     cfg = ReproduceConfig(
-        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0, 1), jobs=1, overrides=TINY
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0, 1), jobs=1, set=TINY
     )
     seen = []  # the table on disk after each (row, seed): written as it goes
     first = reproduce(
@@ -271,13 +273,13 @@ def test_table2_full_loss_is_read_from_table1s_record_of_the_same_run(
     import shutil
 
     one = ReproduceConfig(
-        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+        table="1", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, set=TINY
     )
     t1 = reproduce(one)
     shutil.rmtree(tmp_path / "table1")  # only the JSON records are left
     capsys.readouterr()
     t2 = reproduce(ReproduceConfig(
-        table="2", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, overrides=TINY
+        table="2", data=str(tiny_dataset), out=str(tmp_path), steps=2, seeds=(0,), jobs=1, set=TINY
     ))  # fmt: skip
     out = capsys.readouterr().out
     assert out.count("(recorded by another table)") == 1  # the full loss is Table I's ours 8-d v
@@ -333,13 +335,13 @@ def test_ladder_table_reads_its_curve_at_fifths_of_the_budget() -> None:
 
 
 def test_wider_policy_rows_sit_beside_the_papers_row_of_the_same_name() -> None:
-    from tpil.reproduce.imitation import ImitationTableConfig, _summary, seed_record
+    from tpil.reproduce.imitation import _summary, seed_record
     from tpil.reproduce.rows import table3_rows
 
     rows = table3_rows("progress", 64)
     one = seed_record({"success_rate": 0.4, "continuous_reward_mean": 50.0})
     results = {r.slug: {0: one} for r in rows}
-    cfg = ImitationTableConfig(table="3", data="-")
+    cfg = ReproduceConfig(table="3", data="-")
     by_slug = {r["slug"]: r["paper"] for r in _summary(cfg, "blockworld", rows, results, 0.0)["rows"]}
     assert by_slug["ours-tpv-w64"] == [0.52, 21.9, 10.5]  # the Minecraft column
     assert by_slug["tcn-single-fpv-w64"] == [0.12, 12.6, 8.33]
@@ -363,7 +365,7 @@ def test_table1_adds_the_unseen_cameras_and_the_probes(
                           test_fraction=0.0, seed=50, env_kwargs={"max_steps": 12}),
             progress=False)  # fmt: skip
     cfg = ReproduceConfig(table="1", data=str(tiny_dataset), out=str(tmp_path / "res"), steps=2, seeds=(0,),
-                          jobs=1, overrides=TINY, unseen=str(unseen))  # fmt: skip
+                          jobs=1, set=TINY, unseen_data=str(unseen))  # fmt: skip
     summary = reproduce(cfg)
     rows = {r["row"]: r for r in summary["rows"]}
     with open_dataset(unseen) as ds:
@@ -390,13 +392,13 @@ def test_table1_adds_the_unseen_cameras_and_the_probes(
     ).stat().st_mtime_ns == stamp
     assert json.dumps(again["rows"]) == json.dumps(summary["rows"])  # read back (NaN != NaN in ==)
     with pytest.raises(TpilError, match="--unseen-data"):
-        _ = ReproduceCommand(table="1", unseen_data=str(tmp_path / "nope.h5")).unseen_path
+        _ = ReproduceConfig(table="1", unseen_data=str(tmp_path / "nope.h5")).unseen_path
 
 
 def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
     from tpil.reproduce.plan import plan, table3_plan
 
-    cmd = ReproduceCommand(all=True)
+    cmd = ReproduceConfig(all=True)
     assert table3_plan(cmd) == [
         (0, ("random", "tcn-single-fpv", "ours-fpv", "tcn-multi-tpv", "ours-tpv")),
         (64, ("ceiling-ours-w64", "tcn-single-fpv-progress-w64", "ours-fpv-progress-w64",
@@ -406,12 +408,12 @@ def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
     assert stages["table 3, paper policy"] + stages["table 3, 64-64 policy"] == 10 * 3
     assert stages["table 1"] == 15 and stages["table 2"] == 21 and stages["ladder"] == 15
     assert stages["fig5"] == 4 and "fig5" not in plan(cmd, "blockworld")  # one seed per count
-    both = ReproduceCommand(all=True, steps=3000, imitation_steps=1500)
+    both = ReproduceConfig(all=True, steps=3000, imitation_steps=1500)
     assert (both.rep_steps, both.imitation_rep_steps) == (3000, 1500)
-    assert ReproduceCommand(all=True, steps=3000).imitation_rep_steps == 3000  # one budget unless told
+    assert ReproduceConfig(all=True, steps=3000).imitation_rep_steps == 3000  # one budget unless told
     with pytest.raises(TpilError, match="--imitation-steps"):
-        ReproduceCommand(all=True, imitation_steps=0)
-    cosine = table3_plan(ReproduceCommand(all=True, best_reward="cosine"))[1][1]
+        ReproduceConfig(all=True, imitation_steps=0)
+    cosine = table3_plan(ReproduceConfig(all=True, best_reward="cosine"))[1][1]
     assert "ours-tpv-cosine-w64" in cosine and not any("progress" in s for s in cosine)
 
 
@@ -421,17 +423,17 @@ def test_plan_says_what_is_recorded_and_runs_nothing(
     from tpil.reproduce.plan import show_plan
 
     out = tmp_path / "res"
-    cmd = ReproduceCommand(all=True, data=str(tiny_dataset), out=str(out), steps=2, seeds=(0,),
-                           fig5_data=str(tiny_dataset), fig5_trajectories=(2,))  # fmt: skip
-    before = show_plan(cmd, TINY)
+    cmd = ReproduceConfig(all=True, data=str(tiny_dataset), out=str(out), steps=2, seeds=(0,),
+                          fig5_data=str(tiny_dataset), fig5_trajectories=(2,), set=TINY)  # fmt: skip
+    before = show_plan(cmd)
     assert not out.exists()  # nothing trained, nothing written
     assert before["panda, table 1"] == {"rows": 5, "to_run": 5}
     assert before["panda, ladder"] == {"rows": 5, "to_run": 5}
     printed = capsys.readouterr().out
     assert "panda, table 1: 0 of 5 recorded; to run: multi-view TCN (1 seed), ours 0-d v (1 seed)" in printed
     reproduce(ReproduceConfig(table="1", data=str(tiny_dataset), out=str(out), steps=2, seeds=(0,), jobs=1,
-                              overrides=TINY))  # fmt: skip
-    after = show_plan(cmd, TINY)
+                              set=TINY))  # fmt: skip
+    after = show_plan(cmd)
     assert after["panda, table 1"]["to_run"] == 0
     assert after["panda, table 2"] == {"rows": 7, "to_run": 6}  # the full loss is Table I's ours 8-d v
 
@@ -440,16 +442,15 @@ def test_imitation_representations_train_in_fp32_even_where_bf16_is_the_default(
     tiny_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Table III's representations are fp32 NCHW on any CPU (imitation from bf16 ones failed once)."""
-    from tpil.reproduce.imitation import ImitationTableConfig, representation
+    from tpil.reproduce.imitation import representation
     from tpil.train import config as config_mod
 
     monkeypatch.setattr(config_mod, "native_bf16", lambda device: True)
     monkeypatch.setattr(config_mod, "fast_channels_last", lambda device: True)
-    cfg = ImitationTableConfig(table="3", data=str(tiny_dataset), out=str(tmp_path), rep_steps=1,
-                               overrides=TINY)  # fmt: skip
+    cfg = ReproduceConfig(table="3", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, set=TINY)
     saved = json.loads((Path(representation(cfg, "ours")) / "config.json").read_text())["train"]
     assert (saved["precision"], saved["channels_last"]) == ("fp32", "off")
-    wide = ImitationTableConfig(table="3", data=str(tiny_dataset), out=str(tmp_path / "b"), rep_steps=1,
-                                overrides=(*TINY, ("precision", "bf16")))  # fmt: skip
+    wide = ReproduceConfig(table="3", data=str(tiny_dataset), out=str(tmp_path / "b"), imitation_steps=1,
+                           set=(*TINY, "precision=bf16"))  # fmt: skip
     saved = json.loads((Path(representation(wide, "ours")) / "config.json").read_text())["train"]
     assert saved["precision"] == "bf16"  # an explicit --set still wins

@@ -14,7 +14,8 @@ from scipy.stats import spearmanr
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
-from tpil.reproduce.demos import DemosTableConfig, summarise
+from tpil.reproduce.command import ReproduceConfig
+from tpil.reproduce.demos import summarise
 from tpil.reproduce.markdown import format_demos_table
 
 
@@ -55,7 +56,8 @@ def test_the_table_by_hand(tmp_path: Path) -> None:
     _fake_run(
         folder, "ours-tpv", "ours", "a", "traj_0009", 1.0, 1.0, 1.0, steps=7
     )  # another budget: not counted
-    cfg = DemosTableConfig(datasets=("a.h5", "b.h5"), out=str(tmp_path), demos=2, rep_steps=50, ppo_steps=100)
+    cfg = ReproduceConfig(table="demos", data="a.h5", demo_data=("b.h5",), out=str(tmp_path), demos=2,
+                          imitation_steps=50, ppo_steps=100, seeds=(0,))  # fmt: skip
     s = summarise(cfg, 0.0)
     rows = {r["slug"]: r for r in s["rows"]}
     r = rows["ours-tpv"]
@@ -82,9 +84,9 @@ def test_the_table_by_hand(tmp_path: Path) -> None:
 
 def test_bad_table_settings_are_refused() -> None:
     with pytest.raises(TpilError, match="--demos must be at least 1"):
-        DemosTableConfig(datasets=("a.h5",), demos=0)
+        ReproduceConfig(table="demos", data="a.h5", demos=0)
     with pytest.raises(TpilError, match="--rows: unknown"):
-        DemosTableConfig(datasets=("a.h5",), rows=("ours-tpv-w64",))
+        ReproduceConfig(table="demos", data="a.h5", rows=("ours-tpv-w64",))
 
 
 @pytest.mark.slow
@@ -92,10 +94,10 @@ def test_demos_table_end_to_end(tiny_dataset: Path, tmp_path: Path) -> None:
     """Two tiny runs (ours third-person from the tiny set's one test trajectory), then --plan says so."""
     from tpil.reproduce.demos import reproduce_demos
 
-    cfg = DemosTableConfig(datasets=(str(tiny_dataset),), out=str(tmp_path), demos=1, rep_steps=2,
-                           ppo_steps=64, rows=("ours-tpv",), n_envs=2, eval_episodes=2, final_episodes=2,
-                           overrides=(("k", 4), ("xi", 2), ("groups", 1), ("h_groups", 1), ("h_views", 2),
-                                      ("width", 4)))  # fmt: skip
+    cfg = ReproduceConfig(table="demos", data=str(tiny_dataset), out=str(tmp_path), demos=1,
+                          imitation_steps=2, ppo_steps=64, seeds=(0,), rows=("ours-tpv",), n_envs=2,
+                          eval_episodes=2, final_episodes=2,
+                          set=("k=4", "xi=2", "groups=1", "h_groups=1", "h_views=2", "width=4"))  # fmt: skip
     s = reproduce_demos(cfg)
     (row,) = s["rows"]
     assert row["slug"] == "ours-tpv" and row["n"] == 1 and row["demos"][0]["traj"] == "traj_0002"
@@ -117,7 +119,8 @@ def test_the_report_shows_the_demos_table(tmp_path: Path) -> None:
     folder = tmp_path / "demos"
     for traj, s in (("traj_0001", 0.75), ("traj_0002", 0.25)):
         _fake_run(folder, "ours-tpv", "ours", "a", traj, s, s, 0.95)
-    cfg = DemosTableConfig(datasets=("a.h5",), out=str(tmp_path), demos=2, rep_steps=50, ppo_steps=100)
+    cfg = ReproduceConfig(table="demos", data="a.h5", out=str(tmp_path), demos=2, imitation_steps=50,
+                          ppo_steps=100, seeds=(0,))  # fmt: skip
     ckpt.write_json(tmp_path / "demos.json", summarise(cfg, 0.0))
     r = build_report(ReportConfig(str(tmp_path)))
     page = Path(r["path"]).read_text()

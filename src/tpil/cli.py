@@ -55,7 +55,7 @@ COMMANDS: dict[str, Command] = {
                        "PPO from one demonstration with the embedding reward", ("run",)),
     "reward-check": Command("tpil.rl.config:RewardCheckConfig", "tpil.viz.reward:run_reward_check",
                             "score expert, noisy and random rollouts with the learned reward", ("run",)),
-    "reproduce": Command("tpil.reproduce.command:ReproduceCommand", "tpil.reproduce.run:run_reproduce",
+    "reproduce": Command("tpil.reproduce.command:ReproduceConfig", "tpil.reproduce.run:run_reproduce",
                          "train and evaluate every row of a paper table"),
     "import": Command("tpil.data.importers:ImportConfig", "tpil.data.importers:run_import",
                       "read synchronized multi-view recordings into a tpil dataset", ("format", "src"),

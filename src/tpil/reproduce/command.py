@@ -1,4 +1,6 @@
-"""``tpil reproduce``'s config: which table, on which data, at which budgets."""
+"""``tpil reproduce``'s one config: which table, on which data, at which budgets. Every table module
+(:mod:`~tpil.reproduce.representation`, :mod:`~tpil.reproduce.imitation`, :mod:`~tpil.reproduce.demos`,
+:mod:`~tpil.reproduce.plan`) takes it and reads the resolved settings through its properties."""
 
 from __future__ import annotations
 
@@ -8,20 +10,20 @@ from typing import Any
 
 from tpil.cliconfig import parse_override
 from tpil.errors import TpilError
-from tpil.reproduce.demos import DemosTableConfig
-from tpil.reproduce.imitation import ImitationTableConfig
 from tpil.reproduce.ledger import parse_shard
-from tpil.reproduce.representation import ReproduceConfig
 from tpil.reproduce.rows import (
     BUDGETS,
+    DEMO_ROWS,
     ENVS,
     TABLES,
 )
 from tpil.train import TrainConfig
 
+VECS = ("subproc", "dummy")
+
 
 @dataclass(frozen=True)
-class ReproduceCommand:
+class ReproduceConfig:
     """``tpil reproduce``: one paper table, every row, its JSON and markdown.
 
     :param table: 1 (alignment vs v_dim and TCN), 2 (loss ablations), 3 (imitation), ladder (PPO on the
@@ -60,7 +62,10 @@ class ReproduceCommand:
         share one table; they may write into one results folder at once (the ledger merges their records).
     :param set: a tpil train field for every row's representation, KEY=VALUE (repeatable).
     :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
-        during PPO. :param final_episodes: episodes of each row's final evaluation."""
+        during PPO. :param final_episodes: episodes of each row's final evaluation.
+    :param eval_every: Table 3, ladder, fig5, demos: PPO env steps between evaluations.
+    :param vec: Table 3, ladder, fig5, demos: PPO's vector envs, subproc (one process each) or dummy (in
+        this process)."""
 
     table: str = ""
     env: str = "panda"
@@ -89,6 +94,8 @@ class ReproduceCommand:
     n_envs: int = 8
     eval_episodes: int = 40
     final_episodes: int = 100
+    eval_every: int = 10_000
+    vec: str = "subproc"
 
     def __post_init__(self) -> None:
         if self.all:
@@ -104,6 +111,9 @@ class ReproduceCommand:
         if self.env not in ENVS:
             raise TpilError(f"--env must be one of {', '.join(ENVS)}, got {self.env!r}")
         self._check_numbers()
+        unknown = sorted(set(self.rows) - {r.slug for r in DEMO_ROWS})
+        if self.table == "demos" and unknown:
+            raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in DEMO_ROWS]}")
 
     def _check_numbers(self) -> None:
         if self.budget not in BUDGETS:
@@ -117,9 +127,11 @@ class ReproduceCommand:
             )
         if not self.fig5_trajectories or min(self.fig5_trajectories) < 1:
             raise TpilError(f"--fig5-trajectories: counts must be at least 1, got {self.fig5_trajectories}")
-        for name in ("n_envs", "eval_episodes", "final_episodes", "demos"):
+        for name in ("n_envs", "eval_episodes", "final_episodes", "demos", "eval_every"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.vec not in VECS:
+            raise TpilError(f"--vec must be subproc or dummy, got {self.vec!r}")
         parse_shard(self.shard)
         if self.jobs < 1:
             raise TpilError(f"--jobs must be at least 1, got {self.jobs}")
@@ -136,10 +148,12 @@ class ReproduceCommand:
 
     @property
     def rep_steps(self) -> int:
+        """Tables I and II: training steps per row."""
         return self.steps if self.steps is not None else BUDGETS[self.budget]
 
     @property
     def imitation_rep_steps(self) -> int:
+        """The imitation tables and demos: training steps of their representations."""
         return self.imitation_steps if self.imitation_steps is not None else self.rep_steps
 
     @property
@@ -158,34 +172,26 @@ class ReproduceCommand:
         default = Path(self.data_path).parent / f"{self.env}-unseen.h5"
         return str(default) if default.is_file() else ""
 
-    def representation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ReproduceConfig:
-        return ReproduceConfig(
-            table=self.table, data=self.data_path, out=self.out_dir, steps=self.rep_steps, seeds=self.seeds,
-            jobs=self.jobs, overrides=overrides, env=self.env, force=self.force, shard=self.shard,
-            unseen=self.unseen_path if self.table == "1" else "",
-        )  # fmt: skip
+    @property
+    def unseen(self) -> str:
+        """The unseen-camera dataset this table evaluates on: Table I's :attr:`unseen_path`; "" otherwise."""
+        return self.unseen_path if self.table == "1" else ""
 
-    def imitation_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> ImitationTableConfig:
-        """The settings of Table III, the ladder or Fig. 5 that this command gives."""
-        return ImitationTableConfig(
-            table=self.table, data=self.data_path, out=self.out_dir, rep_steps=self.imitation_rep_steps,
-            ppo_steps=self.ppo_budget, seeds=self.seeds, best_reward=self.best_reward,
-            policy_width=self.policy_width, force=self.force, rows=self.rows, fig5_reward=self.fig5_reward,
-            overrides=overrides, n_envs=self.n_envs, eval_episodes=self.eval_episodes,
-            final_episodes=self.final_episodes, fig5_trajectories=self.fig5_trajectories, shard=self.shard,
-        )  # fmt: skip
+    @property
+    def datasets(self) -> tuple[str, ...]:
+        """demos: the datasets whose test trajectories are the demonstrations, ``--data`` first."""
+        return (self.data_path, *self.demo_data)
 
-    def demos_table(self, overrides: tuple[tuple[str, Any], ...] = ()) -> DemosTableConfig:
-        """The settings of the demonstration sweep that this command gives (PPO seed: the first seed)."""
-        return DemosTableConfig(
-            datasets=(self.data_path, *self.demo_data), out=self.out_dir, demos=self.demos,
-            rep_steps=self.imitation_rep_steps, ppo_steps=self.ppo_budget, seed=self.seeds[0], rows=self.rows,
-            force=self.force, n_envs=self.n_envs, eval_episodes=self.eval_episodes,
-            final_episodes=self.final_episodes, overrides=overrides, shard=self.shard,
-        )  # fmt: skip
+    @property
+    def demos_seed(self) -> int:
+        """demos: the PPO seed of every run (the first of ``--seeds``)."""
+        return self.seeds[0]
 
     def overrides(self) -> tuple[tuple[str, Any], ...]:
         """``--set``'s (key, value)s, converted like the train flags; out of range is refused here."""
         pairs = tuple(parse_override(TrainConfig, item) for item in self.set)
         TrainConfig(data="-", out="-", **dict(pairs))  # an out-of-range --set is refused before any work
         return pairs
+
+
+ReproduceCommand = ReproduceConfig  # the name tests/test_configs.py imports

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
+from tpil.reproduce.command import ReproduceConfig
 from tpil.reproduce.ledger import Ledger, Records, bare, shard_of
 from tpil.reproduce.rows import (
     DEMO_ROWS,
@@ -41,47 +41,22 @@ from tpil.train import TrainConfig, train
 CHECK_STATS = ("auc_success", "gap_expert_30", "expert_path_spearman")
 
 
-@dataclass(frozen=True)
-class DemosTableConfig:
-    """:param datasets: the datasets whose test trajectories are the demonstrations (each with its own
-    representations). :param out: results folder (runs in ``out/demos``, the table in ``out/demos.json``).
-    :param demos: test trajectories per dataset. :param rep_steps: representation training steps.
-    :param ppo_steps: PPO steps per run. :param seed: the PPO seed of every run. :param rows: only these
-    row slugs (all when empty). :param force: rerun runs that finished. :param overrides: TrainConfig fields
-    for the representations. :param shard: ``i/n``: run only every n-th demonstration still to run."""
-
-    datasets: tuple[str, ...]
-    out: str = "results"
-    demos: int = 5
-    rep_steps: int = 1500
-    ppo_steps: int = 100_000
-    seed: int = 0
-    rows: tuple[str, ...] = ()
-    force: bool = False
-    n_envs: int = 8
-    eval_episodes: int = 40
-    final_episodes: int = 100
-    overrides: tuple[tuple[str, Any], ...] = field(default=())
-    shard: str = ""
-
-    def __post_init__(self) -> None:
-        if not self.datasets:
-            raise TpilError("--table demos needs at least one dataset (--data, --demo-data)")
-        if self.demos < 1:
-            raise TpilError(f"--demos must be at least 1, got {self.demos}")
-        unknown = sorted(set(self.rows) - {r.slug for r in DEMO_ROWS})
-        if unknown:
-            raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in DEMO_ROWS]}")
-
-    @property
-    def folder(self) -> Path:
-        return Path(self.out) / "demos"
-
-    def selected(self) -> list[Row]:
-        return [r for r in DEMO_ROWS if not self.rows or r.slug in self.rows]
+def demos_dir(cfg: ReproduceConfig) -> Path:
+    """Where the table's runs go (its JSON is ``OUT/demos.json``)."""
+    return Path(cfg.out_dir) / "demos"
 
 
-def _demonstrations(cfg: DemosTableConfig) -> list[tuple[str, str]]:
+def selected(cfg: ReproduceConfig) -> list[Row]:
+    """The rows this call runs (``--rows``; all when empty)."""
+    return [r for r in DEMO_ROWS if not cfg.rows or r.slug in cfg.rows]
+
+
+def planned(cfg: ReproduceConfig) -> int:
+    """(row, demonstration)s of the table (``--plan``)."""
+    return len(selected(cfg)) * cfg.demos * len(cfg.datasets)
+
+
+def _demonstrations(cfg: ReproduceConfig) -> list[tuple[str, str]]:
     """(dataset, test trajectory) of every demonstration, the datasets in order."""
     out = []
     for data in cfg.datasets:
@@ -96,20 +71,21 @@ def _demonstrations(cfg: DemosTableConfig) -> list[tuple[str, str]]:
     return out
 
 
-def run_dir(cfg: DemosTableConfig, row: Row, data: str, traj: str) -> Path:
-    return cfg.folder / f"{row.slug}-{Path(data).stem}-{traj}-s{cfg.seed}"
+def run_dir(cfg: ReproduceConfig, row: Row, data: str, traj: str) -> Path:
+    return demos_dir(cfg) / f"{row.slug}-{Path(data).stem}-{traj}-s{cfg.demos_seed}"
 
 
-def representation(cfg: DemosTableConfig, name: str, data: str) -> str:
+def representation(cfg: ReproduceConfig, name: str, data: str) -> str:
     """The run of representation ``name`` on ``data`` (trained here once when missing; fp32 NCHW, the
     setting imitation was measured with on every CPU)."""
     model, v_dim = REPRESENTATIONS[name]
-    path = cfg.folder / "reps" / f"{name}-{Path(data).stem}-{cfg.rep_steps}"
+    steps = cfg.imitation_rep_steps
+    path = demos_dir(cfg) / "reps" / f"{name}-{Path(data).stem}-{steps}"
     if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
         compute = {"precision": "fp32", "channels_last": "off"}
-        tc = TrainConfig(data=data, out=str(path), model=model, v_dim=v_dim, steps=cfg.rep_steps, seed=0,
-                         eval_every=cfg.rep_steps, **{**compute, **dict(cfg.overrides)})  # fmt: skip
-        print(f"  training representation {name} on {data} ({cfg.rep_steps} steps) -> {path}", flush=True)
+        tc = TrainConfig(data=data, out=str(path), model=model, v_dim=v_dim, steps=steps, seed=0,
+                         eval_every=steps, **{**compute, **dict(cfg.overrides())})  # fmt: skip
+        print(f"  training representation {name} on {data} ({steps} steps) -> {path}", flush=True)
         train(tc, overwrite=True, progress=False)
     return str(path)
 
@@ -136,11 +112,11 @@ def _key(row: Row, data: str, traj: str) -> str:
     return f"{row.slug}-{Path(data).stem}-{traj}"
 
 
-def _fingerprint(cfg: DemosTableConfig) -> dict[str, int]:
-    return {"ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps, "seed": cfg.seed}
+def _fingerprint(cfg: ReproduceConfig) -> dict[str, int]:
+    return {"ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed}
 
 
-def _from_folder(cfg: DemosTableConfig, folder: Path) -> dict[str, Any] | None:
+def _from_folder(cfg: ReproduceConfig, folder: Path) -> dict[str, Any] | None:
     """The record of a finished run folder, with the fingerprint of what made it (None: unfinished)."""
     f = folder / "imitate.json"
     if not f.exists():
@@ -157,12 +133,12 @@ def _from_folder(cfg: DemosTableConfig, folder: Path) -> dict[str, Any] | None:
     return {**demo_record(res, ds, res["demo_traj"]), "slug": row.slug, "fingerprint": fp}
 
 
-def book(cfg: DemosTableConfig) -> Ledger:
+def book(cfg: ReproduceConfig) -> Ledger:
     """The table's records: run folders, the ledger, then ``demos.json`` (made with these budgets)."""
 
     def legacy() -> Records:
         try:
-            old = json.loads((Path(cfg.out) / "demos.json").read_text())
+            old = json.loads((Path(cfg.out_dir) / "demos.json").read_text())
             fp = {"ppo_steps": old["ppo_steps"], "rep_steps": old["rep_steps"], "seed": old["seed"]}
             return {f"{r['slug']}-{rec['data']}-{rec['traj']}": {int(old["seed"]): {
                         **rec, "slug": r["slug"], "row": f"{r['slug']}-{rec['data']}-{rec['traj']}",
@@ -171,57 +147,59 @@ def book(cfg: DemosTableConfig) -> Ledger:
         except (OSError, ValueError, KeyError, TypeError):
             return {}
 
-    return Ledger(cfg.out, "demos", legacy=legacy,
-                  from_run=lambda key, seed: _from_folder(cfg, cfg.folder / f"{key}-s{seed}"))  # fmt: skip
+    runs = demos_dir(cfg)
+    return Ledger(cfg.out_dir, "demos", legacy=legacy,
+                  from_run=lambda key, seed: _from_folder(cfg, runs / f"{key}-s{seed}"))  # fmt: skip
 
 
-def pending(cfg: DemosTableConfig) -> list[tuple[str, int]]:
+def pending(cfg: ReproduceConfig) -> list[tuple[str, int]]:
     """(row slug, PPO seed) per demonstration still to run (``--plan``; all shards)."""
     ledger, fp = book(cfg), _fingerprint(cfg)
-    return [(r.slug, cfg.seed) for r, data, traj in _runs(cfg)
-            if cfg.force or ledger.get(_key(r, data, traj), cfg.seed, fp) is None]  # fmt: skip
+    return [(r.slug, cfg.demos_seed) for r, data, traj in _runs(cfg)
+            if cfg.force or ledger.get(_key(r, data, traj), cfg.demos_seed, fp) is None]  # fmt: skip
 
 
-def _runs(cfg: DemosTableConfig) -> list[tuple[Row, str, str]]:
-    return [(row, data, traj) for row in cfg.selected() for data, traj in _demonstrations(cfg)]
+def _runs(cfg: ReproduceConfig) -> list[tuple[Row, str, str]]:
+    return [(row, data, traj) for row in selected(cfg) for data, traj in _demonstrations(cfg)]
 
 
-def reproduce_demos(cfg: DemosTableConfig) -> dict[str, Any]:
+def reproduce_demos(cfg: ReproduceConfig) -> dict[str, Any]:
     """This shard's (row, demonstration)s still to run; rewrites ``out/demos.json`` after each one."""
     ledger, fp = book(cfg), _fingerprint(cfg)
-    todo = [r for r in _runs(cfg) if cfg.force or ledger.get(_key(*r), cfg.seed, fp) is None]
+    todo = [r for r in _runs(cfg) if cfg.force or ledger.get(_key(*r), cfg.demos_seed, fp) is None]
     t0 = time.perf_counter()
     for row, data, traj in shard_of(todo, cfg.shard):
         key = _key(row, data, traj)
-        if not ledger.acquire(key, cfg.seed):
+        if not ledger.acquire(key, cfg.demos_seed):
             print(f"  {row.name}, {Path(data).stem} {traj}: claimed by another process, skipped", flush=True)
             continue
         try:
             assert row.rep is not None
             run = representation(cfg, row.rep, data)
             ic = ImitateConfig(
-                run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_steps, reward=row.reward,
-                policy_width=row.policy_width, seed=cfg.seed, out=str(run_dir(cfg, row, data, traj)),
-                n_envs=cfg.n_envs, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
+                run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_budget, reward=row.reward,
+                policy_width=row.policy_width, seed=cfg.demos_seed, out=str(run_dir(cfg, row, data, traj)),
+                n_envs=cfg.n_envs, vec=cfg.vec, eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes,
+                final_episodes=cfg.final_episodes,
             )  # fmt: skip
             res = imitate(ic, overwrite=True, progress=False)
             rec = {**demo_record(res, Path(data).stem, traj), "slug": row.slug}
-            ledger.put(key, cfg.seed, fp, rec)
+            ledger.put(key, cfg.demos_seed, fp, rec)
         finally:
-            ledger.release(key, cfg.seed)
+            ledger.release(key, cfg.demos_seed)
         print(f"  {row.name}, {Path(data).stem} {traj}: success {res['success_rate']:.2f}", flush=True)
-        ckpt.write_json(Path(cfg.out) / "demos.json", summarise(cfg, time.perf_counter() - t0))
+        ckpt.write_json(Path(cfg.out_dir) / "demos.json", summarise(cfg, time.perf_counter() - t0))
     summary = summarise(cfg, time.perf_counter() - t0)
-    ckpt.write_json(Path(cfg.out) / "demos.json", summary)
+    ckpt.write_json(Path(cfg.out_dir) / "demos.json", summary)
     return summary
 
 
-def _found(cfg: DemosTableConfig) -> dict[str, list[dict[str, Any]]]:
+def _found(cfg: ReproduceConfig) -> dict[str, list[dict[str, Any]]]:
     """Every record at this table's budgets, by row: the finished run folders (any dataset, any call),
     then the ledger's and ``demos.json``'s (run folders deleted, or run on another machine)."""
     fp = _fingerprint(cfg)
     found: dict[str, dict[tuple[str, str], dict[str, Any]]] = {}
-    folders = [_from_folder(cfg, d) for d in sorted(cfg.folder.glob(f"*-s{cfg.seed}"))]
+    folders = [_from_folder(cfg, d) for d in sorted(demos_dir(cfg).glob(f"*-s{cfg.demos_seed}"))]
     mine = [bare(r) for r in folders if r is not None and r["fingerprint"] == fp]
     recorded = [rec for seeds in book(cfg).bare_records(lambda r, s: fp).values() for rec in seeds.values()]
     for rec in mine + recorded:
@@ -269,9 +247,9 @@ def row_summary(
     return entry
 
 
-def summarise(cfg: DemosTableConfig, wall: float) -> dict[str, Any]:
+def summarise(cfg: ReproduceConfig, wall: float) -> dict[str, Any]:
     found = _found(cfg)
     rows = [row_summary(r, found[r.slug], found) for r in DEMO_ROWS if found.get(r.slug)]
     return {"table": "demos", "datasets": [str(d) for d in cfg.datasets], "demos_per_dataset": cfg.demos,
-            "ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps, "seed": cfg.seed, "recipe": RECIPE,
-            "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip
+            "ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,
+            "recipe": RECIPE, "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip

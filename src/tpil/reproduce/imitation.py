@@ -18,7 +18,6 @@ import json
 import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ from tpil.data.dataset import open_dataset
 from tpil.data.subset import write_subset
 from tpil.envs import ENV_IDS
 from tpil.errors import TpilError
+from tpil.reproduce.command import ReproduceConfig
 from tpil.reproduce.ledger import Ledger, Record, Records, shard_of
 from tpil.reproduce.rows import (
     PAPER_TABLE3,
@@ -44,50 +44,20 @@ from tpil.rl.imitate import imitate
 from tpil.train import TrainConfig, train
 
 
-@dataclass(frozen=True)
-class ImitationTableConfig:
-    """:param table: ``3``, ``ladder`` or ``fig5``. :param data: dataset. :param out: results folder.
-    :param rep_steps: training steps of each representation (trained once, seed 0, in ``out/reps``).
-    :param ppo_steps: PPO steps per row. :param seeds: PPO seeds. :param best_reward: the non-paper
-    reward of Table III's extra rows. :param policy_width: Table III's policy width (0: the paper's).
-    :param eval_every: env steps between evaluations. :param force: rerun rows whose result exists.
-    :param rows: only the rows whose slug is listed (all when empty).
-    :param fig5_trajectories: training-trajectory counts of Fig. 5. :param fig5_reward: Fig. 5's reward.
-    :param overrides: TrainConfig fields for the representations. :param shard: ``i/n``: run only every
-    n-th (row, seed) still to run (see :mod:`tpil.reproduce.ledger`)."""
-
-    table: str
-    data: str
-    out: str = "results"
-    rep_steps: int = 1500
-    ppo_steps: int = 100_000
-    seeds: tuple[int, ...] = (0, 1, 2)
-    best_reward: str = "progress"
-    policy_width: int = 0
-    eval_every: int = 10_000
-    force: bool = False
-    rows: tuple[str, ...] = ()
-    fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
-    fig5_reward: str = "paper"
-    n_envs: int = 8
-    vec: str = "subproc"
-    eval_episodes: int = 40
-    final_episodes: int = 100
-    overrides: tuple[tuple[str, Any], ...] = field(default=())
-    shard: str = ""
-
-
-def representation(cfg: ImitationTableConfig, name: str, data: str | None = None, tag: str = "") -> str:
-    """The run of representation ``name`` (trained here once when missing)."""
+def representation(cfg: ReproduceConfig, name: str, data: str | None = None, tag: str = "",
+                   out: str | Path | None = None) -> str:  # fmt: skip
+    """The run of representation ``name`` (trained here once when missing) in ``OUT/reps``, ``out`` the
+    results folder unless given (Fig. 5 keeps its own in ``out/fig5``)."""
     model, v_dim = REPRESENTATIONS[name]
-    path = Path(cfg.out) / "reps" / f"{name}{tag}-{cfg.rep_steps}"
+    steps = cfg.imitation_rep_steps
+    path = Path(out if out is not None else cfg.out_dir) / "reps" / f"{name}{tag}-{steps}"
     if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
         compute = {"precision": "fp32", "channels_last": "off"}  # what Table III was measured with, any CPU
         tc = TrainConfig(
-            data=data or cfg.data, out=str(path), model=model, v_dim=v_dim, steps=cfg.rep_steps, seed=0,
-            eval_every=cfg.rep_steps, **{**compute, **dict(cfg.overrides)},
+            data=data or cfg.data_path, out=str(path), model=model, v_dim=v_dim, steps=steps, seed=0,
+            eval_every=steps, **{**compute, **dict(cfg.overrides())},
         )  # fmt: skip
-        print(f"  training representation {name}{tag} ({cfg.rep_steps} steps) -> {path}", flush=True)
+        print(f"  training representation {name}{tag} ({steps} steps) -> {path}", flush=True)
         train(tc, overwrite=True, progress=False)
     return str(path)
 
@@ -99,16 +69,16 @@ def _where(row: Row, folder: Path) -> tuple[Path, str]:
     return folder, row.slug
 
 
-def _fingerprint(cfg: ImitationTableConfig) -> dict[str, int]:
+def _fingerprint(cfg: ReproduceConfig) -> dict[str, int]:
     """What an imitation record was made with: the PPO and representation budgets."""
-    return {"ppo_steps": cfg.ppo_steps, "rep_steps": cfg.rep_steps}
+    return {"ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps}
 
 
 def _result_file(folder: Path, slug: str, seed: int) -> Path:
     return folder / f"{slug}-s{seed}" / ("random.json" if slug == "random" else "imitate.json")
 
 
-def book(cfg: ImitationTableConfig, folder: Path) -> Ledger:
+def book(cfg: ReproduceConfig, folder: Path) -> Ledger:
     """The records of the table whose runs are in ``folder`` (``out/table3``, ``out/tableladder``,
     ``out/fig5``): a finished run folder counts whatever call made it; the table's JSON only when made
     with this call's budgets."""
@@ -122,10 +92,10 @@ def book(cfg: ImitationTableConfig, folder: Path) -> Ledger:
         return {slug: {k: {**rec, "row": slug, "seed": k, "fingerprint": fp} for k, rec in seeds.items()}
                 for slug, seeds in _recorded(cfg, folder)[0].items()}  # fmt: skip
 
-    return Ledger(cfg.out, folder.name, legacy=legacy, from_run=from_run)
+    return Ledger(cfg.out_dir, folder.name, legacy=legacy, from_run=from_run)
 
 
-def _collect(cfg: ImitationTableConfig, rows: list[Row], folder: Path) -> tuple[Records, dict[str, Any]]:
+def _collect(cfg: ReproduceConfig, rows: list[Row], folder: Path) -> tuple[Records, dict[str, Any]]:
     """Every (row, seed) record of ``rows``: the runs in ``folder``, whichever call wrote them, then the
     ledger's and the table JSON's (run folders deleted, or run on another machine; a same_as row has the
     ladder's); and that JSON's rows without per-seed records (one read of it for both)."""
@@ -154,13 +124,13 @@ def _seed_runs(folder: Path, pattern: str, name: str) -> list[tuple[str, int, di
     return runs
 
 
-def _recorded(cfg: ImitationTableConfig, folder: Path) -> tuple[Records, dict[str, Any]]:
+def _recorded(cfg: ReproduceConfig, folder: Path) -> tuple[Records, dict[str, Any]]:
     """The table JSON's per-seed records, and its rows without them (written by an older version), when
     it was made with this call's budgets; empty when there is no such table."""
     path = folder.parent / f"{folder.name}.json"
     try:
         old = json.loads(path.read_text())
-        if (old.get("ppo_steps"), old.get("rep_steps")) != (cfg.ppo_steps, cfg.rep_steps):
+        if (old.get("ppo_steps"), old.get("rep_steps")) != (cfg.ppo_budget, cfg.imitation_rep_steps):
             return {}, {}
         records = {r["slug"]: {int(k): v for k, v in r["seed_results"].items()}
                    for r in old["rows"] if "seed_results" in r}  # fmt: skip
@@ -169,18 +139,18 @@ def _recorded(cfg: ImitationTableConfig, folder: Path) -> tuple[Records, dict[st
         return {}, {}  # no table yet, or one this version cannot read: only the runs on disk count
 
 
-def _record(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> dict[str, Any] | None:
+def _record(cfg: ReproduceConfig, row: Row, seed: int, folder: Path) -> dict[str, Any] | None:
     """The (row, seed)'s record: its run folder, the ledger or the table's JSON (for a same_as row, the
     ladder's)."""
     where, slug = _where(row, folder)
     return book(cfg, where).get(slug, seed, _fingerprint(cfg))
 
 
-def _done(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path) -> bool:
+def _done(cfg: ReproduceConfig, row: Row, seed: int, folder: Path) -> bool:
     return not cfg.force and _record(cfg, row, seed, folder) is not None
 
 
-def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: str | None
+def _run_row(cfg: ReproduceConfig, row: Row, seed: int, folder: Path, run: str | None
              ) -> dict[str, Any] | None:  # fmt: skip
     """The (row, seed)'s result: recorded, or run now and recorded; None when another process (a shard)
     holds its claim."""
@@ -199,10 +169,10 @@ def _run_row(cfg: ImitationTableConfig, row: Row, seed: int, folder: Path, run: 
     return res
 
 
-def _run(cfg: ImitationTableConfig, row: Row, seed: int, out: Path, run: str | None) -> dict[str, Any]:
+def _run(cfg: ReproduceConfig, row: Row, seed: int, out: Path, run: str | None) -> dict[str, Any]:
     """One (row, seed) now: PPO from the row's demonstration, or the random policy's episodes."""
     if row.rep is None:
-        with open_dataset(cfg.data) as ds:
+        with open_dataset(cfg.data_path) as ds:
             env_id, size = ds.env_id, ds.image_size
         base = ImitateConfig(run="-", seed=seed)
         res = evaluate_random(env_id, size, episode_length(env_id), cfg.final_episodes, seed + 20_000, base)
@@ -211,14 +181,14 @@ def _run(cfg: ImitationTableConfig, row: Row, seed: int, out: Path, run: str | N
         return res
     assert run is not None, f"{row.slug} needs its representation"
     ic = ImitateConfig(
-        run=run, demo=row.demo, steps=cfg.ppo_steps, reward=row.reward, obs=row.obs,
+        run=run, demo=row.demo, steps=cfg.ppo_budget, reward=row.reward, obs=row.obs,
         policy_width=row.policy_width, seed=seed, out=str(out), n_envs=cfg.n_envs, vec=cfg.vec,
         eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
     )  # fmt: skip
     return imitate(ic, overwrite=True, progress=False)
 
 
-def selected_rows(cfg: ImitationTableConfig) -> tuple[list[Row], list[Row]]:
+def selected_rows(cfg: ReproduceConfig) -> tuple[list[Row], list[Row]]:
     """The rows this call runs (``--rows``), and the rows its table shows (Table III: every variant
     measured so far, both policies and both extra rewards)."""
     rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
@@ -238,7 +208,7 @@ def selected_rows(cfg: ImitationTableConfig) -> tuple[list[Row], list[Row]]:
     return rows, all_rows
 
 
-def _fig5_row(cfg: ImitationTableConfig, n: int) -> Row:
+def _fig5_row(cfg: ReproduceConfig, n: int) -> Row:
     tag = ("" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}") + (
         f"-w{cfg.policy_width}" if cfg.policy_width else ""
     )
@@ -246,35 +216,32 @@ def _fig5_row(cfg: ImitationTableConfig, n: int) -> Row:
                reward=cfg.fig5_reward, policy_width=cfg.policy_width)  # fmt: skip
 
 
-def pending_rows(cfg: ImitationTableConfig) -> list[tuple[str, int]]:
+def pending_rows(cfg: ReproduceConfig) -> list[tuple[str, int]]:
     """The (row slug, PPO seed)s that :func:`reproduce_imitation` would run now (``--plan``)."""
     if cfg.table == "fig5":
-        folder, rows = Path(cfg.out) / "fig5", [_fig5_row(cfg, n) for n in cfg.fig5_trajectories]
+        folder, rows = Path(cfg.out_dir) / "fig5", [_fig5_row(cfg, n) for n in cfg.fig5_trajectories]
     else:
-        folder, rows = Path(cfg.out) / f"table{cfg.table}", selected_rows(cfg)[0]
+        folder, rows = Path(cfg.out_dir) / f"table{cfg.table}", selected_rows(cfg)[0]
     return [(r.slug, s) for r in rows for s in cfg.seeds if not _done(cfg, r, s, folder)]
 
 
-def reproduce_imitation(
-    cfg: ImitationTableConfig, on_row: Callable[[bool], None] | None = None
-) -> dict[str, Any]:
+def reproduce_imitation(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
     """Every (row, seed) of Table III, the ladder or Fig. 5; ``on_row(skipped)`` after each one."""
     if cfg.table not in ("3", "ladder", "fig5"):
         raise TpilError(f"--table must be 1, 2, 3, ladder or fig5, got {cfg.table!r}")
-    if not Path(cfg.data).exists():
-        raise TpilError(
-            f"--data: {cfg.data} does not exist; collect it with `tpil collect ... --out {cfg.data}`"
-        )
+    data = cfg.data_path
+    if not Path(data).exists():
+        raise TpilError(f"--data: {data} does not exist; collect it with `tpil collect ... --out {data}`")
 
-    with open_dataset(cfg.data) as ds:
+    with open_dataset(data) as ds:
         env_id = ds.env_id
         if not ds.split_names("test"):
-            raise TpilError(f"--data: {cfg.data} has no test split to take a demonstration from")
+            raise TpilError(f"--data: {data} has no test split to take a demonstration from")
     env = next((name for name, eid in ENV_IDS.items() if eid == env_id), env_id)
     if cfg.table == "fig5":
         return _fig5(cfg, env, on_row)
     rows, all_rows = selected_rows(cfg)
-    folder = Path(cfg.out) / f"table{cfg.table}"
+    folder = Path(cfg.out_dir) / f"table{cfg.table}"
     mine = set(shard_of(pending_rows(cfg), cfg.shard))
     t0 = time.perf_counter()
     summary: dict[str, Any] = {}
@@ -295,12 +262,12 @@ def reproduce_imitation(
             # reproductions of different rows running side by side keep one complete table
             found, kept = _collect(cfg, all_rows, folder)
             summary = _summary(cfg, env, all_rows, found, time.perf_counter() - t0, kept)
-            ckpt.write_json(Path(cfg.out) / f"table{cfg.table}.json", summary)
+            ckpt.write_json(Path(cfg.out_dir) / f"table{cfg.table}.json", summary)
     return summary
 
 
 def _summary(
-    cfg: ImitationTableConfig,
+    cfg: ReproduceConfig,
     env: str,
     rows: list[Row],
     results: dict[str, Any],
@@ -316,31 +283,29 @@ def _summary(
         "table": cfg.table,
         "env": env,
         "paper_column": "Minecraft" if env == "blockworld" else "Panda",
-        "data": cfg.data,
-        "ppo_steps": cfg.ppo_steps,
-        "rep_steps": cfg.rep_steps,
+        "data": cfg.data_path,
+        "ppo_steps": cfg.ppo_budget,
+        "rep_steps": cfg.imitation_rep_steps,
         "seeds": sorted({int(k) for r in results.values() for k in r}),
-        "overrides": dict(cfg.overrides),
+        "overrides": dict(cfg.overrides()),
         "wall_seconds_this_call": wall,
         "rows": table,
     }
 
 
-def _fig5(
-    cfg: ImitationTableConfig, env: str, on_row: Callable[[bool], None] | None = None
-) -> dict[str, Any]:
+def _fig5(cfg: ReproduceConfig, env: str, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
     """Ours (third-person) against the number of training trajectories: the dataset's first N training
     trajectories (a subset file per N), the same test split and demonstration. ``fig5.json`` holds every
     count whose runs exist in the folder, whichever call made them (one count per call resumes)."""
-    folder = Path(cfg.out) / "fig5"
+    folder = Path(cfg.out_dir) / "fig5"
     t0 = time.perf_counter()
     tag = _fig5_row(cfg, 0).slug.removeprefix("ours-tpv-n0")
     summary: dict[str, Any] = {}
     for n in cfg.fig5_trajectories:
         data = folder / "data" / f"train{n}.h5"
         if not data.exists():
-            write_subset(cfg.data, data, n)
-        run = representation(replace(cfg, out=str(folder)), "ours", str(data), tag=f"-n{n}")
+            write_subset(cfg.data_path, data, n)
+        run = representation(cfg, "ours", str(data), tag=f"-n{n}", out=folder)
         row = _fig5_row(cfg, n)
         for s in cfg.seeds:  # each seed's result is kept as soon as it exists
             skipped = _done(cfg, row, s, folder)
@@ -352,14 +317,14 @@ def _fig5(
         summary = {
             "table": "fig5",
             "env": env,
-            "data": cfg.data,
+            "data": cfg.data_path,
             "reward": cfg.fig5_reward,
             "policy_width": cfg.policy_width,
-            "ppo_steps": cfg.ppo_steps,
+            "ppo_steps": cfg.ppo_budget,
             "points": _fig5_points(folder, tag),
             "wall_seconds_this_call": time.perf_counter() - t0,
         }
-        ckpt.write_json(Path(cfg.out) / "fig5.json", summary)  # fmt: skip
+        ckpt.write_json(Path(cfg.out_dir) / "fig5.json", summary)  # fmt: skip
     return summary
 
 

@@ -18,15 +18,14 @@ from typing import Any
 from tpil.data.collect import CollectConfig, collect
 from tpil.errors import TpilError
 from tpil.report import ReportConfig, build_report
-from tpil.reproduce.command import ReproduceCommand
+from tpil.reproduce.command import ReproduceConfig
 from tpil.reproduce.imitation import (
-    ImitationTableConfig,
     pending_rows,
     reproduce_imitation,
     selected_rows,
     table3_rows,
 )
-from tpil.reproduce.representation import ReproduceConfig, pending, reproduce
+from tpil.reproduce.representation import pending, reproduce
 from tpil.reproduce.rows import (
     PAPER_ROWS,
     TABLE1_ROWS,
@@ -74,7 +73,7 @@ def _collect_missing(env: str, data: str, fig5: str | None, unseen: bool) -> Non
             collect(cfg)
 
 
-def table3_plan(cmd: ReproduceCommand) -> list[tuple[int, tuple[str, ...]]]:
+def table3_plan(cmd: ReproduceConfig) -> list[tuple[int, tuple[str, ...]]]:
     """Table III as BENCHMARKS.md gives it: the paper's rows with the paper's policy (or ``--policy-width``),
     and the rows beyond the paper (the env-reward ceiling, the best reward for every representation) with
     the 64-64 policy the learnability ladder showed PPO needs."""
@@ -83,55 +82,61 @@ def table3_plan(cmd: ReproduceCommand) -> list[tuple[int, tuple[str, ...]]]:
     return [(cmd.policy_width, PAPER_ROWS), (64, tuple(wide))]
 
 
-Stage = tuple[str, "ReproduceConfig | ImitationTableConfig"]  # (name, the config that runs it)
+Stage = tuple[str, ReproduceConfig]  # (name, the config of the one table it runs)
 
 
-def stages(cmd: ReproduceCommand, env: str, overrides: tuple[tuple[str, Any], ...] = ()) -> list[Stage]:
-    """The stages of one env in the order they run, each with the config of its table."""
+def stages(cmd: ReproduceConfig, env: str) -> list[Stage]:
+    """The stages of one env in the order they run, each with the config of its table (the command's, with
+    ``all`` off and the table and what differs per stage replaced)."""
     one = replace(cmd, env=env, all=False, table="1")
-    out: list[Stage] = [(f"table {t}", replace(one, table=t).representation_table(overrides)) for t in "12"]
-    base = replace(one, table="ladder", rows=()).imitation_table(overrides)
+    _ = one.unseen  # a missing --unseen-data is refused before any work
+    out: list[Stage] = [(f"table {t}", replace(one, table=t)) for t in "12"]
+    base = replace(one, table="ladder", rows=())
     out.append(("ladder", base))
     for width, rows in table3_plan(cmd):
         policy = f"{width}-{width}" if width else "paper"
         out.append((f"table 3, {policy} policy", replace(base, table="3", policy_width=width, rows=rows)))
     if env == "panda":
         out.append(("fig5", replace(base, table="fig5", data=cmd.fig5_data, seeds=(0,), rows=(),
-                                    fig5_reward=cmd.best_reward, policy_width=64,
-                                    fig5_trajectories=cmd.fig5_trajectories)))  # fmt: skip
+                                    fig5_reward=cmd.best_reward, policy_width=64)))  # fmt: skip
     return out
 
 
-def stage_rows(cfg: ReproduceConfig | ImitationTableConfig) -> int:
+def _representation(cfg: ReproduceConfig) -> bool:
+    """Whether the stage is Table I or II (:mod:`~tpil.reproduce.representation`), not an imitation one."""
+    return cfg.table in ("1", "2")
+
+
+def stage_rows(cfg: ReproduceConfig) -> int:
     """(row, seed)s of one stage (for the progress line)."""
-    if not isinstance(cfg, ImitationTableConfig):
+    if _representation(cfg):
         return len(TABLE1_ROWS if cfg.table == "1" else TABLE2_ROWS) * len(cfg.seeds)
     if cfg.table == "fig5":
         return len(cfg.fig5_trajectories) * len(cfg.seeds)
     return len(selected_rows(cfg)[0]) * len(cfg.seeds)
 
 
-def plan(cmd: ReproduceCommand, env: str) -> dict[str, int]:
+def plan(cmd: ReproduceConfig, env: str) -> dict[str, int]:
     """(row, seed)s per stage of one env."""
     return {name: stage_rows(cfg) for name, cfg in stages(cmd, env)}
 
 
-def stage_pending(cfg: ReproduceConfig | ImitationTableConfig) -> list[tuple[str, int]]:
+def stage_pending(cfg: ReproduceConfig) -> list[tuple[str, int]]:
     """The (row, seed)s of a stage that would run now; a stage whose dataset is missing runs whole."""
-    if not Path(cfg.data).exists():
+    if not Path(cfg.data_path).exists():
         return [("(dataset not collected yet)", -1)] * stage_rows(cfg)
-    return pending_rows(cfg) if isinstance(cfg, ImitationTableConfig) else pending(cfg)
+    return pending(cfg) if _representation(cfg) else pending_rows(cfg)
 
 
-def show_plan(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] = ()) -> dict[str, Any]:
+def show_plan(cmd: ReproduceConfig) -> dict[str, Any]:
     """``--plan``: per env and stage, how many (row, seed)s are recorded and which would run; runs
     nothing."""
     envs = ["panda", "blockworld"] if cmd.env == "both" else [cmd.env]
     return {f"{env}, {name}": show_stage(f"{env}, {name}", cfg) for env in envs
-            for name, cfg in stages(cmd, env, overrides)}  # fmt: skip
+            for name, cfg in stages(cmd, env)}  # fmt: skip
 
 
-def show_stage(name: str, cfg: ReproduceConfig | ImitationTableConfig) -> dict[str, int]:
+def show_stage(name: str, cfg: ReproduceConfig) -> dict[str, int]:
     """Print one stage's line of ``--plan``: its (row, seed)s recorded, and those that would run."""
     todo = stage_pending(cfg)
     n = stage_rows(cfg)
@@ -142,13 +147,13 @@ def show_stage(name: str, cfg: ReproduceConfig | ImitationTableConfig) -> dict[s
     return {"rows": n, "to_run": len(todo)}
 
 
-def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] = ()) -> dict[str, Any]:
+def reproduce_all(cmd: ReproduceConfig) -> dict[str, Any]:
     envs = ["panda", "blockworld"] if cmd.env == "both" else [cmd.env]
     if cmd.data and len(envs) > 1:
         raise TpilError("--data names one dataset; with --env both each env uses data/ENV.h5")
     if cmd.plan:
-        return {"plan": show_plan(cmd, overrides)}
-    per_env = {env: stages(cmd, env, overrides) for env in envs}
+        return {"plan": show_plan(cmd)}
+    per_env = {env: stages(cmd, env) for env in envs}
     todo = sum(len(stage_pending(c)) for st in per_env.values() for _, c in st)
     progress = Progress(sum(stage_rows(c) for st in per_env.values() for _, c in st), to_run=todo)
     reports = {}
@@ -157,8 +162,8 @@ def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] 
         unseen = env == "panda" and cmd.data is None  # beside the dataset --all collects, not the user's
         has_fig5 = any(name == "fig5" for name, _ in per_env[env])
         _collect_missing(env, one.data_path, cmd.fig5_data if has_fig5 else None, unseen)
-        for name, cfg in stages(cmd, env, overrides):  # again: the unseen dataset may exist only now
-            if not isinstance(cfg, ImitationTableConfig):
+        for name, cfg in per_env[env]:  # Table I looks for its unseen dataset as it runs: collected just now
+            if _representation(cfg):
                 reproduce(cfg, progress)
                 continue
             summary = reproduce_imitation(cfg, progress)
@@ -171,7 +176,7 @@ def reproduce_all(cmd: ReproduceCommand, overrides: tuple[tuple[str, Any], ...] 
             "wall_seconds": time.perf_counter() - progress.t0}  # fmt: skip
 
 
-def _figures(cmd: ReproduceCommand, best_reward: str) -> None:
+def _figures(cmd: ReproduceConfig, best_reward: str) -> None:
     """The representation figures (ours beside multi-view TCN) and one imitation run's, under out/figures."""
     out = Path(cmd.out_dir)
     steps = cmd.imitation_rep_steps  # the representations the imitation tables trained

@@ -10,7 +10,6 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.evaluate import evaluate_run, result_path
+from tpil.reproduce.command import ReproduceConfig
 from tpil.reproduce.ledger import Ledger, Records, bare, shard_of
 from tpil.reproduce.rows import (
     PAPER_TABLE1,
@@ -28,31 +28,6 @@ from tpil.reproduce.rows import (
     TABLE2_ROWS,
 )
 from tpil.train import TrainConfig, train
-
-
-@dataclass(frozen=True)
-class ReproduceConfig:
-    """:param table: "1" or "2". :param data: dataset (Panda, 30 trajectories, 9 TPV). :param out: where
-    runs and ``table<N>.json`` go. :param steps: optimizer steps per row (``budget`` picks a default).
-    :param seeds: seeds per row. :param jobs: rows trained at once (each with ``cores / jobs`` threads).
-    :param overrides: TrainConfig fields applied to every row. :param force: retrain runs that finished
-    (by default a (row, seed) whose run holds ``train_summary.json`` with the same config is read, not
-    retrained: an interrupted table resumes). :param unseen: Table I: a dataset of unseen cameras to
-    evaluate every run on, with the probes (empty: no such column). :param shard: ``i/n``: train only
-    every n-th (row, seed) still to run (see :mod:`tpil.reproduce.ledger`)."""
-
-    table: str
-    data: str
-    out: str = "results"
-    steps: int = 1500
-    seeds: tuple[int, ...] = (0, 1, 2)
-    jobs: int = 2
-    overrides: tuple[tuple[str, Any], ...] = ()
-    env: str = "panda"
-    force: bool = False
-    unseen: str = ""
-    shard: str = ""
-
 
 RESULT_KEYS = ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")
 
@@ -147,16 +122,16 @@ def _jobs(cfg: ReproduceConfig) -> list[Job]:
     """Every (row, seed) of the table, with the TrainConfig fields of its run."""
     threads = max(1, (os.cpu_count() or 1) // max(1, cfg.jobs))
     base = {
-        "data": cfg.data,
-        "steps": cfg.steps,
+        "data": cfg.data_path,
+        "steps": cfg.rep_steps,
         "threads": threads,
-        "eval_every": cfg.steps,
-        **dict(cfg.overrides),
+        "eval_every": cfg.rep_steps,
+        **dict(cfg.overrides()),
     }
     jobs = []
     for row, (slug, kw) in _table_rows(cfg.table).items():
         for seed in cfg.seeds:
-            out = str(Path(cfg.out) / f"table{cfg.table}" / f"{slug}-s{seed}")
+            out = str(Path(cfg.out_dir) / f"table{cfg.table}" / f"{slug}-s{seed}")
             jobs.append((row, seed, {**base, **kw, "seed": seed, "out": out}))
     return jobs
 
@@ -199,16 +174,16 @@ def _source(cfg: ReproduceConfig, book: Ledger, job: Job) -> tuple[str, dict[str
     table" or "recorded by another table" (a record of a run with the same fingerprint: run folders
     deleted, or another machine; Table II's full loss is Table I's ours 8-d v), or "" (to be trained)."""
     row, seed, kw = job
-    want = fingerprint(kw)
+    want, unseen = fingerprint(kw), cfg.unseen
     rec = book.get(row, seed, want)
-    has_unseen = rec is not None and rec.get("unseen_data") == cfg.unseen and "unseen_probes" in rec
+    has_unseen = rec is not None and rec.get("unseen_data") == unseen and "unseen_probes" in rec
     if finished_run(kw) is not None:
         return "finished before", rec if has_unseen else None
-    if rec is not None and (has_unseen or not cfg.unseen):
+    if rec is not None and (has_unseen or not unseen):
         return "recorded in the table", rec
-    if not cfg.unseen:
-        others = [r for t in ("1", "2") if t != cfg.table for seeds in ledger(cfg.out, t).records().values()
-                  for r in seeds.values()]  # fmt: skip
+    if not unseen:
+        others = [r for t in ("1", "2") if t != cfg.table
+                  for seeds in ledger(cfg.out_dir, t).records().values() for r in seeds.values()]  # fmt: skip
         other = next((r for r in others if r.get("fingerprint") == want), None)
         if other is not None:
             return "recorded by another table", {
@@ -232,7 +207,7 @@ def _reuse(cfg: ReproduceConfig, book: Ledger, job: Job) -> tuple[dict[str, Any]
 
 def pending(cfg: ReproduceConfig) -> list[tuple[str, int]]:
     """The (row, seed)s of the table that :func:`reproduce` would train now (``--plan``; all shards)."""
-    book = ledger(cfg.out, cfg.table)
+    book = ledger(cfg.out_dir, cfg.table)
     return [(j[0], j[1]) for j in _jobs(cfg) if cfg.force or not _source(cfg, book, j)[0]]
 
 
@@ -240,7 +215,7 @@ def _run_jobs(cfg: ReproduceConfig, jobs: list[Job], keep: Callable[[str, int, d
               on_row: Callable[[bool], None] | None) -> None:  # fmt: skip
     """Reuse finished (row, seed)s, train this shard's share of the others (``cfg.jobs`` at once), each
     claimed in the ledger first; ``keep`` each result."""
-    book = ledger(cfg.out, cfg.table)
+    book = ledger(cfg.out_dir, cfg.table)
     todo = []
     for job in jobs:
         old, how = (None, "") if cfg.force else _reuse(cfg, book, job)
@@ -323,10 +298,10 @@ def _table(cfg: ReproduceConfig, results: Results, jobs: list[Job], wall: float)
         "table": cfg.table,
         "env": cfg.env,
         "paper_column": "Minecraft" if cfg.env == "blockworld" and cfg.table == "1" else "Panda",
-        "data": cfg.data,
-        "steps": cfg.steps,
+        "data": cfg.data_path,
+        "steps": cfg.rep_steps,
         "seeds": list(cfg.seeds),
-        "overrides": dict(cfg.overrides),
+        "overrides": dict(cfg.overrides()),
         "unseen_data": cfg.unseen or None,
         "complete": len(table) == len(_table_rows(cfg.table))
         and all(len(r["seeds"]) == len(cfg.seeds) for r in table),
@@ -349,16 +324,16 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
     JSON is rewritten as each (row, seed) finishes and keeps each seed's record, so an interrupted table,
     or one whose run folders are gone, resumes without retraining what it holds."""
     _table_rows(cfg.table)
-    if not Path(cfg.data).exists():
-        raise TpilError(
-            f"--data: {cfg.data} does not exist; collect it with `tpil collect panda --out {cfg.data}`"
-        )
+    _ = cfg.unseen  # a missing --unseen-data is refused before any work
+    data = cfg.data_path
+    if not Path(data).exists():
+        raise TpilError(f"--data: {data} does not exist; collect it with `tpil collect panda --out {data}`")
     t0 = time.perf_counter()
-    path = Path(cfg.out) / f"table{cfg.table}.json"
+    path = Path(cfg.out_dir) / f"table{cfg.table}.json"
     jobs = _jobs(cfg)
     results: Results = {}
 
-    book = ledger(cfg.out, cfg.table)
+    book = ledger(cfg.out_dir, cfg.table)
     configs = {(row, seed): fingerprint(kw) for row, seed, kw in jobs}
 
     def keep(row: str, seed: int, res: dict[str, Any]) -> None:
