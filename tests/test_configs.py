@@ -20,7 +20,7 @@ from tpil.demo import DemoConfig
 from tpil.errors import TpilError
 from tpil.evaluate import EvaluateConfig
 from tpil.models import ModelSpec
-from tpil.reproduce.command import ReproduceCommand
+from tpil.reproduce.command import ReproduceConfig
 from tpil.rl.config import ImitateConfig, RewardCheckConfig
 from tpil.train import TrainConfig
 from tpil.viz.video import ExportVideoConfig
@@ -51,10 +51,11 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
          "gamma": 0.0},
         {},
     ),
-    ReproduceCommand: (
+    ReproduceConfig: (
         {"table": "3"},
         {"steps": 0, "imitation_steps": 0, "jobs": 0, "ppo_steps": 0, "policy_width": -1, "seeds": (-1,),
-         "n_envs": 0, "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,), "demos": 0},
+         "n_envs": 0, "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,), "demos": 0,
+         "eval_every": 0},
         {},
     ),
     EvaluateConfig: ({"runs": ("r",)}, {"frames": 1}, {}),
@@ -130,7 +131,7 @@ def test_the_cli_flags_are_the_config_fields() -> None:
     ap = build_parser()
     sub = next(a for a in ap._actions if isinstance(a, __import__("argparse")._SubParsersAction))
     commands = (("train", TrainConfig), ("imitate", ImitateConfig), ("reward-check", RewardCheckConfig),
-                ("reproduce", ReproduceCommand), ("evaluate", EvaluateConfig), ("demo", DemoConfig),
+                ("reproduce", ReproduceConfig), ("evaluate", EvaluateConfig), ("demo", DemoConfig),
                 ("collect", CollectConfig), ("export-video", ExportVideoConfig))  # fmt: skip
     for command, cls in commands:
         dests = {a.dest for a in sub.choices[command]._actions}
@@ -174,7 +175,7 @@ def _command_configs() -> dict[str, type]:
     from tpil.viz.figures import FiguresConfig
 
     return {"collect": CollectConfig, "train": TrainCommand, "evaluate": EvaluateConfig,
-            "imitate": ImitateConfig, "reward-check": RewardCheckConfig, "reproduce": ReproduceCommand,
+            "imitate": ImitateConfig, "reward-check": RewardCheckConfig, "reproduce": ReproduceConfig,
             "demo": DemoConfig, "export-video": ExportVideoConfig, "import": ImportConfig,
             "figures": FiguresConfig, "report": ReportConfig, "merge": MergeConfig}  # fmt: skip
 

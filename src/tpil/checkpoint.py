@@ -18,6 +18,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from tpil.errors import TpilError
+from tpil.outputs import DISK_ERRORS, disk_error
 
 CONFIG = "config.json"
 WEIGHTS = "model.safetensors"
@@ -39,8 +40,15 @@ def _atomic(path: Path, write: Any) -> None:
         write(tmp)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+    except OSError as e:  # a full disk, a size limit, a read-only folder: one line, the old file kept
+        if e.errno in DISK_ERRORS:
+            raise disk_error(e, path) from None
+        raise
     finally:
-        tmp.unlink(missing_ok=True)
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:  # a read-only folder: nothing was made there
+            pass
 
 
 def _finite(obj: Any) -> Any:

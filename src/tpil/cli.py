@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
-from tpil import __version__
+from tpil import __version__, errors
 from tpil.cliconfig import add_config_args, config_from_args
 from tpil.errors import TpilError
 
@@ -141,7 +141,7 @@ def entry() -> None:
     Ctrl-Cs landing 0.6-0.85 s into ``imitate``) and then ends the process by SIGINT after the exception
     was handled, whatever ``main`` returned."""
     code = main()
-    if code in (130, 143):
+    if code in (130, 143) or errors.HDF5_WRITE_FAILED:  # HDF5's exit handler crashes after a failed write
         try:  # what a normal exit would run: multiprocessing joins its workers and frees its semaphores
             atexit._run_exitfuncs()
         except KeyboardInterrupt:

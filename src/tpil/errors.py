@@ -7,3 +7,6 @@ class TpilError(Exception):
 
 class DatasetError(TpilError):
     """A file that is not a readable tpil dataset, or lacks what the caller needs."""
+
+
+HDF5_WRITE_FAILED = False  # set when an HDF5 write failed: its library then crashes at exit (see cli.entry)

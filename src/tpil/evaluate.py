@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -83,7 +84,9 @@ class EvaluateConfig:
     :param split: test, train (to tell overfitting from not learning) or all (every trajectory: for a
         dataset recorded only for evaluation, such as one with unseen cameras).
     :param probes: also fit the linear probes and the permutation reconstructions (tpil.probes).
-    :param device: auto (CUDA when torch sees a GPU), cpu or cuda."""
+    :param device: auto (CUDA when torch sees a GPU), cpu or cuda.
+    :param out: folder for the results (default: each run's own folder): run ``R``'s result goes to
+        ``OUT/NAME-OF-R/eval*.json``; for runs in a folder that is read-only to you."""
 
     runs: tuple[str, ...]
     data: str | None = None
@@ -92,6 +95,7 @@ class EvaluateConfig:
     split: str = "test"
     probes: bool = True
     device: str = "auto"
+    out: str | None = None
 
     def __post_init__(self) -> None:
         resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
@@ -126,10 +130,12 @@ def evaluate_run(
     split: str = "test",
     probes: bool = False,
     device: str = "cpu",
+    out: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run
     (``eval-first<frames>.json`` when restricted to the first ``frames`` steps; ``eval-train.json`` for the
-    train split, which tells overfitting from not learning at all)."""
+    train split, which tells overfitting from not learning at all), or under ``out`` (see
+    :class:`EvaluateConfig`)."""
     if split not in SPLITS:
         raise TpilError(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
     model, config = load(run, resolve_device(device))
@@ -155,7 +161,11 @@ def evaluate_run(
 
         result["probes"] = probe_model(model, store)
     result |= {"run": str(run), "data": str(path), "split": split, "model": config["model"]}
-    ckpt.write_json(result_path(run, data, split, frames, config), result)
+    target = result_path(run, data, split, frames, config)
+    if out is not None:
+        target = Path(out) / Path(run).resolve().name / target.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+    ckpt.write_json(target, result)
     return result
 
 
@@ -202,8 +212,16 @@ def format_probes(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 def run_evaluate(cfg: EvaluateConfig) -> None:
     """``tpil evaluate``: every run's alignment (and probes) as one table."""
+    for run in cfg.runs:  # where the results go must take them, before any work
+        folder = Path(cfg.out) if cfg.out else Path(run)
+        while not folder.exists() and folder.parent != folder:
+            folder = folder.parent
+        if folder.is_dir() and not os.access(folder, os.W_OK):
+            where = f"--out {cfg.out}" if cfg.out else f"{run} (where its results go)"
+            raise TpilError(f"{where}: cannot write there (read-only, or not yours); choose a folder with "
+                            "--out")  # fmt: skip
     rows = [
-        (run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split, cfg.probes, cfg.device))
+        (run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split, cfg.probes, cfg.device, cfg.out))
         for run in cfg.runs
     ]
     print(format_table(rows))

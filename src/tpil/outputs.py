@@ -16,9 +16,13 @@ remove the temporary one; a kill -9's is removed by the next command writing the
 
 from __future__ import annotations
 
+import atexit
+import errno
 import json
 import os
 import shutil
+import socket
+import time
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,6 +30,14 @@ from pathlib import Path
 from tpil.errors import TpilError
 
 MARKER = ".tpil-output"
+DISK_ERRORS = {  # errno -> (what happened, what to do)
+    errno.ENOSPC: ("the disk is full", "free space or choose another"),
+    errno.EFBIG: ("the file-size limit was reached", "raise the limit (ulimit -f) or choose another"),
+    errno.EDQUOT: ("the disk quota is exceeded", "free space or choose another"),
+    errno.EROFS: ("the file system is read-only", "choose another"),
+    errno.EACCES: ("permission denied", "choose another"),
+    errno.EPERM: ("permission denied", "choose another"),
+}
 LEGACY_SIGNATURES = {"train": ("config.json",), "imitate": ("reward_config.json",)}
 
 
@@ -87,11 +99,16 @@ def prepare_output_dir(
     flag: str = "--out",
 ) -> Path:
     """:func:`check_output_dir`, then empty (``--overwrite``) or create the directory and mark it."""
-    path = check_output_dir(out, kind, inputs, overwrite, flag)
-    if path.is_dir() and any(path.iterdir()):
-        shutil.rmtree(path)
-    path.mkdir(parents=True, exist_ok=True)
-    mark(path, kind)
+    check_output_dir(out, kind, inputs, overwrite, flag)
+    Claim(out, flag).hold_until_exit()  # a second writer of ``out`` is refused until this process ends
+    path = check_output_dir(out, kind, inputs, overwrite, flag)  # again: it may have appeared meanwhile
+    try:
+        if path.is_dir() and any(path.iterdir()):
+            shutil.rmtree(path)
+        path.mkdir(parents=True, exist_ok=True)
+        mark(path, kind)
+    except OSError as e:
+        raise disk_error(e, path, flag) from None
     return path
 
 
@@ -131,19 +148,154 @@ def staged_output_dir(
     write into, and when the body returns replace ``out`` with it. On an exception or interrupt the
     temporary directory is removed and ``out`` is left as it was."""
     final = check_output_dir(out, kind, inputs, overwrite, finished=finished)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    for old in stale_temps(final.parent, f".{final.name}.*-*"):
-        shutil.rmtree(old, ignore_errors=True)
-    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
-    old = final.with_name(f".{final.name}.old-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    mark(tmp, kind)
+    with Claim(final):
+        replace = final.exists() and (overwrite or bool(finished and not (final / finished).exists()))
+        try:
+            final.parent.mkdir(parents=True, exist_ok=True)
+            for old in stale_temps(final.parent, f".{final.name}.*-*"):
+                shutil.rmtree(old, ignore_errors=True)
+            tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+            old = final.with_name(f".{final.name}.old-{os.getpid()}")
+            shutil.rmtree(tmp, ignore_errors=True)
+            tmp.mkdir()
+            mark(tmp, kind)
+        except OSError as e:
+            raise disk_error(e, final) from None
+        try:
+            yield tmp
+            if replace and final.exists():
+                os.replace(final, old)
+            publish(tmp, final, overwrite=False)  # never onto what another writer made meanwhile
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def disk_error(e: OSError, path: str | os.PathLike[str], flag: str = "--out") -> TpilError:
+    """One line for a write to ``path`` that the file system refused (full, over a size limit or quota,
+    read-only, not permitted), naming the flag that chooses another place."""
+    why, todo = DISK_ERRORS.get(e.errno or 0, (e.strerror or str(e), "choose another"))
+    return TpilError(f"{flag}: cannot write {path} ({why}); nothing half-written was kept: {todo} {flag}")
+
+
+def _owner() -> dict[str, object]:
+    return {"host": socket.gethostname(), "pid": os.getpid(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+
+
+def _stale(info: dict[str, object]) -> bool:
+    """Whether a claim was left by a process of this machine that is gone (kill -9). A claim made on
+    another machine is never taken over: its process may still be running there."""
+    if info.get("host") != socket.gethostname():
+        return False
     try:
-        yield tmp
-        if final.exists():
-            os.replace(final, old)
+        os.kill(int(info.get("pid")), 0)  # type: ignore[arg-type]
+    except ProcessLookupError:
+        return True
+    except (PermissionError, TypeError, ValueError):
+        return False
+    return False
+
+
+def _ours(info: dict[str, object]) -> bool:
+    return info.get("host") == socket.gethostname() and info.get("pid") == os.getpid()
+
+
+def _read_claim(lock: Path) -> dict[str, object]:
+    try:
+        info = json.loads(lock.read_text())
+        return info if isinstance(info, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _create_exclusive(lock: Path) -> bool:
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w") as f:
+        json.dump(_owner(), f)
+    return True
+
+
+class Claim:
+    """The right to write ``path``, held by one process at a time: an ``O_EXCL`` lock file
+    ``.NAME.lock`` beside it, naming the holder's host, pid and start. A second writer of the same path
+    is refused at once, naming the first; a lock left by a killed process of this machine is taken over.
+
+    :param path: the output (a file or a directory). :param flag: the flag that chose it, for messages."""
+
+    def __init__(self, path: str | os.PathLike[str], flag: str = "--out") -> None:
+        self.path = Path(path)
+        self.flag = flag
+        self.lock = self.path.with_name(f".{self.path.name}.lock")
+        self.held = False
+
+    def acquire(self) -> Claim:
+        try:
+            self.lock.parent.mkdir(parents=True, exist_ok=True)
+            mine = _create_exclusive(self.lock)
+            if not mine and _ours(_read_claim(self.lock)):  # this process claimed it before: re-entrant
+                return self
+            if not mine and _stale(_read_claim(self.lock)):
+                self.lock.unlink(missing_ok=True)
+                mine = _create_exclusive(self.lock)
+        except OSError as e:
+            raise disk_error(e, self.path, self.flag) from None
+        if not mine:
+            other = _read_claim(self.lock)
+            who = (
+                f"pid {other.get('pid', '?')} on {other.get('host', '?')}, since {other.get('started', '?')}"
+            )
+            raise TpilError(
+                f"{self.flag}: {self.path} is being written by another tpil process ({who}); wait for it "
+                f"or choose another {self.flag} (if no such process runs, remove {self.lock})"
+            )
+        self.held = True
+        return self
+
+    def release(self) -> None:
+        if self.held:
+            self.lock.unlink(missing_ok=True)
+            self.held = False
+
+    def hold_until_exit(self) -> Claim:
+        """:meth:`acquire`, released when the process exits (for outputs written over a whole command)."""
+        self.acquire()
+        atexit.register(self.release)
+        return self
+
+    def __enter__(self) -> Claim:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def kept_name(final: Path) -> Path:
+    """Where a result is kept when another writer took its name meanwhile: ``NAME.mine-PID.EXT``."""
+    return final.with_name(f"{final.stem}.mine-{os.getpid()}{final.suffix}")
+
+
+def publish(tmp: Path, final: Path, overwrite: bool, flag: str = "--out") -> Path:
+    """Move the finished ``tmp`` to ``final``. With ``overwrite`` it replaces what is there; without, it
+    never replaces a file or directory that appeared meanwhile (a hard link for files, a rename onto a
+    non-empty directory for directories: both fail rather than replace): this result is then kept under
+    :func:`kept_name` and the error says so."""
+    if overwrite:
         os.replace(tmp, final)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        shutil.rmtree(old, ignore_errors=True)
+        return final
+    try:
+        if tmp.is_dir():
+            os.rename(tmp, final)  # onto an empty directory it succeeds, onto a non-empty one it fails
+        else:
+            os.link(tmp, final)  # fails if final exists, whoever made it
+            tmp.unlink()
+        return final
+    except OSError as e:
+        if e.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.EISDIR, errno.ENOTDIR):
+            raise
+    kept = kept_name(final)
+    os.replace(tmp, kept)
+    raise TpilError(f"{flag}: {final} was created by another writer while this command ran; it is left as "
+                    f"it is, and this command's result is kept as {kept}")  # fmt: skip

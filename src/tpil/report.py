@@ -21,6 +21,7 @@ import numpy as np
 
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
+from tpil.outputs import Claim, disk_error
 from tpil.viz.common import pyplot
 
 
@@ -254,13 +255,16 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
 
 def _write(page: str, out: Path) -> Path:
     """The page into ``out`` atomically (a temporary name, then a rename)."""
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-        tmp.write_text(page)
-        os.replace(tmp, out)
+        with Claim(out):
+            tmp.write_text(page)
+            os.replace(tmp, out)
     except OSError as e:
-        raise TpilError(f"--out: cannot write {out} ({e.strerror}); choose another path") from None
+        raise disk_error(e, out) from None
+    finally:
+        tmp.unlink(missing_ok=True)
     return out
 
 

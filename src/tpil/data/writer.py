@@ -1,13 +1,20 @@
 """Writing a tpil multi-view dataset: the train/test split and :class:`DatasetWriter`.
 
-Writing goes to a temporary file next to the target that is renamed only when the writer closes cleanly,
-so an interrupted run never leaves a file that looks complete.
+Writing goes to a temporary file next to the target that is moved into place only when the writer closes
+cleanly, so an interrupted run never leaves a file that looks complete. The target is claimed for the
+writer's life (:class:`tpil.outputs.Claim`: a second writer of the same file is refused at once), and
+without ``overwrite`` the move never replaces a file that appeared meanwhile (:func:`tpil.outputs.publish`).
+Before each trajectory the free space and the file-size limit are checked against its uncompressed size,
+and every write is flushed: a full disk is one :class:`~tpil.errors.TpilError`, with the temporary file
+removed.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import resource
 from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
@@ -16,10 +23,30 @@ from typing import Any
 import h5py
 import numpy as np
 
+from tpil import errors
 from tpil._version import __version__
 from tpil.data.layout import COMPRESSIONS, FORMAT, FORMAT_VERSION, SPLITS
 from tpil.errors import TpilError
-from tpil.outputs import stale_temps
+from tpil.outputs import Claim, disk_error, publish, stale_temps
+
+SLACK = 1 << 20  # bytes of metadata allowed for beyond a trajectory's arrays
+
+
+def _disk_free(folder: Path) -> int:
+    """Bytes free to an unprivileged writer in ``folder``'s file system."""
+    st = os.statvfs(folder)
+    return int(st.f_bavail * st.f_frsize)
+
+
+def _as_os_error(e: BaseException) -> OSError:
+    """HDF5 reports a failed write as a RuntimeError whose text holds the errno; the OSError it means."""
+    if isinstance(e, OSError) and e.errno:
+        return e
+    text = str(e)
+    for code in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS):
+        if f"errno = {code}," in text:
+            return OSError(code, os.strerror(code))
+    return OSError(errno.EIO, text.split("(")[0].strip() or "write failed")
 
 
 def assign_split(names: list[str], test_fraction: float = 0.2, seed: int = 0) -> dict[str, str]:
@@ -103,12 +130,14 @@ class DatasetWriter:
                 "remove it yourself or pick another name"
             )
 
+        self.overwrite = overwrite
         self.tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
+        self.claim = Claim(self.path).acquire()
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
             remove_stale_temps(self.path)
             self.file = h5py.File(self.tmp, "w")
         except OSError as e:
+            self.claim.release()
             reason = getattr(e, "strerror", None) or str(e).split("(")[0].strip()
             raise TpilError(f"--out: cannot write {self.path} ({reason}); choose a writable folder") from None
         self._closed = False
@@ -152,25 +181,55 @@ class DatasetWriter:
             )
         if attrs.get("split") not in SPLITS:
             raise ValueError("attrs['split'] must be 'train' or 'test'")
-        g = self.group.create_group(name)
-        h, w = fpv.shape[1:3]
-        c, z = min(T, self.chunk_frames), self.compression
-        g.create_dataset("fpv", data=fpv.astype(np.uint8), chunks=(c, h, w, 3), compression=z)
-        g.create_dataset("tpv", data=tpv.astype(np.uint8), chunks=(1, c, h, w, 3), compression=z)
-        g.create_dataset("actions", data=actions)
-        sg = g.create_group("state")
-        for key, arr in states.items():
-            sg.create_dataset(key, data=np.asarray(arr))
-        for k, v in attrs.items():
-            g.attrs[k] = _attr_value(v)
+        arrays = [fpv, tpv, actions, *(np.asarray(a) for a in states.values())]
+        self._check_room(sum(int(np.asarray(a).nbytes) for a in arrays) + SLACK)
+        try:
+            g = self.group.create_group(name)
+            h, w = fpv.shape[1:3]
+            c, z = min(T, self.chunk_frames), self.compression
+            made = [g.create_dataset("fpv", data=fpv.astype(np.uint8), chunks=(c, h, w, 3), compression=z),
+                    g.create_dataset("tpv", data=tpv.astype(np.uint8), chunks=(1, c, h, w, 3), compression=z),
+                    g.create_dataset("actions", data=actions)]  # fmt: skip
+            sg = g.create_group("state")
+            made += [sg.create_dataset(key, data=np.asarray(arr)) for key, arr in states.items()]
+            for k, v in attrs.items():
+                g.attrs[k] = _attr_value(v)
+            for d in made:  # a failed write raises here, not later inside HDF5's own clean-up
+                d.flush()
+            self.file.flush()
+        except (OSError, RuntimeError) as e:
+            errors.HDF5_WRITE_FAILED = True
+            raise disk_error(_as_os_error(e), self.path) from None
+
+    def _check_room(self, need: int) -> None:
+        """Refuse, before writing, a trajectory that could not fit: ``need`` bytes (its arrays
+        uncompressed, and some metadata) against the free space and the file-size limit (``ulimit -f``)."""
+        free = _disk_free(self.tmp.parent)
+        size = self.tmp.stat().st_size if self.tmp.exists() else 0
+        limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+        if limit != resource.RLIM_INFINITY and size + need > limit:
+            raise disk_error(OSError(errno.EFBIG, "File too large"), self.path)
+        if free < need:
+            raise disk_error(OSError(errno.ENOSPC, "No space left on device"), self.path)
 
     def close(self) -> Path:
-        """Finish the file and move it into place. Returns the final path."""
+        """Finish the file and move it into place (:func:`~tpil.outputs.publish`). Returns the final path."""
         if not self._closed:
-            self.file.attrs["num_trajectories"] = len(self.group)
-            self.file.close()
-            os.replace(self.tmp, self.path)
+            try:
+                self.file.attrs["num_trajectories"] = len(self.group)
+                self.file.close()
+            except (OSError, RuntimeError) as e:
+                errors.HDF5_WRITE_FAILED = True
+                self.abort()
+                raise disk_error(_as_os_error(e), self.path) from None
             self._closed = True
+            try:
+                publish(self.tmp, self.path, self.overwrite)
+            except OSError as e:
+                raise disk_error(e, self.path) from None
+            finally:
+                self.tmp.unlink(missing_ok=True)
+                self.claim.release()
         return self.path
 
     def abort(self) -> None:
@@ -178,8 +237,11 @@ class DatasetWriter:
         if not self._closed:
             try:
                 self.file.close()
+            except (OSError, RuntimeError):
+                errors.HDF5_WRITE_FAILED = True  # a file whose writes failed cannot be closed cleanly
             finally:
                 self.tmp.unlink(missing_ok=True)
+                self.claim.release()
                 self._closed = True
 
     def __enter__(self) -> DatasetWriter:

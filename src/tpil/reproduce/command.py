@@ -192,6 +192,3 @@ class ReproduceConfig:
         pairs = tuple(parse_override(TrainConfig, item) for item in self.set)
         TrainConfig(data="-", out="-", **dict(pairs))  # an out-of-range --set is refused before any work
         return pairs
-
-
-ReproduceCommand = ReproduceConfig  # the name tests/test_configs.py imports

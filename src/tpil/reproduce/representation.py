@@ -10,6 +10,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import MISSING, fields
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -50,8 +51,19 @@ NOT_THE_RESULT = (
 
 def fingerprint(kw: dict[str, Any]) -> dict[str, Any]:
     """The TrainConfig fields that decide a run's numbers, with the precision and layout this machine
-    resolves them to (a run, and a table's record of it, is reused only for exactly these)."""
-    return {k: v for k, v in vars(TrainConfig(**kw).resolved()).items() if k not in NOT_THE_RESULT}
+    resolves them to (a run, and a table's record of it, is reused only for exactly these), less those at
+    their default (:func:`normal`)."""
+    return normal({k: v for k, v in vars(TrainConfig(**kw).resolved()).items() if k not in NOT_THE_RESULT})
+
+
+def normal(fp: Any) -> Any:
+    """A fingerprint without the fields at TrainConfig's default: a record made before a field existed
+    (which then behaved as its default) matches one made after, and a record that holds every field
+    matches one that does not."""
+    if not isinstance(fp, dict):
+        return fp
+    defaults = {f.name: f.default for f in fields(TrainConfig) if f.default is not MISSING}
+    return {k: v for k, v in fp.items() if k not in defaults or defaults[k] != v}
 
 
 def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
@@ -65,7 +77,7 @@ def finished_run(kw: dict[str, Any]) -> dict[str, Any] | None:
     except (json.JSONDecodeError, KeyError, TypeError, TpilError):
         return None
     want = fingerprint(kw)  # runs record the precision and layout they trained with
-    if {k: saved.get(k) for k in want} != want:
+    if normal({k: v for k, v in saved.items() if k not in NOT_THE_RESULT}) != want:
         return None
     return {k: summary[k] for k in RESULT_KEYS}
 
@@ -151,7 +163,8 @@ def _legacy(path: Path) -> Callable[[], Records]:
         out: Records = {}
         for r in rows:
             for seed, rec in (r.get("seed_results") or {}).items():
-                rec = {**_restore(rec), "row": r["row"], "seed": int(seed), "fingerprint": rec.get("config")}
+                fp = normal(rec.get("config"))
+                rec = {**_restore(rec), "row": r["row"], "seed": int(seed), "fingerprint": fp}
                 out.setdefault(r["row"], {})[int(seed)] = rec
         return out
 
@@ -159,8 +172,9 @@ def _legacy(path: Path) -> Callable[[], Records]:
 
 
 def _restore(rec: dict[str, Any]) -> dict[str, Any]:
-    """A record as measured: the probes' NaN (null in JSON) back."""
-    return {**rec, **{k: _probe_columns(rec[k]) for k in ("probes", "unseen_probes") if k in rec}}
+    """A record as measured: the probes' NaN (null in JSON) back, its fingerprint :func:`normal`."""
+    rec = {**rec, **{k: _probe_columns(rec[k]) for k in ("probes", "unseen_probes") if k in rec}}
+    return {**rec, "fingerprint": normal(rec["fingerprint"])} if "fingerprint" in rec else rec
 
 
 def ledger(out: str | Path, table: str) -> Ledger:

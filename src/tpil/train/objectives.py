@@ -58,16 +58,14 @@ def dual_ae_objective(
         targets += [x_f, x_t]
     if model.v_dim > 0 and cfg.permute == "permute":
         rows = None if b.rows is None else torch.from_numpy(b.rows)
-        perm_v = losses.derangement_rows(b.groups_total or g, k, gen, rows).to(
-            dev
-        )  # same TPV, other timestep
+        perm_v = losses.derangement_rows(b.groups_total or g, k, gen, rows).to(dev)  # same TPV, other time
         r_v = model.decode(h_t, v_t[perm_v], "tpv")
         l_v = losses.permutation(r_v, x_t, per_pixel)
         g2, mv = b.h_tpv.shape[:2]
         h_rows = None if b.h_rows is None else torch.from_numpy(b.h_rows)
         perm_h = losses.derangement_rows(b.h_groups_total or g2, mv, gen, h_rows).to(
             dev
-        )  # same timestep, other TPV
+        )  # same time, other TPV
         r_h = model.decode(h_h[perm_h], v_h, "tpv")
         l_h = losses.permutation(r_h, x_h, per_pixel)
         l_perm = l_v + l_h
@@ -83,13 +81,19 @@ def dual_ae_objective(
         targets.append(x_h)
     l_recon = losses.reconstruction(torch.cat(recons), torch.cat(targets), per_pixel) if cfg.recon else zero
     total = cfg.alpha * l_tc + cfg.beta * l_perm + l_recon
-    if use_h and cfg.view_match:  # the h of one instant from M cameras pulled together
-        l_vs = losses.view_spread(h_h.reshape(*b.h_tpv.shape[:2], -1))
-        total = total + cfg.view_match * l_vs
-        m["loss/view_spread"] = l_vs.item()
+    if use_h and cfg.view_match:
+        total = total + _view_match(cfg, b, h_h, m)
     m |= {"loss/tc": l_tc.item(), "loss/permute": l_perm.item(), "loss/recon": l_recon.item()}
     m["loss/total"] = total.item()
     return total, m
+
+
+def _view_match(cfg: TrainConfig, b: Batch, h_h: torch.Tensor, m: dict[str, float]) -> torch.Tensor:
+    """``view_match * view_spread``: the codes of one instant from the view group's cameras pulled
+    together (its value goes into ``m``)."""
+    l_vs = losses.view_spread(h_h.reshape(*b.h_tpv.shape[:2], -1))
+    m["loss/view_spread"] = l_vs.item()
+    return cfg.view_match * l_vs
 
 
 def _all_pairs(mask: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:

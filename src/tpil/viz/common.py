@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from tpil.outputs import DISK_ERRORS, disk_error
+
 
 def pyplot() -> Any:
     """matplotlib.pyplot on the Agg backend (no display needed)."""
@@ -27,6 +29,10 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 100) -> Path:
     try:
         fig.savefig(tmp, dpi=dpi)
         os.replace(tmp, out)
+    except OSError as e:
+        if e.errno in DISK_ERRORS:
+            raise disk_error(e, out) from None
+        raise
     finally:
         plt.close(fig)
         tmp.unlink(missing_ok=True)
