@@ -4,10 +4,15 @@ overwrite, progress), and the torchrun relaunch for several processes on this ma
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import re
+import signal
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 from tpil.cliconfig import add_config_args, config_from_args
@@ -45,16 +50,57 @@ class TrainCommand(TrainConfig):
         return TrainConfig(**{f.name: getattr(self, f.name) for f in fields(TrainConfig)})
 
 
-def _torchrun(nproc: int, argv: list[str]) -> None:
-    """Run this same training under torchrun with ``nproc`` processes on this machine."""
+NOISE = ("*****", "Setting OMP_NUM_THREADS")  # torchrun's banner, when OMP_NUM_THREADS is unset
+
+
+def _torchrun(nproc: int, argv: list[str], out: str) -> None:
+    """Run this same training under torchrun with ``nproc`` processes on this machine. The ranks' output
+    passes through; when one fails, torchrun stops the others and its report becomes one line
+    (:func:`_failure`), the full text kept in a log file."""
     i = argv.index("--nproc")
     argv = argv[:i] + argv[i + 2 :]
     argv = argv[1:] if argv[:1] == ["train"] else argv  # tpil train ARGS -> python -m tpil.train ARGS
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}",
            "-m", "tpil.train", *argv]  # fmt: skip
-    code = subprocess.run(cmd).returncode
-    if code:
-        raise SystemExit(code)
+    env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+    with tempfile.NamedTemporaryFile("w+", prefix="tpil-torchrun-", suffix=".log", delete=False) as log:
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env)
+        assert proc.stderr is not None
+        quiet = False  # after the first traceback line: into the log only
+        for line in proc.stderr:
+            log.write(line)
+            quiet = quiet or line.startswith("Traceback") or "distributed/elastic" in line.replace(".", "/")
+            if not quiet and not line.startswith(NOISE):
+                sys.stderr.write(line)
+        code = proc.wait()
+    if not code:
+        os.unlink(log.name)
+        return
+    raise TpilError(_failure(Path(log.name), nproc, out))
+
+
+def _failure(log: Path, nproc: int, out: str) -> str:
+    """One line for a failed torchrun: a rank's own error line when it printed one, else which rank died
+    of what, and how to continue."""
+    text = log.read_text(errors="replace")
+    own = re.findall(r"tpil train: error: (.*)", text)
+    if own:
+        return own[0]
+    dead = re.findall(r"rank\s*:\s*(\d+).*?\n\s*exitcode\s*:\s*(-?\d+)", text)
+    root = text.split("Root Cause", 1)[-1]
+    cause = re.findall(r"rank\s*:\s*(\d+).*?\n\s*exitcode\s*:\s*(-?\d+)", root) or dead
+    if cause:
+        rank, code = int(cause[0][0]), int(cause[0][1])
+        what = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"
+    else:
+        rank, what = -1, "failed"
+    who = f"rank {rank} of {nproc}" if rank >= 0 else "a rank"
+    try:
+        step = json.loads((Path(out) / "trainer.json").read_text())["step"]
+        where = f"{out} keeps its checkpoint of step {step}: continue with --resume"
+    except (OSError, ValueError, KeyError, TypeError):
+        where = f"{out} has no checkpoint yet: start again"
+    return f"{who} {what}; torchrun stopped the others; {where} (torchrun's output: {log})"
 
 
 def run_train(cmd: TrainCommand, argv: list[str] | None = None) -> dict[str, Any] | None:
@@ -67,7 +113,7 @@ def run_train(cmd: TrainCommand, argv: list[str] | None = None) -> dict[str, Any
             raise TpilError(f"--groups {cfg.groups} and --h-groups {h_groups} must be multiples of "
                             f"{cmd.nproc} (--nproc): each process trains an equal slice of the global "
                             "batch")  # fmt: skip
-        _torchrun(cmd.nproc, list(sys.argv[1:] if argv is None else argv))
+        _torchrun(cmd.nproc, list(sys.argv[1:] if argv is None else argv), cfg.out)
         return None
     result = train(cfg, resume=cmd.resume, overwrite=cmd.overwrite, progress=not cmd.quiet)
     if not result:  # a rank other than 0 of a distributed run: rank 0 reports

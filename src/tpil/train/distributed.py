@@ -14,9 +14,17 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from datetime import timedelta
 
 import torch
 from torch import nn
+
+
+def timeout() -> timedelta:
+    """How long a collective waits for the other ranks (``TPIL_DIST_TIMEOUT`` seconds, default 300) before
+    it fails: a rank that died on another machine ends the others in bounded time (torchrun stops the
+    ranks of its own machine at once)."""
+    return timedelta(seconds=float(os.environ.get("TPIL_DIST_TIMEOUT", "300")))
 
 
 @dataclass(frozen=True)
@@ -36,8 +44,8 @@ class World:
             return cls()
         import torch.distributed as dist
 
-        if not dist.is_initialized():
-            dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+        if not dist.is_initialized():  # a collective waits at most TIMEOUT for a rank that died elsewhere
+            dist.init_process_group("nccl" if device.type == "cuda" else "gloo", timeout=timeout())
         return cls(dist.get_rank(), dist.get_world_size())
 
     def average_gradients(self, model: nn.Module) -> None:

@@ -25,7 +25,7 @@ from tpil.data.samplers import FrameStore, MultiViewSampler
 from tpil.errors import DatasetError, TpilError
 from tpil.evaluate import evaluate_model
 from tpil.models import build, resolve_device
-from tpil.outputs import prepare_output_dir
+from tpil.outputs import Claim, prepare_output_dir
 from tpil.train.config import TrainConfig, uses_h_groups
 from tpil.train.distributed import World
 from tpil.train.objectives import OBJECTIVES
@@ -74,6 +74,7 @@ def _compute_settings(cfg: TrainConfig, resume: bool) -> TrainConfig:
 def prepare_run(cfg: TrainConfig, resume: bool, overwrite: bool) -> Path:
     run = Path(cfg.out)
     if resume:
+        Claim(run).hold_until_exit()  # two resumes of one run would interleave their checkpoints
         saved = ckpt.read_config(run)
         if not (run / ckpt.TRAINER).exists():
             raise TpilError(f"{run}: has no {ckpt.TRAINER} to resume from")

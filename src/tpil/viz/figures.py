@@ -13,6 +13,7 @@ from tpil.data.samplers import FrameStore
 from tpil.errors import TpilError
 from tpil.evaluate import run_dataset
 from tpil.models import load
+from tpil.outputs import Claim
 from tpil.viz.imitation import plot_imitation
 from tpil.viz.representation import plot_alignment, plot_permutations, plot_training_curves, plot_tsne
 from tpil.viz.reward import plot_fig5
@@ -86,11 +87,13 @@ def make_figures(cfg: FiguresConfig) -> dict[str, Any]:
     if cfg.compare is not None and kind_of(cfg.compare) != "run":
         raise TpilError(f"--compare: {cfg.compare} is not a training run")
     out = _writable(Path(cfg.out) if cfg.out else Path(cfg.path) / "figures")
-    if kind == "run":
-        return run_figures(cfg.path, out, cfg.compare, cfg.data)
-    if kind == "imitation":
-        return {"imitation": plot_imitation(cfg.path, out / "imitation.png")}
-    return {"fig5": {"path": str(plot_fig5(ckpt.read_json(Path(cfg.path) / "fig5.json"), out / "fig5.png"))}}
+    with Claim(out):  # a second `tpil figures` into the same folder is refused while this one draws
+        if kind == "run":
+            return run_figures(cfg.path, out, cfg.compare, cfg.data)
+        if kind == "imitation":
+            return {"imitation": plot_imitation(cfg.path, out / "imitation.png")}
+        fig5 = ckpt.read_json(Path(cfg.path) / "fig5.json")
+        return {"fig5": {"path": str(plot_fig5(fig5, out / "fig5.png"))}}
 
 
 def run_figures_command(cfg: FiguresConfig) -> None:

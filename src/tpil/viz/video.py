@@ -12,6 +12,7 @@ import numpy as np
 
 from tpil.data.dataset import Trajectory, open_dataset
 from tpil.errors import TpilError
+from tpil.outputs import Claim, disk_error
 
 
 def view_grid(frames: np.ndarray, cols: int | None = None, pad: int = 2) -> np.ndarray:
@@ -49,9 +50,9 @@ def write_video(frames: np.ndarray, out: str | os.PathLike[str], fps: float) -> 
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif", ".png"):
         raise TpilError(f"--out: {path} must end in .mp4, .gif or .png")
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{suffix}")
     try:
+        claim = Claim(path).acquire()
         if suffix == ".png":
             imageio.imwrite(tmp, frames[0])
         elif suffix == ".mp4":
@@ -63,6 +64,9 @@ def write_video(frames: np.ndarray, out: str | os.PathLike[str], fps: float) -> 
         else:
             imageio.mimsave(tmp, list(frames), duration=1000.0 / fps, loop=0)
         os.replace(tmp, path)
+        claim.release()
+    except OSError as e:
+        raise disk_error(e, path) from None
     finally:
         tmp.unlink(missing_ok=True)
     return path
