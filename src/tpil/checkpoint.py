@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,12 @@ def _umask() -> int:
     return mask
 
 
+def _os_error_of(e: Exception) -> OSError | None:
+    """The OSError inside a safetensors error (it reports I/O errors as text: ``... (os error 28)``)."""
+    m = re.search(r"os error (\d+)", str(e))
+    return OSError(int(m.group(1)), os.strerror(int(m.group(1)))) if m else None
+
+
 def _atomic(path: Path, write: Any) -> None:
     """Write through a temporary name, then rename; the file gets the usual permissions (0644 under the
     common umask: safetensors alone creates 0600 files)."""
@@ -40,9 +47,10 @@ def _atomic(path: Path, write: Any) -> None:
         write(tmp)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
-    except OSError as e:  # a full disk, a size limit, a read-only folder: one line, the old file kept
-        if e.errno in DISK_ERRORS:
-            raise disk_error(e, path) from None
+    except (OSError, SafetensorError) as e:  # a full disk, a size limit, a read-only folder: one line
+        err = e if isinstance(e, OSError) else _os_error_of(e)
+        if err is not None and err.errno in DISK_ERRORS:
+            raise disk_error(err, path) from None
         raise
     finally:
         try:

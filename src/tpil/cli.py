@@ -141,7 +141,11 @@ def entry() -> None:
     Ctrl-Cs landing 0.6-0.85 s into ``imitate``) and then ends the process by SIGINT after the exception
     was handled, whatever ``main`` returned."""
     code = main()
-    if code in (130, 143) or errors.HDF5_WRITE_FAILED:  # HDF5's exit handler crashes after a failed write
+    if errors.HDF5_WRITE_FAILED:  # h5py's exit handler crashes on a file whose write failed: skip it
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    if code in (130, 143):
         try:  # what a normal exit would run: multiprocessing joins its workers and frees its semaphores
             atexit._run_exitfuncs()
         except KeyboardInterrupt:

@@ -30,6 +30,9 @@ from tpil.errors import TpilError
 from tpil.outputs import Claim, disk_error, publish, stale_temps
 
 SLACK = 1 << 20  # bytes of metadata allowed for beyond a trajectory's arrays
+# HDF5 objects of a file whose write failed: HDF5 crashes (SIGSEGV) when they are closed, so they are kept
+# alive until the process ends, which the CLI then does with os._exit (tpil.cli.entry)
+_GRAVEYARD: list[Any] = []
 
 
 def _disk_free(folder: Path) -> int:
@@ -183,22 +186,26 @@ class DatasetWriter:
             raise ValueError("attrs['split'] must be 'train' or 'test'")
         arrays = [fpv, tpv, actions, *(np.asarray(a) for a in states.values())]
         self._check_room(sum(int(np.asarray(a).nbytes) for a in arrays) + SLACK)
+        made: list[Any] = []
         try:
             g = self.group.create_group(name)
+            made.append(g)
             h, w = fpv.shape[1:3]
             c, z = min(T, self.chunk_frames), self.compression
-            made = [g.create_dataset("fpv", data=fpv.astype(np.uint8), chunks=(c, h, w, 3), compression=z),
+            made += [g.create_dataset("fpv", data=fpv.astype(np.uint8), chunks=(c, h, w, 3), compression=z),
                     g.create_dataset("tpv", data=tpv.astype(np.uint8), chunks=(1, c, h, w, 3), compression=z),
                     g.create_dataset("actions", data=actions)]  # fmt: skip
             sg = g.create_group("state")
+            made.append(sg)
             made += [sg.create_dataset(key, data=np.asarray(arr)) for key, arr in states.items()]
             for k, v in attrs.items():
                 g.attrs[k] = _attr_value(v)
-            for d in made:  # a failed write raises here, not later inside HDF5's own clean-up
+            for d in (m for m in made if isinstance(m, h5py.Dataset)):  # a failed write raises here
                 d.flush()
             self.file.flush()
         except (OSError, RuntimeError) as e:
             errors.HDF5_WRITE_FAILED = True
+            _GRAVEYARD.extend(made)  # never closed: closing what HDF5 failed to write crashes it
             raise disk_error(_as_os_error(e), self.path) from None
 
     def _check_room(self, need: int) -> None:
@@ -236,9 +243,13 @@ class DatasetWriter:
         """Drop the temporary file; the target is left as it was."""
         if not self._closed:
             try:
-                self.file.close()
+                if errors.HDF5_WRITE_FAILED:
+                    _GRAVEYARD.append(self.file)  # its descriptor stays open until the process ends
+                else:
+                    self.file.close()
             except (OSError, RuntimeError):
-                errors.HDF5_WRITE_FAILED = True  # a file whose writes failed cannot be closed cleanly
+                errors.HDF5_WRITE_FAILED = True
+                _GRAVEYARD.append(self.file)
             finally:
                 self.tmp.unlink(missing_ok=True)
                 self.claim.release()

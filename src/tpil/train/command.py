@@ -69,7 +69,11 @@ def _torchrun(nproc: int, argv: list[str], out: str) -> None:
         quiet = False  # after the first traceback line: into the log only
         for line in proc.stderr:
             log.write(line)
-            quiet = quiet or line.startswith("Traceback") or "distributed/elastic" in line.replace(".", "/")
+            quiet = (
+                quiet
+                or "Traceback (most recent call last)" in line
+                or "distributed/elastic" in line.replace(".", "/")
+            )
             if not quiet and not line.startswith(NOISE):
                 sys.stderr.write(line)
         code = proc.wait()
