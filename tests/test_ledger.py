@@ -51,9 +51,9 @@ def test_a_claim_is_held_by_one_process_and_a_dead_ones_is_taken_over(tmp_path: 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                           text=True, check=True).stdout.strip()  # fmt: skip
     claim = tmp_path / "ledger" / "t" / "r-s1.claim"
-    claim.write_text(f"{os.uname().nodename} {dead}")  # left by a process killed -9
+    claim.write_text(json.dumps({"host": os.uname().nodename, "pid": int(dead)}))  # left by a kill -9
     assert book.acquire("r", 1)
-    claim.write_text(f"some-other-host {dead}")  # on another machine: it may still be running
+    claim.write_text(json.dumps({"host": "some-other-host", "pid": int(dead)}))  # may still run there
     assert not Ledger(tmp_path, "t").acquire("r", 1)
 
 

@@ -182,13 +182,16 @@ def _owner() -> dict[str, object]:
     return {"host": socket.gethostname(), "pid": os.getpid(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
 
 
-def _stale(info: dict[str, object]) -> bool:
+def stale(info: dict[str, object]) -> bool:
     """Whether a claim was left by a process of this machine that is gone (kill -9). A claim made on
     another machine is never taken over: its process may still be running there."""
     if info.get("host") != socket.gethostname():
         return False
+    pid = info.get("pid")
+    if not isinstance(pid, int):
+        return False
     try:
-        os.kill(int(info.get("pid")), 0)  # type: ignore[arg-type]
+        os.kill(pid, 0)
     except ProcessLookupError:
         return True
     except (PermissionError, TypeError, ValueError):
@@ -200,7 +203,7 @@ def _ours(info: dict[str, object]) -> bool:
     return info.get("host") == socket.gethostname() and info.get("pid") == os.getpid()
 
 
-def _read_claim(lock: Path) -> dict[str, object]:
+def read_claim(lock: Path) -> dict[str, object]:
     try:
         info = json.loads(lock.read_text())
         return info if isinstance(info, dict) else {}
@@ -208,7 +211,8 @@ def _read_claim(lock: Path) -> dict[str, object]:
         return {}
 
 
-def _create_exclusive(lock: Path) -> bool:
+def create_exclusive(lock: Path) -> bool:
+    """Create ``lock`` naming this process (host, pid, start), only if it does not exist: ``O_EXCL``."""
     try:
         fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
     except FileExistsError:
@@ -234,16 +238,16 @@ class Claim:
     def acquire(self) -> Claim:
         try:
             self.lock.parent.mkdir(parents=True, exist_ok=True)
-            mine = _create_exclusive(self.lock)
-            if not mine and _ours(_read_claim(self.lock)):  # this process claimed it before: re-entrant
+            mine = create_exclusive(self.lock)
+            if not mine and _ours(read_claim(self.lock)):  # this process claimed it before: re-entrant
                 return self
-            if not mine and _stale(_read_claim(self.lock)):
+            if not mine and stale(read_claim(self.lock)):
                 self.lock.unlink(missing_ok=True)
-                mine = _create_exclusive(self.lock)
+                mine = create_exclusive(self.lock)
         except OSError as e:
             raise disk_error(e, self.path, self.flag) from None
         if not mine:
-            other = _read_claim(self.lock)
+            other = read_claim(self.lock)
             who = (
                 f"pid {other.get('pid', '?')} on {other.get('host', '?')}, since {other.get('started', '?')}"
             )

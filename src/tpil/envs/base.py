@@ -39,7 +39,7 @@ class MultiViewEnv(TPVRigViews, gym.Env[np.ndarray, ActT], Generic[ActT]):
     Subclasses set :attr:`tpv_rig` (``"fixed"``: the same cameras for every trajectory, or
     ``"per-trajectory"``: drawn anew at every reset), :attr:`demo_after_success` (frames a
     demonstration keeps after the expert's first success; None: the whole episode) and :attr:`rigs` (the
-    names of its fixed rigs, selected with ``rig=``).
+    names of its rigs, selected with ``rig=``).
 
     The continuous reward (the paper's Table III second column) is the share of the agent's starting
     distance to the goal that it has closed at its best so far, in percent: :meth:`_start_progress` at
@@ -47,9 +47,9 @@ class MultiViewEnv(TPVRigViews, gym.Env[np.ndarray, ActT], Generic[ActT]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
-    tpv_rig: ClassVar[str] = "fixed"
+    tpv_rig: str = "fixed"  # a class default that an instance may change (Panda's random rig)
     demo_after_success: ClassVar[int | None] = None
-    rigs: ClassVar[tuple[str, ...]] = ()  # named fixed rigs (the ``rig=`` argument), if the env has any
+    rigs: ClassVar[tuple[str, ...]] = ()  # named rigs (the ``rig=`` argument), if the env has any
     rig: TPVRig
     sim: Sim
 

@@ -17,9 +17,7 @@ never run the same (row, seed); a claim whose process is gone (on this machine) 
 from __future__ import annotations
 
 import json
-import os
 import re
-import socket
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -27,6 +25,7 @@ from typing import Any
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
+from tpil.outputs import create_exclusive, read_claim, stale
 
 Record = dict[str, Any]
 BOOK_KEYS = ("row", "seed", "fingerprint")  # the ledger's own fields of a record, not the table's
@@ -132,7 +131,7 @@ class Ledger:
         """Claim (row, seed) before running it: True for exactly one process until it releases it."""
         self.dir.mkdir(parents=True, exist_ok=True)
         path = self.dir / f"{_key(row)}-s{seed}.claim"
-        return _create_exclusive(path) or (_stale(path) and _take_over(path))
+        return create_exclusive(path) or _take_over(path)
 
     def release(self, row: str, seed: int) -> None:
         (self.dir / f"{_key(row)}-s{seed}.claim").unlink(missing_ok=True)
@@ -153,38 +152,10 @@ def bare(rec: Record) -> Record:
     return {k: v for k, v in rec.items() if k not in BOOK_KEYS}
 
 
-def _owner() -> str:
-    return f"{socket.gethostname()} {os.getpid()}"
-
-
-def _create_exclusive(path: Path) -> bool:
-    try:
-        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-    except FileExistsError:
-        return False
-    with os.fdopen(fd, "w") as f:
-        f.write(_owner())
-    return True
-
-
-def _stale(path: Path) -> bool:
-    """Whether a claim was left by a process of this machine that is gone (a kill -9, a lost node's claim
-    on another machine is never taken over: its host may still be running it)."""
-    try:
-        host, pid = path.read_text().rsplit(" ", 1)
-    except (OSError, ValueError):
-        return False
-    if host != socket.gethostname():
-        return False
-    try:
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return True
-    except (PermissionError, ValueError):
-        return False
-    return False
-
-
 def _take_over(path: Path) -> bool:
+    """A claim left by a process of this machine that is gone (a kill -9) is taken over; one made on
+    another machine never is: its process may still be running there."""
+    if not stale(read_claim(path)):
+        return False
     path.unlink(missing_ok=True)
-    return _create_exclusive(path)
+    return create_exclusive(path)

@@ -89,7 +89,7 @@ class BlockWorldReachEnv(MultiViewEnv[np.int64]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
-    tpv_rig: ClassVar[str] = "per-trajectory"  # camera poses drawn anew at every reset
+    tpv_rig: str = "per-trajectory"  # camera poses drawn anew at every reset
     # demonstrations end on the first frame at the pillar: past it the expert can only turn on the spot,
     # which changes the FPV completely while the TPVs stay still (no state to align)
     demo_after_success: ClassVar[int | None] = 0
