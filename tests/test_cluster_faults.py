@@ -273,39 +273,25 @@ def read_only(work: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     unmount(ro)
 
 
+SLOW = pytest.mark.slow
+
+
 @pytest.mark.parametrize(
     "args",
     [
         ["info", "{ro}/d.h5"],
         ["train", "--data", "{ro}/d.h5", "--out", "ro-train", *TINY_TRAIN],
         ["evaluate", "{ro}/run", "--out", "ro-evals"],
-        ["figures", "{ro}/run", "--out", "ro-figs"],
-        [
-            "imitate",
-            "{ro}/run",
-            "--steps",
-            "16",
-            "--n-envs",
-            "1",
-            "--vec",
-            "dummy",
-            "--check-episodes",
-            "0",
-            "--eval-every",
-            "16",
-            "--eval-episodes",
-            "1",
-            "--final-episodes",
-            "1",
-            "--out",
-            "ro-imit",
-            "--quiet",
-        ],
-        ["reward-check", "{ro}/run", "--episodes", "2", "--reward", "progress", "--out", "ro-rc"],
-        ["export-video", "{ro}/d.h5", "--traj", "traj_0000", "--out", "ro.gif"],
+        pytest.param(["figures", "{ro}/run", "--out", "ro-figs"], marks=SLOW),
+        pytest.param(["imitate", "{ro}/run", "--steps", "16", "--n-envs", "1", "--vec", "dummy",
+                      "--check-episodes", "0", "--eval-every", "16", "--eval-episodes", "1",
+                      "--final-episodes", "1", "--out", "ro-imit", "--quiet"], marks=SLOW),
+        pytest.param(["reward-check", "{ro}/run", "--episodes", "2", "--reward", "progress",
+                      "--out", "ro-rc"], marks=SLOW),
+        pytest.param(["export-video", "{ro}/d.h5", "--traj", "traj_0000", "--out", "ro.gif"], marks=SLOW),
     ],
     ids=lambda a: a[0],
-)
+)  # fmt: skip
 def test_read_only_inputs_work_for_commands_that_only_read_them(args: list[str], read_only: Path,
                                                                   tmp_path: Path) -> None:  # fmt: skip
     r = tpil(*[a.replace("{ro}", str(read_only)) for a in args], cwd=tmp_path)
@@ -316,12 +302,13 @@ def test_read_only_inputs_work_for_commands_that_only_read_them(args: list[str],
     ("args", "says"),
     [
         (["evaluate", "{ro}/run"], "choose a folder with --out"),
-        (["imitate", "{ro}/run", "--steps", "16", "--check-episodes", "0"], "read-only"),
-        (["reward-check", "{ro}/run", "--episodes", "2"], "read-only"),
-        (["figures", "{ro}/run"], "--out"),
+        pytest.param(["imitate", "{ro}/run", "--steps", "16", "--check-episodes", "0"], "read-only",
+                     marks=SLOW),
+        pytest.param(["reward-check", "{ro}/run", "--episodes", "2"], "read-only", marks=SLOW),
+        pytest.param(["figures", "{ro}/run"], "--out", marks=SLOW),
     ],
     ids=lambda a: a[0] if isinstance(a, list) else "",
-)
+)  # fmt: skip
 def test_writing_beside_a_read_only_input_names_out(args: list[str], says: str, read_only: Path,
                                                     tmp_path: Path) -> None:  # fmt: skip
     r = tpil(*[a.replace("{ro}", str(read_only)) for a in args], cwd=tmp_path)

@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.evaluate import run_dataset
-from tpil.outputs import check_output_dir, staged_output_dir
+from tpil.outputs import Claim, check_output_dir, staged_output_dir
 from tpil.rl.config import LEARNED_REWARDS, THRESHOLDED, ImitateConfig, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
@@ -116,6 +116,12 @@ def imitate(
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, run_dataset(cfg.run, enc.config)]
     check_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json")
+    with Claim(out_arg):  # a second writer of the output is refused now, not after this one's PPO
+        return _imitate(cfg, enc, demo, out_arg, inputs, overwrite, progress)
+
+
+def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: str | Path, inputs: list[Any],
+             overwrite: bool, progress: bool) -> dict[str, Any]:  # fmt: skip
     torch.set_num_threads(cfg.threads)
     reward, xi_r = reward_of(cfg, enc, demo)
     T = episode_length(demo["env_id"], cfg.episode_length)

@@ -19,7 +19,7 @@ import numpy as np
 
 from tpil import checkpoint as ckpt
 from tpil.envs import make_expert
-from tpil.outputs import check_output_dir, prepare_output_dir
+from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
@@ -253,7 +253,8 @@ def staged_reward_check(cfg: RewardCheckConfig) -> tuple[dict[str, Any], Path]:
     out_arg = cfg.out or str(Path(cfg.run) / f"reward-check-{cfg.demo}")
     inputs = [cfg.run] + ([cfg.data] if cfg.data else [])
     check_output_dir(out_arg, "reward-check", inputs, cfg.overwrite)
-    summary = reward_check(cfg)
-    out = prepare_output_dir(out_arg, "reward-check", inputs, cfg.overwrite)
-    ckpt.write_json(out / "reward_check.json", summary)
+    with Claim(out_arg):  # a second writer is refused before this one's rollouts
+        summary = reward_check(cfg)
+        out = prepare_output_dir(out_arg, "reward-check", inputs, cfg.overwrite)
+        ckpt.write_json(out / "reward_check.json", summary)
     return summary, out
