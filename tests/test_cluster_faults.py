@@ -107,6 +107,16 @@ def test_a_second_writer_is_refused_naming_the_first(kind: str, work: Path) -> N
         (work / out).unlink()
 
 
+def test_two_evaluations_of_one_run_both_finish_and_leave_one_whole_result(work: Path) -> None:
+    """``evaluate``'s ``eval*.json`` is a cache each evaluation replaces atomically (not claimed)."""
+    procs = [subprocess.Popen([*TPIL, "evaluate", "run", "--no-probes"], cwd=work, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]  # fmt: skip
+    assert [p.wait(timeout=300) for p in procs] == [0, 0]
+    result = json.loads((work / "run" / "eval.json").read_text())
+    assert result["run"] == "run" and result["split"] == "test" and "alignment_error" in result  # whole
+    assert not leftovers(work)
+
+
 def test_a_lock_left_by_a_killed_process_is_taken_over(work: Path) -> None:
     dead = subprocess.run(
         [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
