@@ -54,13 +54,17 @@ def leftovers(folder: Path) -> list[str]:
 
 @pytest.fixture(scope="module")
 def work(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A folder with the tiny dataset, a trained run and its figures (for report)."""
+    """A folder with the tiny dataset, a trained run and a results folder with one figure (for report)."""
+    import imageio.v3 as iio
+    import numpy as np
+
     d = tmp_path_factory.mktemp("cluster")
     shutil.copy(tiny_dataset, d / "d.h5")
     r = tpil("train", "--data", "d.h5", "--out", "run", *TINY_TRAIN, cwd=d)
     assert r.returncode == 0, r.stderr
-    r = tpil("figures", "run", "--out", "res/figures", cwd=d)
-    assert r.returncode == 0, r.stderr
+    (d / "res" / "figures").mkdir(parents=True)  # noise: a PNG of ~27 KB that no compression shrinks
+    noise = np.random.default_rng(0).integers(0, 256, (96, 96, 3), dtype=np.uint8)
+    iio.imwrite(d / "res" / "figures" / "noise.png", noise)
     return d
 
 
@@ -276,8 +280,7 @@ def read_only(work: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     ro = tmp_path_factory.mktemp("ro") / "mnt"
     mount_tmpfs(ro, "20m")
     shutil.copy(work / "d.h5", ro / "d.h5")
-    r = tpil("train", "--data", str(ro / "d.h5"), "--out", str(ro / "run"), *TINY_TRAIN, cwd=work)
-    assert r.returncode == 0, r.stderr
+    shutil.copytree(work / "run", ro / "run")  # its config still names work/d.h5 (by absolute path)
     subprocess.run(["mount", "-o", "remount,ro", str(ro)], check=True)
     yield ro
     unmount(ro)
