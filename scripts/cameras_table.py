@@ -24,6 +24,7 @@ ROWS = [  # (model, training rig, addition, Table I row or run slug)
     ("multi-view TCN", "random", "", "multiview_TCN-random"),
     ("ours 0-d v", "random", "", "ours_0d_v-random"),
     ("ours 8-d v", "random", "", "ours_8d_v-random"),
+    ("multi-view TCN", "random", "camera jitter (--shift 4)", "multiview_TCN-random-shift4"),
     ("ours 8-d v", "random", "camera jitter (--shift 4)", "ours_8d_v-random-shift4"),
     ("ours 8-d v", "random", "8 views per L_permute group (--h-views 8)", "ours_8d_v-random-hviews8"),
     ("ours 8-d v", "random", "colour jitter per view (--color 0.3)", "ours_8d_v-random-color3"),
@@ -93,7 +94,7 @@ def main() -> None:
             continue
         out.append({"model": model, "training_rig": rig, "addition": addition, **per})
     Path(args.json).write_text(json.dumps({"rows": out, "seeds": list(SEEDS)}, indent=1))
-    tcn = {r["training_rig"]: r for r in out if r["model"] == "multi-view TCN"}
+    tcn = {(r["training_rig"], r["addition"]): r for r in out if r["model"] == "multi-view TCN"}
     head = ["model", "training rig", "addition", "seeds", "training rig's test split (data/panda.h5)",
             "own rig's test split", "unseen rig", "unseen / own rig", "ours / TCN, unseen",
             "ours / TCN, own rig", "h -> camera, unseen (chance 0.11)",
@@ -102,7 +103,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in out:
         ratio = np.mean(r["unseen"]) / np.mean(r["own"])
-        base = tcn.get(r["training_rig"])
+        # against TCN trained the same way (rig and addition), else on the same rig without it
+        base = tcn.get((r["training_rig"], r["addition"]), tcn.get((r["training_rig"], "")))
         other = base is not None and base is not r
         vs_unseen = f"{np.mean(r['unseen']) / np.mean(base['unseen']):.2f}" if other else "-"  # type: ignore[index]
         vs_rig = f"{np.mean(r['own']) / np.mean(base['own']):.2f}" if other else "-"  # type: ignore[index]
