@@ -1,8 +1,17 @@
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+if "PYTEST_XDIST_WORKER" in os.environ and hasattr(os, "sched_setaffinity"):
+    # one core per xdist worker (and the processes its tests start): two workers whose torch each spins
+    # on both cores made 6-second tests take a minute
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) >= 2:
+        index = int(os.environ["PYTEST_XDIST_WORKER"].removeprefix("gw") or 0)
+        os.sched_setaffinity(0, {cores[index % len(cores)]})
 
 from tpil.data.collect import CollectConfig, collect
 

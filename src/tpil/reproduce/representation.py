@@ -132,7 +132,7 @@ def _table_rows(table: str) -> dict[str, tuple[str, dict[str, Any]]]:
 
 def _jobs(cfg: ReproduceConfig) -> list[Job]:
     """Every (row, seed) of the table, with the TrainConfig fields of its run."""
-    threads = max(1, (os.cpu_count() or 1) // max(1, cfg.jobs))
+    threads = max(1, len(os.sched_getaffinity(0)) // max(1, cfg.jobs))  # a job's cores (SLURM, taskset)
     base = {
         "data": cfg.data_path,
         "steps": cfg.rep_steps,

@@ -236,7 +236,8 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
                             f"the {world.size} processes (equal slices of the global batch)")  # fmt: skip
     run = prepare_run(cfg, resume, overwrite) if world.main else Path(cfg.out)
     world.barrier()  # the run directory exists before any rank reads it
-    torch.set_num_threads(cfg.threads or max(1, (os.cpu_count() or 1) // world.size))
+    cores = len(os.sched_getaffinity(0))  # the cores this job may use (a SLURM allocation, taskset)
+    torch.set_num_threads(cfg.threads or max(1, cores // world.size))
     gen = seed_everything(cfg.seed)
     model = build(cfg.model_spec(data.size)).to(device)  # initialised on the CPU: the same weights anywhere
     if cfg.nhwc:
