@@ -17,6 +17,7 @@ from tpil.data.samplers import FrameStore
 from tpil.errors import TpilError
 from tpil.metrics import alignment_error, cycle_error, kendall_tau
 from tpil.models import load, model_device, resolve_device, to_images
+from tpil.outputs import nearest_existing
 
 
 @torch.no_grad()
@@ -213,9 +214,7 @@ def format_probes(rows: list[tuple[str, dict[str, Any]]]) -> str:
 def run_evaluate(cfg: EvaluateConfig) -> None:
     """``tpil evaluate``: every run's alignment (and probes) as one table."""
     for run in cfg.runs:  # where the results go must take them, before any work
-        folder = Path(cfg.out) if cfg.out else Path(run)
-        while not folder.exists() and folder.parent != folder:
-            folder = folder.parent
+        folder = nearest_existing(cfg.out or run)
         if folder.is_dir() and not os.access(folder, os.W_OK):
             where = f"--out {cfg.out}" if cfg.out else f"{run} (where its results go)"
             raise TpilError(f"{where}: cannot write there (read-only, or not yours); choose a folder with "

@@ -119,21 +119,34 @@ def mark(path: Path, kind: str) -> None:
     os.replace(tmp, path / MARKER)
 
 
+def gone(pid: int) -> bool:
+    """Whether no process ``pid`` runs on this machine (one of another user's counts as running)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # alive, someone else's
+        return False
+    return False
+
+
+def nearest_existing(path: str | os.PathLike[str]) -> Path:
+    """``path`` or its nearest ancestor that exists: where a new output would be created."""
+    probe = Path(path)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return probe
+
+
 def stale_temps(parent: Path, pattern: str) -> list[Path]:
     """The ``parent/pattern`` entries named ``...-<pid>`` whose writer is gone (killed: a kill -9 cannot
     clean up after itself). Entries of live processes, this one included, are never returned."""
-    stale = []
+    found = []
     for tmp in parent.glob(pattern):
         pid = tmp.name.rsplit("-", 1)[-1]
-        if not pid.isdigit() or int(pid) == os.getpid():
-            continue
-        try:
-            os.kill(int(pid), 0)
-        except ProcessLookupError:
-            stale.append(tmp)
-        except PermissionError:  # alive, someone else's
-            pass
-    return stale
+        if pid.isdigit() and int(pid) != os.getpid() and gone(int(pid)):
+            found.append(tmp)
+    return found
 
 
 @contextmanager
@@ -185,18 +198,8 @@ def _owner() -> dict[str, object]:
 def stale(info: dict[str, object]) -> bool:
     """Whether a claim was left by a process of this machine that is gone (kill -9). A claim made on
     another machine is never taken over: its process may still be running there."""
-    if info.get("host") != socket.gethostname():
-        return False
     pid = info.get("pid")
-    if not isinstance(pid, int):
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    except (PermissionError, TypeError, ValueError):
-        return False
-    return False
+    return info.get("host") == socket.gethostname() and isinstance(pid, int) and gone(pid)
 
 
 def _ours(info: dict[str, object]) -> bool:
@@ -293,8 +296,7 @@ def publish(tmp: Path, final: Path, overwrite: bool, flag: str = "--out") -> Pat
         if tmp.is_dir():
             os.rename(tmp, final)  # onto an empty directory it succeeds, onto a non-empty one it fails
         else:
-            os.link(tmp, final)  # fails if final exists, whoever made it
-            tmp.unlink()
+            _link_or_move(tmp, final)
         return final
     except OSError as e:
         if e.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.EISDIR, errno.ENOTDIR):
@@ -303,3 +305,18 @@ def publish(tmp: Path, final: Path, overwrite: bool, flag: str = "--out") -> Pat
     os.replace(tmp, kept)
     raise TpilError(f"{flag}: {final} was created by another writer while this command ran; it is left as "
                     f"it is, and this command's result is kept as {kept}")  # fmt: skip
+
+
+def _link_or_move(tmp: Path, final: Path) -> None:
+    """``tmp`` to ``final`` unless ``final`` exists (FileExistsError): a hard link, atomic; on a file
+    system without hard links, a check and then a rename (a window of microseconds)."""
+    try:
+        os.link(tmp, final)  # fails if final exists, whoever made it
+    except OSError as e:
+        if e.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EMLINK):
+            raise
+        if final.exists():
+            raise FileExistsError(errno.EEXIST, "exists", str(final)) from None
+        os.rename(tmp, final)
+        return
+    tmp.unlink()

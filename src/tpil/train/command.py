@@ -90,9 +90,8 @@ def _failure(log: Path, nproc: int, out: str) -> str:
     own = re.findall(r"tpil train: error: (.*)", text)
     if own:
         return own[0]
-    dead = re.findall(r"rank\s*:\s*(\d+).*?\n\s*exitcode\s*:\s*(-?\d+)", text)
-    root = text.split("Root Cause", 1)[-1]
-    cause = re.findall(r"rank\s*:\s*(\d+).*?\n\s*exitcode\s*:\s*(-?\d+)", root) or dead
+    failed = re.compile(r"rank\s*:\s*(\d+).*?\n\s*exitcode\s*:\s*(-?\d+)")
+    cause = failed.findall(text.split("Root Cause", 1)[-1]) or failed.findall(text)
     if cause:
         rank, code = int(cause[0][0]), int(cause[0][1])
         what = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"

@@ -13,7 +13,7 @@ from tpil.data.samplers import FrameStore
 from tpil.errors import TpilError
 from tpil.evaluate import run_dataset
 from tpil.models import load
-from tpil.outputs import Claim
+from tpil.outputs import Claim, nearest_existing
 from tpil.viz.imitation import plot_imitation
 from tpil.viz.representation import plot_alignment, plot_permutations, plot_training_curves, plot_tsne
 from tpil.viz.reward import plot_fig5
@@ -53,9 +53,7 @@ def kind_of(path: str | os.PathLike[str]) -> str:
 def _writable(out: Path) -> Path:
     """Refuse an ``--out`` that could not be created or written, creating nothing: each figure makes the
     folder when it is saved (:func:`tpil.viz.common.save_figure`), after every input has been read."""
-    probe = out
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
+    probe = nearest_existing(out)
     if not probe.is_dir():
         raise TpilError(f"--out: {probe} is a file; give a folder for the figures")
     if not os.access(probe, os.W_OK | os.X_OK):
