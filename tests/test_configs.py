@@ -32,8 +32,8 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
         {"data": "d.h5", "out": "r"},
         {"v_dim": 5, "h_dim": 0, "width": 0, "steps": 0, "lr": NAN, "groups": 0, "k": 1, "xi": 0,
          "pos_window": 0, "h_groups": 0, "h_views": 0, "tau": 0.0, "margin": -1.0, "alpha": -1.0,
-         "beta": NAN, "shift": -1, "color": 1.0, "view_match": NAN, "seed": -1, "eval_every": 0,
-         "ckpt_every": 0, "threads": -1},
+         "beta": NAN, "shift": -1, "color": 1.0, "view_match": NAN, "camera_adv": NAN, "seed": -1,
+         "eval_every": 0, "ckpt_every": 0, "threads": -1},
         {},
     ),
     ImitateConfig: (

@@ -40,6 +40,9 @@ class TrainConfig:
     :param view_match: weight of a penalty on camera information in ``h``: the mean distance of each
         view's state code from the mean code of its view group (one instant, ``h_views`` cameras); 0: off
         (the paper has none). Needs the view groups (``v_dim`` > 0, ``permute`` not ``none``).
+    :param camera_adv: weight of the reversed gradient of an adversarial camera classifier on the TPV
+        state codes (:mod:`tpil.train.adversary`); 0: off (the paper has none). Not for ``tcn-single``,
+        which has no TPV codes.
     :param recon: include ``L_recon`` (Table II: off in "L_tc + L_permute").
     :param permute: ``permute`` (the paper's), ``vmatch`` (Table II ablation) or ``none``.
     :param pixel_scale: ``pixel`` (default): L_recon and L_permute per pixel value (MSE and RMSE);
@@ -87,6 +90,7 @@ class TrainConfig:
     alpha: float = 1.0
     beta: float = 1.0
     view_match: float = 0.0
+    camera_adv: float = 0.0
     recon: bool = True
     permute: str = "permute"
     pixel_scale: str = "pixel"
@@ -144,6 +148,10 @@ class TrainConfig:
                 raise TpilError(f"--{name} must be a number >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.view_match < math.inf:  # False for NaN too
             raise TpilError(f"--view-match must be 0 (off) or a positive weight, got {self.view_match}")
+        if not 0.0 <= self.camera_adv < math.inf:
+            raise TpilError(f"--camera-adv must be 0 (off) or a positive weight, got {self.camera_adv}")
+        if self.camera_adv and self.model == "tcn-single":
+            raise TpilError("--camera-adv needs TPV codes; --model tcn-single has none (use tcn-multi)")
         if not 0.0 <= self.color < 1.0:  # False for NaN too
             raise TpilError(f"--color must be in [0, 1) (0: off), got {self.color}")
         if self.shift < 0:

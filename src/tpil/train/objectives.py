@@ -15,9 +15,13 @@ from torch import nn
 from tpil import losses
 from tpil.data.samplers import Batch
 from tpil.models import DualAutoEncoder, model_device, to_images
+from tpil.train.adversary import CameraAdversary
 from tpil.train.config import TrainConfig
 
-Objective = Callable[[nn.Module, Batch, TrainConfig, torch.Generator], tuple[torch.Tensor, dict[str, float]]]
+Objective = Callable[
+    [nn.Module, Batch, TrainConfig, torch.Generator, CameraAdversary | None],
+    tuple[torch.Tensor, dict[str, float]],
+]
 
 
 def _group_negatives(h: torch.Tensor, g: int, k: int) -> torch.Tensor:
@@ -27,9 +31,14 @@ def _group_negatives(h: torch.Tensor, g: int, k: int) -> torch.Tensor:
 
 
 def dual_ae_objective(
-    model: nn.Module, b: Batch, cfg: TrainConfig, gen: torch.Generator
+    model: nn.Module,
+    b: Batch,
+    cfg: TrainConfig,
+    gen: torch.Generator,
+    adversary: CameraAdversary | None = None,
 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """``alpha * L_tc + beta * L_permute + L_recon`` (paper eq. 2), with the switches of Table II."""
+    """``alpha * L_tc + beta * L_permute + L_recon`` (paper eq. 2), with the switches of Table II, plus
+    ``--view-match`` and the ``adversary``'s camera loss on the TPV state codes where they are on."""
     assert isinstance(model, DualAutoEncoder)
     g, k = b.fpv.shape[:2]
     cl, dev = cfg.nhwc, model_device(model)
@@ -83,6 +92,11 @@ def dual_ae_objective(
     total = cfg.alpha * l_tc + cfg.beta * l_perm + l_recon
     if use_h and cfg.view_match:
         total = total + _view_match(cfg, b, h_h, m)
+    if adversary is not None:
+        codes, cams = [h_t], [np.repeat(b.view, k)]
+        if use_h:
+            codes, cams = codes + [h_h], cams + [b.h_view.reshape(-1)]
+        total = total + _camera_adv(adversary, torch.cat(codes), np.concatenate(cams), m)
     m |= {"loss/tc": l_tc.item(), "loss/permute": l_perm.item(), "loss/recon": l_recon.item()}
     m["loss/total"] = total.item()
     return total, m
@@ -96,6 +110,15 @@ def _view_match(cfg: TrainConfig, b: Batch, h_h: torch.Tensor, m: dict[str, floa
     return cfg.view_match * l_vs
 
 
+def _camera_adv(
+    adversary: CameraAdversary, h: torch.Tensor, camera: np.ndarray, m: dict[str, float]
+) -> torch.Tensor:
+    """The adversary's cross-entropy on TPV state codes ``h`` of cameras ``camera`` (metrics into ``m``)."""
+    ce, metrics = adversary.loss(h, torch.from_numpy(camera.astype(np.int64)).to(h.device))
+    m |= metrics
+    return ce
+
+
 def _all_pairs(mask: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
     """Flattened (anchor, other) indices of the True entries of a (G, K, K) mask."""
     g, k, _ = mask.shape
@@ -104,10 +127,15 @@ def _all_pairs(mask: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def tcn_multi_objective(
-    model: nn.Module, b: Batch, cfg: TrainConfig, gen: torch.Generator
+    model: nn.Module,
+    b: Batch,
+    cfg: TrainConfig,
+    gen: torch.Generator,
+    adversary: CameraAdversary | None = None,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Multi-view TCN: anchor one view at t, positive the other view at t, negative the anchor's view
-    at least ``xi`` away; both directions (FPV and TPV anchors), all valid negatives of the group."""
+    at least ``xi`` away; both directions (FPV and TPV anchors), all valid negatives of the group; plus
+    the ``adversary``'s camera loss on the TPV codes where it is on."""
     x = to_images(np.concatenate([b.fpv, b.tpv]), cfg.nhwc, model_device(model))
     h = model(x).h
     n = b.fpv.shape[0] * b.fpv.shape[1]
@@ -116,11 +144,19 @@ def tcn_multi_objective(
     l_f = losses.triplet(h_f[a], h_t[a], h_f[o], cfg.margin)
     l_t = losses.triplet(h_t[a], h_f[a], h_t[o], cfg.margin)
     total = l_f + l_t
-    return total, {"loss/triplet_fpv": l_f.item(), "loss/triplet_tpv": l_t.item(), "loss/total": total.item()}
+    m = {"loss/triplet_fpv": l_f.item(), "loss/triplet_tpv": l_t.item()}
+    if adversary is not None:
+        total = total + _camera_adv(adversary, h_t, np.repeat(b.view, b.fpv.shape[1]), m)
+    m["loss/total"] = total.item()
+    return total, m
 
 
 def tcn_single_objective(
-    model: nn.Module, b: Batch, cfg: TrainConfig, gen: torch.Generator
+    model: nn.Module,
+    b: Batch,
+    cfg: TrainConfig,
+    gen: torch.Generator,
+    adversary: CameraAdversary | None = None,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Single-view TCN on FPV only: the positive is the anchor's pair partner (1..pos_window steps away),
     negatives the frames of the group at least ``xi`` away."""

@@ -26,6 +26,7 @@ from tpil.errors import DatasetError, TpilError
 from tpil.evaluate import evaluate_model
 from tpil.models import build, resolve_device
 from tpil.outputs import Claim, prepare_output_dir
+from tpil.train.adversary import CameraAdversary
 from tpil.train.config import TrainConfig, uses_h_groups
 from tpil.train.distributed import World
 from tpil.train.objectives import OBJECTIVES
@@ -242,12 +243,14 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
     model = build(cfg.model_spec(data.size)).to(device)  # initialised on the CPU: the same weights anywhere
     if cfg.nhwc:
         model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    adversary = CameraAdversary(cfg.h_dim, data.train.num_views, cfg.camera_adv) if cfg.camera_adv else None
+    trained = _with_adversary(model, adversary.to(device) if adversary is not None else None)
+    optimizer = torch.optim.Adam(trained.parameters(), lr=cfg.lr)
     sampler = _sampler(cfg, data.train)
     state = _State()
     if resume:
         ckpt.load_weights(run, model)
-        meta = ckpt.load_trainer(run, optimizer, gen, model)  # its weights: saved with the optimizer
+        meta = ckpt.load_trainer(run, optimizer, gen, trained)  # its weights: saved with the optimizer
         sampler.set_state(meta["sampler"])
         if int(meta["step"]) > cfg.steps:
             raise TpilError(f"--steps {cfg.steps}: {run} has already trained {meta['step']} steps; "
@@ -260,7 +263,8 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
         ckpt.write_json(run / ckpt.CONFIG, config)
     t0 = time.perf_counter()
     curve_on = data.val if data.val is not None else data.test
-    _loop(cfg, run, model, optimizer, gen, sampler, curve_on, state, progress and world.main, device, world)
+    parts = (model, adversary)
+    _loop(cfg, run, parts, optimizer, gen, sampler, curve_on, state, progress and world.main, device, world)
     if not world.main:
         world.close()
         return {}
@@ -279,6 +283,12 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
     return final
 
 
+def _with_adversary(model: nn.Module, adversary: CameraAdversary | None) -> nn.Module:
+    """What the optimiser and the trainer checkpoint hold: the model, and the camera adversary when on
+    (its weights then in the checkpoint as ``model.adversary.*``, never in ``model.safetensors``)."""
+    return model if adversary is None else nn.ModuleDict({"model": model, "adversary": adversary})
+
+
 def _images(batch: Any) -> int:
     """Frames one step encodes: the contrastive groups' FPV and TPV frames, and the permutation groups'."""
     return int(batch.fpv.shape[0] * batch.fpv.shape[1] * 2 + batch.h_tpv.shape[0] * batch.h_tpv.shape[1])
@@ -295,7 +305,7 @@ def _evaluate(writer: Any, model: nn.Module, curve_on: FrameStore, state: _State
 def _loop(
     cfg: TrainConfig,
     run: Path,
-    model: nn.Module,
+    parts: tuple[nn.Module, CameraAdversary | None],
     optimizer: torch.optim.Optimizer,
     gen: torch.Generator,
     sampler: MultiViewSampler,
@@ -305,7 +315,10 @@ def _loop(
     device: torch.device,
     world: World,
 ) -> None:
-    """Steps ``state.start .. cfg.steps``: sample, objective, NaN guard, Adam, log, evaluate, checkpoint."""
+    """Steps ``state.start .. cfg.steps``: sample, objective, NaN guard, Adam, log, evaluate, checkpoint.
+    ``parts``: the model and the training-only camera adversary (None when off)."""
+    model, adversary = parts
+    trained = _with_adversary(model, adversary)
     from torch.utils.tensorboard import SummaryWriter
 
     writer: Any = (
@@ -325,11 +338,11 @@ def _loop(
             local = batch if world.size == 1 else batch.shard(world.rank, world.size)
             model.train()
             with autocast(cfg, device):
-                loss, metrics = objective(model, local, cfg, gen)
+                loss, metrics = objective(model, local, cfg, gen, adversary)
             _check_finite(loss, metrics, step, good_step, run)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            world.average_gradients(model)
+            world.average_gradients(trained)
             optimizer.step()
             metrics = world.mean(metrics)
             state.loss_history.append(metrics["loss/total"])
@@ -346,7 +359,7 @@ def _loop(
                 meta = {"step": done, "sampler": drawn, "history": state.history,
                         "loss_history": state.loss_history}  # fmt: skip
                 ckpt.save_weights(run, model)
-                ckpt.save_trainer(run, optimizer, gen, meta, model)
+                ckpt.save_trainer(run, optimizer, gen, meta, trained)
                 good_step = done
     finally:
         batches.stop()
