@@ -12,13 +12,13 @@ from collections.abc import Generator
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
 from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
 from tpil.data.summary import format_summary
-from tpil.envs import ENV_IDS, env_class
+from tpil.envs import adapter_of, env_class, register, resolve
+from tpil.envs import make as make_registered
 from tpil.envs import make_expert as expert_of
 from tpil.envs.cameras import rig_to_json
 from tpil.errors import TpilError
@@ -107,17 +107,15 @@ class CollectConfig:
 
 
 def resolve_env_id(name: str) -> str:
-    if name in ENV_IDS:
-        return ENV_IDS[name]
-    if name in ENV_IDS.values():
-        return name
-    known = ", ".join(sorted(ENV_IDS))
-    raise TpilError(f"ENV: unknown environment {name!r}; choose one of: {known}")
+    try:
+        return resolve(name)
+    except ValueError as e:
+        raise TpilError(f"ENV: {e}") from None
 
 
 def make_env(env_id: str, size: int, env_kwargs: dict[str, Any]) -> Any:
     """The unwrapped env (collection uses its camera and state methods)."""
-    return gym.make(env_id, image_size=size, **env_kwargs).unwrapped
+    return make_registered(env_id, image_size=size, **env_kwargs).unwrapped
 
 
 def make_expert(env: Any) -> Any:
@@ -128,8 +126,9 @@ def make_expert(env: Any) -> Any:
 
 
 def env_rigs(env_id: str) -> tuple[str, ...]:
-    """The named fixed rigs of an env (without building it)."""
-    return tuple(getattr(env_class(env_id), "rigs", ()))
+    """The named rigs of an env (without building it)."""
+    adapter = adapter_of(env_id)
+    return adapter.rigs if adapter is not None else tuple(getattr(env_class(env_id), "rigs", ()))
 
 
 def env_kwargs_of(cfg: CollectConfig) -> dict[str, Any]:
@@ -157,12 +156,13 @@ def rig_params(items: tuple[str, ...]) -> dict[str, Any]:
     return out
 
 
-def _check_random_rig(cfg: CollectConfig) -> None:
-    """``--rig-param`` only with ``--rig random``, naming known parameters, and drawing cameras that see
-    the workspace (Panda's tray)."""
-    if cfg.rig_param and cfg.rig != "random":
-        raise TpilError(f"--rig-param: only --rig random has a distribution to set; got --rig {cfg.rig}")
-    if cfg.rig != "random":
+def _check_random_rig(cfg: CollectConfig, env_id: str) -> None:
+    """``--rig-param`` only with Panda's ``--rig random``, naming known parameters, and drawing cameras that
+    see the workspace (Panda's tray)."""
+    if cfg.rig_param and (cfg.rig != "random" or adapter_of(env_id) is not None):
+        raise TpilError(f"--rig-param: only Panda's --rig random has a distribution to set; got {cfg.env} "
+                        f"--rig {cfg.rig}")  # fmt: skip
+    if cfg.rig != "random" or adapter_of(env_id) is not None:
         return
     from tpil.envs.panda.rigs import RandomRig  # only Panda has a random rig today
 
@@ -241,8 +241,12 @@ def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | N
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any]) -> None:
+def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any], adapter: bytes) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent alone unwinds
+    if adapter:  # an outside env defined in the parent (a script, a test): registered here too
+        import cloudpickle
+
+        register(cloudpickle.loads(adapter))
     env = make_env(env_id, size, env_kwargs)
     _WORKER["env"] = env
     _WORKER["expert"] = make_expert(env)
@@ -272,11 +276,23 @@ def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Generator[d
     # not print its traceback. A Ctrl-C during the few milliseconds of the start itself is lost.
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        pool = ctx.Pool(workers, initializer=_worker_init, initargs=(env_id, cfg.size, env_kwargs_of(cfg)))
+        pool = ctx.Pool(workers, initializer=_worker_init,
+                        initargs=(env_id, cfg.size, env_kwargs_of(cfg), _shipped(env_id)))  # fmt: skip
     finally:
         signal.signal(signal.SIGINT, previous)
     with pool:
         yield from pool.imap(_worker_rollout, jobs)
+
+
+def _shipped(env_id: str) -> bytes:
+    """An adapted env's adapter as bytes for a worker process (cloudpickle, so that one defined in a
+    script or a test travels by value); empty for tpil's own envs."""
+    adapter = adapter_of(env_id)
+    if adapter is None:
+        return b""
+    import cloudpickle
+
+    return bytes(cloudpickle.dumps(adapter))
 
 
 def validate(cfg: CollectConfig) -> str:
@@ -292,7 +308,7 @@ def validate(cfg: CollectConfig) -> str:
                 else "; its cameras are drawn anew for every trajectory"
             )
         )
-    _check_random_rig(cfg)
+    _check_random_rig(cfg, env_id)
     n = rig_size(env_id, cfg)
     if not 1 <= cfg.views <= n:
         raise TpilError(f"--views must be between 1 and {n} (the cameras of {env_id}), got {cfg.views}")

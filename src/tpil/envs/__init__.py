@@ -1,17 +1,24 @@
-"""Environments (PyBullet, Gymnasium API), their camera rigs and oracle experts.
+"""Environments (PyBullet, Gymnasium API), their camera rigs and oracle experts, and the adapter that
+brings outside envs in (:mod:`tpil.envs.adapter`; Meta-World through it, :mod:`tpil.envs.metaworld`).
 
 Importing this package (or ``tpil``) registers every id in :data:`ENV_IDS` with Gymnasium, by string entry
-points: PyBullet is imported only when an env is made.
+points: PyBullet is imported only when an env is made. Adapted envs are registered by :func:`register`, or
+found when first asked for (:func:`resolve`): ``metaworld/TASK``, and the ``tpil.envs`` entry points of
+installed packages.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 import inspect
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
+
+if TYPE_CHECKING:
+    from tpil.envs.adapter import EnvAdapter
 
 
 @dataclass(frozen=True)
@@ -34,6 +41,52 @@ ENVS: dict[str, EnvEntry] = {
 }
 ENV_IDS: dict[str, str] = {name: e.env_id for name, e in ENVS.items()}
 ENTRY_POINTS: dict[str, str] = {e.env_id: e.entry_point for e in ENVS.values()}
+ADAPTERS: dict[str, EnvAdapter] = {}  # Gymnasium id -> the adapter of an outside env
+PROVIDERS = {"metaworld/": "tpil.envs.metaworld"}  # name prefixes whose adapters tpil builds on demand
+
+
+def register(adapter: EnvAdapter) -> str:
+    """Make an adapted env known to tpil and Gymnasium (idempotent); returns its Gymnasium id."""
+    from tpil.envs.adapter import AdaptedEnv
+
+    env_id = adapter.env_id
+    ADAPTERS[env_id] = adapter
+    ENV_IDS[adapter.name] = env_id
+    if env_id not in gym.registry:
+        gym.register(id=env_id, entry_point=lambda **kw: AdaptedEnv(adapter, **kw),
+                     kwargs={"max_steps": adapter.max_steps}, disable_env_checker=True)  # fmt: skip
+    return env_id
+
+
+def resolve(name: str) -> str:
+    """The Gymnasium id of an env name or id: ours, a registered adapter, one a provider builds
+    (``metaworld/TASK``) or a ``tpil.envs`` entry point. ``ValueError`` names what is known."""
+    if name in ENV_IDS:
+        return ENV_IDS[name]
+    if name in ENTRY_POINTS or name in ADAPTERS:
+        return name
+    for adapter in ADAPTERS.values():
+        if name == adapter.env_id:
+            return name
+    for prefix, module in PROVIDERS.items():
+        short = name.removeprefix("tpil/").replace("-", "/", 1) if name.startswith("tpil/") else name
+        if short.startswith(prefix):
+            return register(importlib.import_module(module).adapter(short[len(prefix) :]))
+    for ep in importlib.metadata.entry_points(group="tpil.envs"):
+        if name in (ep.name, "tpil/" + ep.name.replace("/", "-")):
+            return register(ep.load())
+    known = ", ".join(sorted(ENV_IDS) + [p + "TASK" for p in PROVIDERS])
+    raise ValueError(f"unknown environment {name!r}; choose one of: {known}")
+
+
+def adapter_of(env_id: str) -> EnvAdapter | None:
+    """The adapter of an adapted env id (None for tpil's own envs)."""
+    return ADAPTERS.get(env_id)
+
+
+def make(env_id: str, **kwargs: Any) -> Any:
+    """``gym.make`` of a tpil env id, registering an adapted env first where needed."""
+    return gym.make(resolve(env_id), **kwargs)
 
 
 def _load(entry_point: str) -> Any:
@@ -43,13 +96,20 @@ def _load(entry_point: str) -> Any:
 
 def env_class(env_id: str) -> Any:
     """The class registered for ``env_id`` (imports its module)."""
+    if env_id in ADAPTERS:
+        from tpil.envs.adapter import AdaptedEnv
+
+        return AdaptedEnv
     if env_id not in ENTRY_POINTS:
         raise ValueError(f"unknown environment {env_id!r}; known: {', '.join(ENTRY_POINTS)}")
     return _load(ENTRY_POINTS[env_id])
 
 
 def make_expert(env: Any) -> Any:
-    """The oracle expert of an (unwrapped) tpil env, found through :data:`ENVS`."""
+    """The oracle expert of an (unwrapped) tpil env, found through :data:`ENVS` (an adapted env makes its
+    own)."""
+    if hasattr(env, "make_expert"):
+        return env.make_expert()
     for entry in ENVS.values():
         if isinstance(env, _load(entry.entry_point)):
             return _load(entry.expert)(env)
@@ -61,7 +121,7 @@ def default_max_steps(env_id: str) -> int:
 
     from gymnasium.envs.registration import load_env_creator
 
-    spec = gym.spec(env_id)
+    spec = gym.spec(resolve(env_id))
     if "max_steps" in spec.kwargs:
         return int(spec.kwargs["max_steps"])
     ep = spec.entry_point

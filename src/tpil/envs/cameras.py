@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -55,8 +57,9 @@ def projection_matrix(fov: float, near: float, far: float) -> tuple[float, ...]:
     return tuple(p.computeProjectionMatrixFOV(fov=fov, aspect=1.0, nearVal=near, farVal=far))
 
 
-def rig_to_json(rig: tuple[CameraSpec, ...]) -> str:
-    return json.dumps([asdict(c) for c in rig])
+def rig_to_json(rig: Sequence[CameraSpec | Mapping[str, Any]]) -> str:
+    """A rig as JSON: each camera a :class:`CameraSpec`, or an adapted env's record of its own."""
+    return json.dumps([asdict(c) if isinstance(c, CameraSpec) else dict(c) for c in rig])
 
 
 def rig_from_json(text: str) -> tuple[CameraSpec, ...]:

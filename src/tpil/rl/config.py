@@ -31,8 +31,13 @@ DEFAULT_GAMMA = 0.95
 
 
 def env_gamma(env_id: str, requested: float | None = None) -> float:
-    """``requested`` when given, else the env's discount (:data:`ENV_GAMMA`)."""
-    return float(requested) if requested is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)
+    """``requested`` when given, else the env's discount (:data:`ENV_GAMMA`, or an adapted env's own)."""
+    if requested is not None:
+        return float(requested)
+    from tpil.envs import adapter_of
+
+    adapter = adapter_of(env_id)
+    return adapter.gamma if adapter is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)
 
 
 def check_demo_view(view: object) -> str:

@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from tpil.envs import default_max_steps
+from tpil.envs import adapter_of, default_max_steps, register
 from tpil.errors import TpilError
 from tpil.rl.config import ImitateConfig
 from tpil.rl.demo import Encoders
@@ -29,13 +29,16 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
 
 
 def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any]) -> Any:
-    """A worker's env factory."""
+    """A worker's env factory (an adapted env's adapter travels with it, registered in the worker)."""
+    adapter = adapter_of(env_id)
 
     def make() -> Any:
         import tpil.envs  # noqa: F401  (registers the ids: cloudpickle sends this closure without its module)
 
         if multiprocessing.parent_process() is not None:  # a SubprocVecEnv worker: the parent handles Ctrl-C
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if adapter is not None:
+            register(adapter)
         env = gym.make(env_id, image_size=size, max_steps=max_steps, **kwargs)
         env.reset(seed=seed)
         return env

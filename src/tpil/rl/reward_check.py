@@ -14,11 +14,10 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from tpil import checkpoint as ckpt
-from tpil.envs import make_expert
+from tpil.envs import make, make_expert
 from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
@@ -63,8 +62,11 @@ def rollout(env: Any, expert: Any, seed: int, p_random: float, rng: np.random.Ge
 
 def _relative_target(env: Any) -> np.ndarray:
     """The task's target relative to the agent (Panda: object minus hand; block world: pillar minus
-    player), what a policy acting on ``h`` alone must read from it."""
+    player; an adapted env: its distance to the target), what a policy acting on ``h`` alone must read
+    from it."""
     s = env.state()
+    if hasattr(s, "observation"):  # an adapted env: the distance to its target
+        return np.asarray([s.distance], dtype=np.float64)
     if hasattr(s, "object_position"):
         return np.asarray(s.object_position - s.ee_position, dtype=np.float64)
     return np.asarray(s.pillar_position - s.player_position, dtype=np.float64)
@@ -112,7 +114,7 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None) for k in cfg.kinds}
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
-    env = gym.make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
+    env = make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
     try:
         episodes, traces, probe = _score_behaviours(cfg, env, enc, rewards, T)
     finally:

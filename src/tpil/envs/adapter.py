@@ -1,0 +1,250 @@
+"""Bring an environment that is not ours: :class:`EnvAdapter` turns any Gymnasium env with cameras into a
+tpil multi-view env, so that collection, training, the reward check, imitation and ``reproduce`` run on it
+with no other change.
+
+You give an adapter:
+
+* ``make(**kwargs)``: a factory for the outside env (its own observation is the privileged state the
+  expert reads and ``--obs state`` learns from);
+* ``cameras(env, rig)``: a :class:`Cameras` object that renders the first-person camera and each
+  third-person camera of the named ``rig`` at a given size;
+* ``expert(env)``: an object with ``reset()`` and ``act(obs) -> action``, ``obs`` the outside env's own
+  observation;
+* ``success(env, info) -> bool``, from the outside env's ``info`` after a step;
+* ``distance(env) -> float``: the agent's distance to the task's target; the continuous reward of the
+  paper's Table III is the share of the starting distance closed at best, in percent (normalised per
+  episode).
+
+``register(adapter)`` makes ``tpil/<name>`` a Gymnasium id and ``<name>`` a name that ``tpil collect``
+takes. Processes that tpil starts (collection workers, PPO's vectorised envs) receive the adapter with
+their job, so an adapter defined in a script works there too. For the command line, a package publishes
+its adapters under the ``tpil.envs`` entry-point group (``name = "module:ADAPTER"``); tpil loads one the
+first time its name is asked for. docs/architecture.md, "Adding an environment", has an example.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from tpil.envs.base import MultiViewEnv
+
+
+class Cameras(Protocol):
+    """The cameras of one adapted env, for one rig. Images are (S, S, 3) uint8."""
+
+    def __len__(self) -> int:
+        """The number of third-person cameras."""
+
+    def fpv(self, size: int) -> np.ndarray:
+        """The first-person camera's image."""
+
+    def tpv(self, view: int, size: int) -> np.ndarray:
+        """Third-person camera ``view``'s image."""
+
+    def describe(self) -> list[dict[str, Any]]:
+        """One JSON-able record per third-person camera (stored with every trajectory)."""
+
+    def redraw(self, rng: np.random.Generator) -> None:
+        """A per-trajectory rig draws its poses anew here (called at every reset); a fixed rig does
+        nothing."""
+
+    def close(self) -> None:
+        """Free the renderers."""
+
+
+class Expert(Protocol):
+    def reset(self) -> None: ...
+
+    def act(self, obs: Any) -> Any: ...
+
+
+@dataclass(frozen=True)
+class EnvAdapter:
+    """How tpil drives an outside env (the module's docstring says what each part is).
+
+    :param name: what ``tpil collect`` takes (``toy``, ``metaworld/reach-v3``); the Gymnasium id is
+        ``tpil/`` + the name with ``/`` as ``-``.
+    :param max_steps: the episode length (PPO's, and the longest a collected trajectory can be).
+    :param rigs: the ``rig`` names ``cameras`` accepts; the first is the default (``train``).
+    :param per_trajectory: the rigs whose poses :meth:`Cameras.redraw` draws at every reset.
+    :param fps: frames per second of the recorded videos.
+    :param gamma: PPO's discount for this env.
+    :param demo_after_success: frames a collected demonstration keeps after the expert's first success
+        (None: the whole episode).
+    :param make_kwargs: keyword arguments for ``make``.
+    """
+
+    name: str
+    make: Callable[..., gym.Env[Any, Any]]
+    cameras: Callable[[gym.Env[Any, Any], str], Cameras]
+    expert: Callable[[gym.Env[Any, Any]], Expert]
+    success: Callable[[gym.Env[Any, Any], Mapping[str, Any]], bool]
+    distance: Callable[[gym.Env[Any, Any]], float]
+    max_steps: int
+    rigs: tuple[str, ...] = ("train",)
+    per_trajectory: tuple[str, ...] = ()
+    fps: float = 10.0
+    gamma: float = 0.99
+    demo_after_success: int | None = None
+    make_kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def env_id(self) -> str:
+        return "tpil/" + self.name.replace("/", "-")
+
+    def __post_init__(self) -> None:
+        if not self.name or any(c.isspace() for c in self.name):
+            raise ValueError(f"EnvAdapter.name must be a non-empty word, got {self.name!r}")
+        if self.max_steps < 1:
+            raise ValueError(f"EnvAdapter.max_steps must be at least 1, got {self.max_steps}")
+        if not self.rigs or self.rigs[0] != "train":
+            raise ValueError(f"EnvAdapter.rigs must start with 'train' (the default), got {self.rigs}")
+
+
+@dataclass(frozen=True)
+class AdaptedState:
+    """What the dataset records per step of an adapted env: the outside env's observation, the distance
+    to the target, the continuous reward so far and success."""
+
+    observation: np.ndarray
+    distance: float
+    continuous_reward: float
+    is_success: bool
+
+
+class AdaptedEnv(MultiViewEnv[Any]):
+    """An outside env as a tpil env: the observation is the first-person image (or, with
+    ``observation="state"``, the outside env's own observation), ``info`` carries ``is_success`` and
+    ``continuous_reward``, the reward is the outside env's own (the ceiling's ``--reward env``).
+
+    :param adapter: the :class:`EnvAdapter`.
+    :param image_size: side of the square images.
+    :param max_steps: episode length (default: the adapter's).
+    :param terminate_on_success: end the episode at the first success.
+    :param rig: one of the adapter's ``rigs``.
+    :param observation: ``fpv`` or ``state``.
+    """
+
+    rigs: ClassVar[tuple[str, ...]] = ()  # per adapter: see ``adapter.rigs``
+
+    def __init__(
+        self,
+        adapter: EnvAdapter,
+        image_size: int = 64,
+        max_steps: int | None = None,
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+        render_size: int = 256,
+        rig: str = "train",
+        observation: str = "fpv",
+    ) -> None:
+        if rig not in adapter.rigs:
+            raise ValueError(f"rig must be one of {', '.join(adapter.rigs)}, got {rig!r}")
+        if observation not in ("fpv", "state"):
+            raise ValueError(f"observation must be 'fpv' or 'state', got {observation!r}")
+        self._init_common(image_size, max_steps or adapter.max_steps, terminate_on_success, render_mode,
+                          render_size)  # fmt: skip
+        self.adapter, self.rig_name, self.observation = adapter, rig, observation
+        self.tpv_rig = "per-trajectory" if rig in adapter.per_trajectory else "fixed"
+        self.demo_after_success = adapter.demo_after_success  # type: ignore[misc]
+        self.metadata = {**self.metadata, "render_fps": adapter.fps}
+        self.inner = adapter.make(**adapter.make_kwargs)
+        self.cams = adapter.cameras(self.inner, rig)
+        self.action_space = self.inner.action_space
+        if observation == "state":
+            self.observation_space = self.inner.observation_space
+        else:
+            self.observation_space = spaces.Box(0, 255, (self.image_size,) * 2 + (3,), dtype=np.uint8)
+        self._obs: Any = None
+        self._success = False
+        self._cont = 0.0
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._obs, _ = self.inner.reset(seed=seed)
+        self.cams.redraw(self.np_random)
+        self._steps, self._success, self._cont = 0, False, 0.0
+        self._start_progress(self.adapter.distance(self.inner))
+        return self._observe(), self._info()
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        self._obs, reward, terminated, truncated, info = self.inner.step(action)
+        self._steps += 1
+        self._success = bool(self.adapter.success(self.inner, info))
+        self._cont = self._progress(self.adapter.distance(self.inner))
+        terminated = bool(terminated) or (self.terminate_on_success and self._success)
+        truncated = bool(truncated) or self._steps >= self.max_steps
+        return self._observe(), float(reward), terminated, truncated, self._info()
+
+    def _info(self) -> dict[str, Any]:
+        return {"is_success": self._success, "continuous_reward": self._cont}
+
+    def _observe(self) -> Any:
+        if self.observation == "state":
+            return np.asarray(self._obs, dtype=np.float32)
+        return self.render_fpv()
+
+    @property
+    def inner_observation(self) -> Any:
+        """The outside env's own observation of this step (what the expert reads)."""
+        return self._obs
+
+    def render_fpv(self, size: int | None = None) -> np.ndarray:
+        return self.cams.fpv(size or self.image_size)
+
+    def render_tpv(self, views: list[int] | None = None, size: int | None = None) -> np.ndarray:
+        idx = range(len(self.cams)) if views is None else views
+        return np.stack([self.cams.tpv(i, size or self.image_size) for i in idx])
+
+    def render(self) -> np.ndarray | None:
+        return self.render_tpv([0], self.render_size)[0] if self.render_mode == "rgb_array" else None
+
+    @property
+    def tpv_cameras(self) -> Sequence[dict[str, Any]]:
+        return self.cams.describe()
+
+    def tpv_view_matrices(self) -> np.ndarray:
+        return _matrices(self.cams, "view_matrix")
+
+    def tpv_projection_matrices(self) -> np.ndarray:
+        return _matrices(self.cams, "projection_matrix")
+
+    def state(self) -> AdaptedState:
+        obs = np.asarray(self._obs, dtype=np.float64).reshape(-1)
+        return AdaptedState(obs, float(self.adapter.distance(self.inner)), self._cont, self._success)
+
+    def make_expert(self) -> AdaptedExpert:
+        return AdaptedExpert(self)
+
+    def close(self) -> None:
+        self.cams.close()
+        self.inner.close()
+
+
+def _matrices(cams: Cameras, key: str) -> np.ndarray:
+    """(V, 16) column-major OpenGL matrices from the cameras' records (NaN where a record has none)."""
+    rows = [np.asarray(d.get(key, [np.nan] * 16), dtype=np.float32).reshape(16) for d in cams.describe()]
+    return np.stack(rows) if rows else np.zeros((0, 16), np.float32)
+
+
+class AdaptedExpert:
+    """The adapter's expert behind tpil's expert API (``reset()``, ``act()``): it reads the outside env's
+    own observation."""
+
+    def __init__(self, env: AdaptedEnv) -> None:
+        self.env = env
+        self.policy = env.adapter.expert(env.inner)
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def act(self) -> Any:
+        return self.policy.act(self.env.inner_observation)

@@ -1,0 +1,177 @@
+"""An environment that is not ours, defined here and nowhere in the package, brought in through
+:class:`tpil.envs.adapter.EnvAdapter`: collect (in worker processes), train, the reward check and PPO (in
+subprocess envs) run on it unchanged."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from tpil.envs import adapter_of, register, resolve
+from tpil.envs.adapter import AdaptedEnv, EnvAdapter
+from tpil.errors import TpilError
+
+
+class PointEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A point on the unit square steps towards a target (privileged observation: both positions)."""
+
+    def __init__(self, speed: float = 0.15) -> None:
+        self.speed = speed
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.observation_space = spaces.Box(0.0, 1.0, (4,), dtype=np.float64)
+        self.pos = np.zeros(2)
+        self.target = np.ones(2)
+
+    def _obs(self) -> np.ndarray:
+        return np.concatenate([self.pos, self.target])
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        super().reset(seed=seed)
+        self.pos = self.np_random.uniform(0.1, 0.4, 2)
+        self.target = self.np_random.uniform(0.6, 0.9, 2)
+        return self._obs(), {}
+
+    def step(self, action: np.ndarray) -> Any:
+        self.pos = np.clip(self.pos + self.speed * np.clip(action, -1, 1), 0.0, 1.0)
+        d = float(np.linalg.norm(self.target - self.pos))
+        return self._obs(), -d, False, False, {"solved": d < 0.08}
+
+
+def _disc(img: np.ndarray, centre: np.ndarray, colour: tuple[int, int, int], r: float) -> None:
+    s = img.shape[0]
+    yy, xx = np.mgrid[0:s, 0:s] / s
+    img[(xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 < r**2] = colour
+
+
+class PointCameras:
+    """FPV: a window centred on the point (it moves with it); TPV ``k``: the whole square, mirrored and
+    tinted per camera."""
+
+    def __init__(self, env: PointEnv, rig: str) -> None:
+        self.env, self.n = env, 3 if rig == "train" else 2
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _scene(self, size: int, origin: np.ndarray, scale: float, tint: int) -> np.ndarray:
+        img = np.full((size, size, 3), 40 + tint, np.uint8)
+        _disc(img, (self.env.target - origin) / scale, (250, 200, 0), 0.12)
+        _disc(img, (self.env.pos - origin) / scale, (0, 120, 250), 0.08)
+        return img
+
+    def fpv(self, size: int) -> np.ndarray:
+        return self._scene(size, self.env.pos - 0.5, 1.0, 0)
+
+    def tpv(self, view: int, size: int) -> np.ndarray:
+        img = self._scene(size, np.zeros(2), 1.0, 30 * view)
+        return img[:, ::-1] if view % 2 else img
+
+    def describe(self) -> list[dict[str, Any]]:
+        return [{"mirrored": bool(k % 2), "tint": 30 * k} for k in range(self.n)]
+
+    def redraw(self, rng: np.random.Generator) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class Greedy:
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        d = obs[2:] - obs[:2]
+        return (d / max(float(np.linalg.norm(d)), 0.15)).astype(np.float32)
+
+
+def _success(env: gym.Env[Any, Any], info: Any) -> bool:
+    return bool(info["solved"])
+
+
+def _distance(env: Any) -> float:
+    return float(np.linalg.norm(env.target - env.pos))
+
+
+TOY = EnvAdapter(
+    name="toy-point-v0",
+    make=PointEnv,
+    cameras=PointCameras,
+    expert=lambda env: Greedy(),
+    success=_success,
+    distance=_distance,
+    max_steps=12,
+    rigs=("train", "few"),
+    gamma=0.9,
+)
+
+
+def test_an_adapted_env_steps_renders_and_rewards_as_a_tpil_env() -> None:
+    env_id = register(TOY)
+    assert env_id == "tpil/toy-point-v0" and resolve("toy-point-v0") == env_id and adapter_of(env_id) is TOY
+    env = gym.make(env_id, image_size=16).unwrapped
+    assert isinstance(env, AdaptedEnv)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (16, 16, 3) and obs.dtype == np.uint8
+    assert env.render_tpv().shape == (3, 16, 16, 3) and len(env.tpv_cameras) == 3
+    d0 = _distance(env.inner)
+    _, reward, term, trunc, info = env.step(np.zeros(2, np.float32))
+    assert reward == pytest.approx(-d0) and info == {"is_success": False, "continuous_reward": 0.0}
+    toward = (env.inner.target - env.inner.pos) / d0
+    _, _, _, _, info = env.step(toward.astype(np.float32))
+    # the continuous reward: the share of the starting distance closed, in percent (0.15 of d0)
+    assert info["continuous_reward"] == pytest.approx(100 * 0.15 / d0)
+    env.close()
+    few = gym.make(env_id, image_size=16, rig="few").unwrapped
+    few.reset(seed=0)
+    assert few.render_tpv().shape[0] == 2
+    with pytest.raises(ValueError, match="rig must be one of train, few"):
+        gym.make(env_id, image_size=16, rig="other")
+
+
+def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_package(tmp_path: Path) -> None:
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.data.dataset import open_dataset
+    from tpil.rl.config import ImitateConfig, RewardCheckConfig
+    from tpil.rl.imitate import imitate
+    from tpil.rl.reward_check import reward_check
+    from tpil.train import TrainConfig, train
+
+    register(TOY)
+    data = tmp_path / "toy.h5"
+    summary = collect(CollectConfig(env="toy-point-v0", trajectories=5, views=3, size=16, out=str(data),
+                                    workers=2, quiet=True), progress=False)  # fmt: skip
+    assert summary["trajectories"] == 5 and summary["env_id"] == "tpil/toy-point-v0"
+    assert summary["success_rate"] == 1.0  # the greedy expert reaches the target within 12 steps
+    with open_dataset(data) as ds:
+        t = ds[ds.split_names("train")[0]]
+        assert t.tpv.shape[0] == 3 and t.fpv.shape[1:] == (16, 16, 3)
+        assert json.loads(ds.attrs["tpv_cameras"])[1] == {"mirrored": True, "tint": 30}
+    run = tmp_path / "rep"
+    train(TrainConfig(data=str(data), out=str(run), steps=2, k=4, xi=2, groups=2, h_groups=2, h_views=2,
+                      width=4, threads=1), progress=False)  # fmt: skip
+    check = reward_check(RewardCheckConfig(run=str(run), reward="progress", episodes=2))
+    assert check["env_id"] == "tpil/toy-point-v0"
+    expert = [e for e in check["episodes"] if e["behaviour"] == "expert"]
+    assert expert and all(e["success"] for e in expert)
+    cfg = ImitateConfig(run=str(run), steps=64, n_envs=2, vec="subproc", eval_every=32, eval_episodes=2,
+                        final_episodes=2, n_steps=32, batch_size=32, check_episodes=0)  # fmt: skip
+    r = imitate(cfg, progress=False)
+    assert r["episodes"] == 2 and r["config"]["gamma"] == 0.9  # the adapter's discount
+    assert json.loads((run / "imitate-tpv" / "imitate.json").read_text())["episodes"] == 2
+
+
+def test_unknown_names_and_bad_adapters_are_refused() -> None:
+    from tpil.data.collect import resolve_env_id
+
+    with pytest.raises(TpilError, match="unknown environment 'nope'.*panda.*metaworld/TASK"):
+        resolve_env_id("nope")
+    with pytest.raises(ValueError, match="must start with 'train'"):
+        EnvAdapter(name="x", make=PointEnv, cameras=PointCameras, expert=lambda e: Greedy(),
+                   success=_success, distance=_distance, max_steps=5, rigs=("other",))  # fmt: skip
