@@ -64,7 +64,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
     ),
     CollectConfig: (
         {},
-        {"trajectories": 0, "views": 0, "size": 8, "test_fraction": 1.0, "seed": -1, "workers": -1,
+        {"trajectories": 0, "views": -1, "size": 8, "test_fraction": 1.0, "seed": -1, "workers": -1,
          "chunk_frames": 0},
         {"after_success": "any value: negative keeps the whole episode, None the env's default"},
     ),

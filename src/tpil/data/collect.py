@@ -9,7 +9,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import signal
 from collections.abc import Generator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -30,7 +30,8 @@ class CollectConfig:
 
     :param env: short name (``panda``) or Gymnasium id (``tpil/PandaPick-v0``).
     :param trajectories: number of expert trajectories.
-    :param views: number of third-person views (the first ``views`` cameras of the env's rig).
+    :param views: number of third-person views (the first ``views`` cameras of the env's rig; 0: all
+        of them).
     :param size: image side in pixels (16..512; the models take 16, 32, 64, 128 or 256).
     :param out: output ``.h5`` path.
     :param seed: trajectory ``i`` uses ``seed + i``; the train/test split is seeded with ``seed`` too.
@@ -54,7 +55,7 @@ class CollectConfig:
 
     env: str = "panda"
     trajectories: int = 30
-    views: int = 9
+    views: int = 0
     size: int = 64
     out: str = "data/panda.h5"
     seed: int = 0
@@ -75,8 +76,8 @@ class CollectConfig:
         :func:`validate`, which builds the env)."""
         if self.trajectories < 1:
             raise TpilError(f"--trajectories must be at least 1, got {self.trajectories}")
-        if self.views < 1:
-            raise TpilError(f"--views must be at least 1, got {self.views}")
+        if self.views < 0:
+            raise TpilError(f"--views must be 0 (all the rig's cameras) or more, got {self.views}")
         if not 16 <= self.size <= 512:
             raise TpilError(f"--size must be between 16 and 512 pixels, got {self.size}")
         if not 0.0 <= self.test_fraction < 1.0:  # False for NaN too
@@ -299,7 +300,11 @@ def validate(cfg: CollectConfig) -> str:
     """Check the flags before anything is written; returns the resolved env id."""
     env_id = resolve_env_id(cfg.env)
     rigs = env_rigs(env_id)
-    if cfg.rig != "train" and cfg.rig not in rigs:
+    adapter = adapter_of(env_id)
+    problem = adapter.check_rig(cfg.rig) if adapter is not None else None
+    if problem:
+        raise TpilError(f"--rig: {problem}")
+    if adapter is None and cfg.rig != "train" and cfg.rig not in rigs:
         raise TpilError(
             f"--rig: {env_id} has no rig {cfg.rig!r}"
             + (
@@ -310,7 +315,7 @@ def validate(cfg: CollectConfig) -> str:
         )
     _check_random_rig(cfg, env_id)
     n = rig_size(env_id, cfg)
-    if not 1 <= cfg.views <= n:
+    if not 0 <= cfg.views <= n:
         raise TpilError(f"--views must be between 1 and {n} (the cameras of {env_id}), got {cfg.views}")
     return env_id
 
@@ -318,6 +323,8 @@ def validate(cfg: CollectConfig) -> str:
 def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     """Record ``cfg.trajectories`` expert trajectories into ``cfg.out``. Returns the file's summary."""
     env_id = validate(cfg)
+    if not cfg.views:
+        cfg = replace(cfg, views=rig_size(env_id, cfg))  # recorded as the number it stands for
     names = [f"traj_{i:04d}" for i in range(cfg.trajectories)]
     split = assign_split(names, cfg.test_fraction, cfg.seed)
     probe = make_env(env_id, cfg.size, env_kwargs_of(cfg))

@@ -78,10 +78,13 @@ class EnvAdapter:
     :param demo_after_success: frames a collected demonstration keeps after the expert's first success
         (None: the whole episode).
     :param make_kwargs: keyword arguments for ``make``.
+    :param rig_problem: ``rig -> None`` when ``cameras`` takes the rig, else why not (one line); for
+        adapters that take more than the names of ``rigs`` (Meta-World: a list of camera names). Default:
+        the names of ``rigs``.
     """
 
     name: str
-    make: Callable[..., gym.Env[Any, Any]]
+    make: Callable[..., Any]  # a gym.Env, or anything with its reset, step, spaces and close
     cameras: Callable[[gym.Env[Any, Any], str], Cameras]
     expert: Callable[[gym.Env[Any, Any]], Expert]
     success: Callable[[gym.Env[Any, Any], Mapping[str, Any]], bool]
@@ -93,6 +96,7 @@ class EnvAdapter:
     gamma: float = 0.99
     demo_after_success: int | None = None
     make_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    rig_problem: Callable[[str], str | None] | None = None
 
     @property
     def env_id(self) -> str:
@@ -105,6 +109,12 @@ class EnvAdapter:
             raise ValueError(f"EnvAdapter.max_steps must be at least 1, got {self.max_steps}")
         if not self.rigs or self.rigs[0] != "train":
             raise ValueError(f"EnvAdapter.rigs must start with 'train' (the default), got {self.rigs}")
+
+    def check_rig(self, rig: str) -> str | None:
+        """Why ``rig`` is not a rig of this env (None if it is)."""
+        if self.rig_problem is not None:
+            return self.rig_problem(rig)
+        return None if rig in self.rigs else f"rig must be one of {', '.join(self.rigs)}, got {rig!r}"
 
 
 @dataclass(frozen=True)
@@ -144,8 +154,9 @@ class AdaptedEnv(MultiViewEnv[Any]):
         rig: str = "train",
         observation: str = "fpv",
     ) -> None:
-        if rig not in adapter.rigs:
-            raise ValueError(f"rig must be one of {', '.join(adapter.rigs)}, got {rig!r}")
+        problem = adapter.check_rig(rig)
+        if problem:
+            raise ValueError(problem)
         if observation not in ("fpv", "state"):
             raise ValueError(f"observation must be 'fpv' or 'state', got {observation!r}")
         self._init_common(image_size, max_steps or adapter.max_steps, terminate_on_success, render_mode,

@@ -65,26 +65,8 @@ def dual_ae_objective(
     if need_decoder:
         recons += [model.decode(h_f, v_f, "fpv"), model.decode(h_t, v_t, "tpv")]
         targets += [x_f, x_t]
-    if model.v_dim > 0 and cfg.permute == "permute":
-        rows = None if b.rows is None else torch.from_numpy(b.rows)
-        perm_v = losses.derangement_rows(b.groups_total or g, k, gen, rows).to(dev)  # same TPV, other time
-        r_v = model.decode(h_t, v_t[perm_v], "tpv")
-        l_v = losses.permutation(r_v, x_t, per_pixel)
-        g2, mv = b.h_tpv.shape[:2]
-        h_rows = None if b.h_rows is None else torch.from_numpy(b.h_rows)
-        perm_h = losses.derangement_rows(b.h_groups_total or g2, mv, gen, h_rows).to(
-            dev
-        )  # same time, other TPV
-        r_h = model.decode(h_h[perm_h], v_h, "tpv")
-        l_h = losses.permutation(r_h, x_h, per_pixel)
-        l_perm = l_v + l_h
-        recons += [r_v, r_h]
-        targets += [x_t, x_h]
-        m |= {"loss/permute_v": l_v.item(), "loss/permute_h": l_h.item()}
-    elif model.v_dim > 0 and cfg.permute == "vmatch":
-        views = torch.from_numpy(np.concatenate([np.repeat(b.view, k), b.h_view.reshape(-1)])).to(dev)
-        l_perm = losses.vmatch(torch.cat([v_t, v_h]), views)
-        m["loss/vmatch"] = l_perm.item()
+    if model.v_dim > 0 and cfg.permute != "none":
+        l_perm = _permute(model, b, cfg, gen, (x_t, h_t, v_t), (x_h, h_h, v_h), recons, targets, m)
     if use_h and need_decoder:
         recons.append(model.decode(h_h, v_h, "tpv"))
         targets.append(x_h)
@@ -100,6 +82,44 @@ def dual_ae_objective(
     m |= {"loss/tc": l_tc.item(), "loss/permute": l_perm.item(), "loss/recon": l_recon.item()}
     m["loss/total"] = total.item()
     return total, m
+
+
+def _permute(
+    model: DualAutoEncoder,
+    b: Batch,
+    cfg: TrainConfig,
+    gen: torch.Generator,
+    tpv: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    views: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    recons: list[torch.Tensor],
+    targets: list[torch.Tensor],
+    m: dict[str, float],
+) -> torch.Tensor:
+    """``L_permute`` (``permute``: decode swapped codes, their images appended to ``recons`` and
+    ``targets`` for ``L_recon``) or the ``vmatch`` ablation; ``tpv`` and ``views``: the (images, h, v) of the
+    contrastive groups' TPV frames and of the view groups."""
+    (x_t, h_t, v_t), (x_h, h_h, v_h) = tpv, views
+    g, k = b.fpv.shape[:2]
+    dev = h_t.device
+    if cfg.permute == "vmatch":
+        cams = torch.from_numpy(np.concatenate([np.repeat(b.view, k), b.h_view.reshape(-1)])).to(dev)
+        l_vm = losses.vmatch(torch.cat([v_t, v_h]), cams)
+        m["loss/vmatch"] = l_vm.item()
+        return l_vm
+    per_pixel = cfg.pixel_scale == "pixel"
+    rows = None if b.rows is None else torch.from_numpy(b.rows)
+    perm_v = losses.derangement_rows(b.groups_total or g, k, gen, rows).to(dev)  # same TPV, other time
+    r_v = model.decode(h_t, v_t[perm_v], "tpv")
+    l_v = losses.permutation(r_v, x_t, per_pixel)
+    g2, mv = b.h_tpv.shape[:2]
+    h_rows = None if b.h_rows is None else torch.from_numpy(b.h_rows)
+    perm_h = losses.derangement_rows(b.h_groups_total or g2, mv, gen, h_rows).to(dev)  # same time, other TPV
+    r_h = model.decode(h_h[perm_h], v_h, "tpv")
+    l_h = losses.permutation(r_h, x_h, per_pixel)
+    recons += [r_v, r_h]
+    targets += [x_t, x_h]
+    m |= {"loss/permute_v": l_v.item(), "loss/permute_h": l_h.item()}
+    return l_v + l_h
 
 
 def _view_match(cfg: TrainConfig, b: Batch, h_h: torch.Tensor, m: dict[str, float]) -> torch.Tensor:

@@ -356,15 +356,28 @@ def _loop(
             if world.main and (done % cfg.eval_every == 0 or done == cfg.steps):
                 _evaluate(writer, model, curve_on, state, done)
             if world.main and (done % cfg.ckpt_every == 0 or done == cfg.steps):
-                meta = {"step": done, "sampler": drawn, "history": state.history,
-                        "loss_history": state.loss_history}  # fmt: skip
-                ckpt.save_weights(run, model)
-                ckpt.save_trainer(run, optimizer, gen, meta, trained)
+                _checkpoint(run, (model, trained), optimizer, gen, drawn, state, done)
                 good_step = done
     finally:
         batches.stop()
         bar.close()
         writer.close()
+
+
+def _checkpoint(
+    run: Path,
+    models: tuple[nn.Module, nn.Module],
+    optimizer: torch.optim.Optimizer,
+    gen: torch.Generator,
+    drawn: Any,
+    state: _State,
+    done: int,
+) -> None:
+    """The weights (``models[0]``, the model) and the trainer state (``models[1]``: what the optimiser
+    trains, the model and the camera adversary when on) after step ``done``."""
+    meta = {"step": done, "sampler": drawn, "history": state.history, "loss_history": state.loss_history}
+    ckpt.save_weights(run, models[0])
+    ckpt.save_trainer(run, optimizer, gen, meta, models[1])
 
 
 def _check_finite(

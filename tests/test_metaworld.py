@@ -1,0 +1,113 @@
+"""Meta-World through the adapter: collection with the scripted expert on the fixed and the random rig, the
+renderer sized to the image, and the bad inputs (one line, exit 2, nothing written)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from cli_harness import assert_refused, cli, snapshot
+
+# not importorskip: importing Meta-World imports MuJoCo, which fixes its OpenGL backend before tpil chose one
+if importlib.util.find_spec("metaworld") is None:
+    pytest.skip("Meta-World is in the dev extra: pip install -e '.[dev]'", allow_module_level=True)
+
+
+def test_collect_reach_on_the_fixed_and_the_random_rig(tmp_path: Path) -> None:
+    from tpil.data.dataset import open_dataset
+
+    fixed, moving = tmp_path / "fixed.h5", tmp_path / "random.h5"
+    r = cli("collect", "metaworld/reach-v3", "--trajectories", "3", "--size", "32", "--out", fixed,
+            "--workers", "1", "--quiet")  # fmt: skip
+    assert r.code == 0, r.err
+    r = cli("collect", "metaworld/reach-v3", "--trajectories", "2", "--size", "32", "--out", moving, "--rig",
+            "random", "--workers", "2", "--quiet")  # fmt: skip
+    assert r.code == 0, r.err
+    with open_dataset(fixed) as ds:
+        assert ds.env_id == "tpil/metaworld-reach-v3" and ds.summary()["success_rate"] == 1.0
+        cams = json.loads(ds.attrs["tpv_cameras"])
+        assert [c["name"] for c in cams] == ["corner", "corner2", "corner3", "corner4", "topview"]
+        t = ds["traj_0000"]
+        assert t.tpv.shape[0] == 5 and t.fpv.shape[1:] == (32, 32, 3)
+        assert t.length <= 150 and t.fpv[0].std() > 5  # a real image, not a blank buffer
+        pos = t.state("observation")
+        assert pos.shape == (t.length, 39)
+    with open_dataset(moving) as ds:
+        a, b = ds["traj_0000"], ds["traj_0001"]
+        ca, cb = (json.loads(x.attrs["tpv_cameras"]) for x in (a, b))
+        assert len(ca) == 9 and ca[0]["azimuth"] != cb[0]["azimuth"]  # drawn per trajectory
+        # camera k's azimuth lies in the k-th of 9 sectors of the circle
+        for k, c in enumerate(ca):
+            assert -180 + 40 * k <= c["azimuth"] <= -180 + 40 * (k + 1)
+
+
+def test_same_seed_same_positions_and_the_goal_moves_between_seeds() -> None:
+    import gymnasium as gym
+
+    from tpil.envs import resolve
+
+    env = gym.make(resolve("metaworld/reach-v3"), image_size=16).unwrapped
+    goals = []
+    for seed in (0, 0, 1):
+        env.reset(seed=seed)
+        goals.append(np.asarray(env.inner._target_pos).copy())
+    env.close()
+    np.testing.assert_array_equal(goals[0], goals[1])
+    assert np.linalg.norm(goals[0] - goals[2]) > 1e-3
+
+
+def test_the_renderer_is_sized_to_the_image_without_multisampling() -> None:
+    import gymnasium as gym
+
+    from tpil.envs import resolve
+
+    env = gym.make(resolve("metaworld/drawer-open-v3"), image_size=24).unwrapped
+    env.reset(seed=0)
+    assert env.render_fpv().shape == (24, 24, 3) and env.render_tpv([4]).shape == (1, 24, 24, 3)
+    r = env.cams._renderers[(-1, 24)]
+    assert (r.width, r.height) == (24, 24) and env.cams.model.vis.quality.offsamples == 0
+    env.close()
+
+
+def test_bad_meta_world_inputs_are_one_line_and_write_nothing(tmp_path: Path) -> None:
+    before = snapshot(tmp_path)
+    out = tmp_path / "x.h5"
+    assert_refused(
+        cli("collect", "metaworld/reach-v9", "--out", out), "ENV", "no task 'reach-v9'", "reach-v3"
+    )
+    assert_refused(cli("collect", "metaworld/reach-v3", "--rig", "corner,cornerX", "--out", out),
+                   "--rig", "no fixed camera 'cornerX'", "corner2")  # fmt: skip
+    assert_refused(cli("collect", "metaworld/reach-v3", "--rig", "gripperPOV", "--out", out), "--rig")
+    assert_refused(cli("collect", "metaworld/reach-v3", "--size", "1024", "--out", out), "--size")
+    assert snapshot(tmp_path) == before
+
+
+def _fresh(code: str, **env: str) -> subprocess.CompletedProcess[str]:
+    """``code`` in a new interpreter whose environment is a user's: no GL settings but ``env``'s."""
+    user = {
+        k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "EGL_PLATFORM")
+    }
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env={**user, **env})  # fmt: skip
+
+
+def test_no_gl_backend_and_no_meta_world_are_one_line(tmp_path: Path) -> None:
+    run = ("from tpil.cli import entry; import sys; "
+           "sys.argv = ['tpil', 'collect', 'metaworld/reach-v3', '--out', {!r}]; entry()")  # fmt: skip
+    out = str(tmp_path / "x.h5")
+    r = _fresh(run.format(out), MUJOCO_GL="osmesa")  # OSMesa is not installed here
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "MUJOCO_GL=osmesa: no working OpenGL backend" in r.stderr and "Traceback" not in r.stderr
+    hide = ("import importlib.util as u; f = u.find_spec; "
+            "u.find_spec = lambda n, *a: None if n == 'metaworld' else f(n, *a); ")  # fmt: skip
+    r = _fresh(hide + run.format(out))
+    assert r.returncode == 2 and "install tpil[metaworld]" in r.stderr and "Traceback" not in r.stderr, (
+        r.stderr
+    )
+    assert not any(tmp_path.iterdir())
