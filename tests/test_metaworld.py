@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 from cli_harness import assert_refused, cli, snapshot
 
+from tpil.errors import TpilError
+
 # not importorskip: importing Meta-World imports MuJoCo, which fixes its OpenGL backend before tpil chose one
 if importlib.util.find_spec("metaworld") is None:
     pytest.skip("Meta-World is in the dev extra: pip install -e '.[dev]'", allow_module_level=True)
@@ -111,3 +113,18 @@ def test_no_gl_backend_and_no_meta_world_are_one_line(tmp_path: Path) -> None:
         r.stderr
     )
     assert not any(tmp_path.iterdir())
+
+
+def test_reproduce_takes_an_adapted_env_for_the_representation_tables() -> None:
+    from tpil.reproduce.command import ReproduceConfig
+    from tpil.reproduce.representation import table_rows
+
+    cfg = ReproduceConfig(table="1", env="metaworld/reach-v3", rows=("multiview_TCN", "ours_8d_v"))
+    assert cfg.data_path == "data/metaworld/reach-v3.h5" and cfg.out_dir == "results/metaworld/reach-v3"
+    assert [slug for slug, _ in table_rows("1", cfg.rows).values()] == ["multiview_TCN", "ours_8d_v"]
+    with pytest.raises(TpilError, match="only tables 1, 2 and demos"):
+        ReproduceConfig(table="3", env="metaworld/reach-v3")
+    with pytest.raises(TpilError, match="--env must be one of panda, blockworld or an adapted env"):
+        ReproduceConfig(table="1", env="nowhere")
+    with pytest.raises(TpilError, match=r"--rows: unknown \['ours_9d_v'\]"):
+        ReproduceConfig(table="1", env="metaworld/reach-v3", rows=("ours_9d_v",))

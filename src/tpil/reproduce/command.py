@@ -15,6 +15,8 @@ from tpil.reproduce.rows import (
     BUDGETS,
     DEMO_ROWS,
     ENVS,
+    TABLE1_ROWS,
+    TABLE2_ROWS,
     TABLES,
 )
 from tpil.train import TrainConfig
@@ -44,7 +46,8 @@ class ReproduceConfig:
     :param best_reward: Table 3's non-paper reward rows.
     :param policy_width: Table 3, fig5: policy width (0: the paper's, two layers of the input's width).
     :param fig5_reward: fig5's reward (the paper's figure uses its own reward).
-    :param rows: Table 3, ladder: only these row slugs, comma-separated (all when empty).
+    :param rows: Tables 1, 2, 3, ladder, demos: only these row slugs, comma-separated (all when empty;
+        Table 1's: multiview_TCN, ours_0d_v, ours_4d_v, ours_8d_v, ours_12d_v).
     :param unseen_data: Table 1: a dataset of cameras the training rig does not have (``tpil collect panda
         --rig unseen``); every row is also evaluated on all its trajectories, and the linear probes and
         permutation reconstructions are added as columns. Default: ENV-unseen.h5 beside the dataset, when it
@@ -109,9 +112,13 @@ class ReproduceConfig:
         if self.table not in TABLES:
             raise TpilError(f"--table must be one of {', '.join(TABLES)}, got {self.table!r}")
         if self.env not in ENVS:
-            raise TpilError(f"--env must be one of {', '.join(ENVS)}, got {self.env!r}")
+            _check_outside_env(self.env, self.table)
         self._check_numbers()
         unknown = sorted(set(self.rows) - {r.slug for r in DEMO_ROWS})
+        slugs = [slug for slug, _ in (TABLE1_ROWS if self.table == "1" else TABLE2_ROWS).values()]
+        if self.table in ("1", "2") and set(self.rows) - set(slugs):
+            bad = sorted(set(self.rows) - set(slugs))
+            raise TpilError(f"--rows: unknown {bad}; Table {self.table}'s rows are {', '.join(slugs)}")
         if self.table == "demos" and unknown:
             raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in DEMO_ROWS]}")
 
@@ -192,3 +199,19 @@ class ReproduceConfig:
         pairs = tuple(parse_override(TrainConfig, item) for item in self.set)
         TrainConfig(data="-", out="-", **dict(pairs))  # an out-of-range --set is refused before any work
         return pairs
+
+
+def _check_outside_env(env: str, table: str) -> None:
+    """``--env`` beyond tpil's own: an adapted env (``metaworld/reach-v3``, a registered adapter) runs
+    the representation tables and the imitation sweep (``--table demos``); the other tables compare
+    against the paper's Panda and Minecraft columns."""
+    from tpil.envs import resolve
+
+    try:
+        resolve(env)
+    except ValueError:
+        raise TpilError(f"--env must be one of {', '.join(ENVS)} or an adapted env such as "
+                        f"metaworld/reach-v3, got {env!r}") from None  # fmt: skip
+    if table not in ("1", "2", "demos"):
+        raise TpilError(f"--table {table}: on {env} only tables 1, 2 and demos run (the others are the "
+                        "paper's Panda and Minecraft columns)")  # fmt: skip

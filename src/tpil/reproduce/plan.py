@@ -25,11 +25,9 @@ from tpil.reproduce.imitation import (
     selected_rows,
     table3_rows,
 )
-from tpil.reproduce.representation import pending, reproduce
+from tpil.reproduce.representation import pending, reproduce, table_rows
 from tpil.reproduce.rows import (
     PAPER_ROWS,
-    TABLE1_ROWS,
-    TABLE2_ROWS,
 )
 from tpil.viz.figures import FiguresConfig, make_figures
 from tpil.viz.reward import plot_fig5
@@ -110,7 +108,7 @@ def _representation(cfg: ReproduceConfig) -> bool:
 def stage_rows(cfg: ReproduceConfig) -> int:
     """(row, seed)s of one stage (for the progress line)."""
     if _representation(cfg):
-        return len(TABLE1_ROWS if cfg.table == "1" else TABLE2_ROWS) * len(cfg.seeds)
+        return len(table_rows(cfg.table, cfg.rows)) * len(cfg.seeds)
     if cfg.table == "fig5":
         return len(cfg.fig5_trajectories) * len(cfg.seeds)
     return len(selected_rows(cfg)[0]) * len(cfg.seeds)

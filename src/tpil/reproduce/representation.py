@@ -122,12 +122,15 @@ def _run_one(job: Job, unseen: str = "") -> tuple[str, int, dict[str, Any]]:
     return row, seed, out
 
 
-def _table_rows(table: str) -> dict[str, tuple[str, dict[str, Any]]]:
+def table_rows(table: str, only: tuple[str, ...] = ()) -> dict[str, tuple[str, dict[str, Any]]]:
+    """Row name -> (slug, TrainConfig fields) of Table I or II; ``only``: these slugs (all when empty)."""
     if table == "1":
-        return TABLE1_ROWS
-    if table == "2":
-        return {k: (slug, {"model": "dual-ae", "v_dim": 8, **v}) for k, (slug, v) in TABLE2_ROWS.items()}
-    raise TpilError(f"--table must be 1 or 2 for representation tables, got {table!r}")
+        rows = TABLE1_ROWS
+    elif table == "2":
+        rows = {k: (slug, {"model": "dual-ae", "v_dim": 8, **v}) for k, (slug, v) in TABLE2_ROWS.items()}
+    else:
+        raise TpilError(f"--table must be 1 or 2 for representation tables, got {table!r}")
+    return {k: v for k, v in rows.items() if not only or v[0] in only}
 
 
 def _jobs(cfg: ReproduceConfig) -> list[Job]:
@@ -141,7 +144,7 @@ def _jobs(cfg: ReproduceConfig) -> list[Job]:
         **dict(cfg.overrides()),
     }
     jobs = []
-    for row, (slug, kw) in _table_rows(cfg.table).items():
+    for row, (slug, kw) in table_rows(cfg.table, cfg.rows).items():
         for seed in cfg.seeds:
             out = str(Path(cfg.out_dir) / f"table{cfg.table}" / f"{slug}-s{seed}")
             jobs.append((row, seed, {**base, **kw, "seed": seed, "out": out}))
@@ -279,7 +282,7 @@ def _table(cfg: ReproduceConfig, results: Results, jobs: list[Job], wall: float)
     paper = PAPER_TABLE1 if cfg.table == "1" else PAPER_TABLE2
     configs = {(row, seed): fingerprint(kw) for row, seed, kw in jobs}
     table = []
-    for row in _table_rows(cfg.table):
+    for row in table_rows(cfg.table, cfg.rows):
         seeds = [s for s in cfg.seeds if s in results.get(row, {})]
         if not seeds:
             continue
@@ -317,7 +320,7 @@ def _table(cfg: ReproduceConfig, results: Results, jobs: list[Job], wall: float)
         "seeds": list(cfg.seeds),
         "overrides": dict(cfg.overrides()),
         "unseen_data": cfg.unseen or None,
-        "complete": len(table) == len(_table_rows(cfg.table))
+        "complete": len(table) == len(table_rows(cfg.table, cfg.rows))
         and all(len(r["seeds"]) == len(cfg.seeds) for r in table),
         "wall_seconds": wall,
         "rows": table,
@@ -337,7 +340,7 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
     """Train and evaluate every (row, seed) of Table I or II; ``on_row(skipped)`` after each one. The table's
     JSON is rewritten as each (row, seed) finishes and keeps each seed's record, so an interrupted table,
     or one whose run folders are gone, resumes without retraining what it holds."""
-    _table_rows(cfg.table)
+    table_rows(cfg.table, cfg.rows)
     _ = cfg.unseen  # a missing --unseen-data is refused before any work
     data = cfg.data_path
     if not Path(data).exists():
