@@ -17,6 +17,7 @@ import numpy as np
 
 from tpil.evaluate import evaluate_run, result_path
 
+ADV = "camera jitter + adversarial camera classifier (--shift 4 --camera-adv 1)"
 ROWS = [  # (model, training rig, addition, Table I row or run slug)
     ("multi-view TCN", "fixed", "", "multi-view TCN"),
     ("ours 0-d v", "fixed", "", "ours 0-d v"),
@@ -29,6 +30,8 @@ ROWS = [  # (model, training rig, addition, Table I row or run slug)
     ("ours 8-d v", "random", "8 views per L_permute group (--h-views 8)", "ours_8d_v-random-hviews8"),
     ("ours 8-d v", "random", "colour jitter per view (--color 0.3)", "ours_8d_v-random-color3"),
     ("ours 8-d v", "random", "camera penalty on h (--view-match 1)", "ours_8d_v-random-vmatch1"),
+    ("multi-view TCN", "random", ADV, "multiview_TCN-random-shift4-adv1"),
+    ("ours 8-d v", "random", ADV, "ours_8d_v-random-shift4-adv1"),
 ]
 SEEDS = (0, 1, 2)
 TRAIN_RIG, UNSEEN = "data/panda.h5", "data/panda-unseen.h5"
