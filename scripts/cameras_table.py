@@ -106,8 +106,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in out:
         ratio = np.mean(r["unseen"]) / np.mean(r["own"])
-        # against TCN trained the same way (rig and addition), else on the same rig without it
-        base = tcn.get((r["training_rig"], r["addition"]), tcn.get((r["training_rig"], "")))
+        # against TCN trained the same way (rig and addition), else on the same rig with the same --shift
+        shifted = "camera jitter (--shift 4)" if "--shift 4" in r["addition"] else ""
+        base = tcn.get((r["training_rig"], r["addition"]), tcn.get((r["training_rig"], shifted)))
         other = base is not None and base is not r
         vs_unseen = f"{np.mean(r['unseen']) / np.mean(base['unseen']):.2f}" if other else "-"  # type: ignore[index]
         vs_rig = f"{np.mean(r['own']) / np.mean(base['own']):.2f}" if other else "-"  # type: ignore[index]

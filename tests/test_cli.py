@@ -34,7 +34,7 @@ def test_collect_info_export(tmp_path: Path) -> None:
     "args,needle",
     [
         (["collect", "minecraft", "--out", "{tmp}/x.h5"], "unknown environment"),
-        (["collect", "panda", "--views", "0", "--out", "{tmp}/x.h5"], "--views"),
+        (["collect", "panda", "--views", "-1", "--out", "{tmp}/x.h5"], "--views"),
         (["collect", "panda", "--views", "10", "--out", "{tmp}/x.h5"], "--views"),
         (["collect", "panda", "--size", "8", "--out", "{tmp}/x.h5"], "--size"),
         (["collect", "panda", "--trajectories", "0", "--out", "{tmp}/x.h5"], "--trajectories"),
