@@ -242,12 +242,10 @@ def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | N
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any], adapter: bytes) -> None:
+def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any], adapter: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent alone unwinds
-    if adapter:  # an outside env defined in the parent (a script, a test): registered here too
-        import cloudpickle
-
-        register(cloudpickle.loads(adapter))
+    if adapter is not None:  # an outside env defined in the parent (a script, a test): registered here too
+        register(adapter.fn)
     env = make_env(env_id, size, env_kwargs)
     _WORKER["env"] = env
     _WORKER["expert"] = make_expert(env)
@@ -285,15 +283,16 @@ def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Generator[d
         yield from pool.imap(_worker_rollout, jobs)
 
 
-def _shipped(env_id: str) -> bytes:
-    """An adapted env's adapter as bytes for a worker process (cloudpickle, so that one defined in a
-    script or a test travels by value); empty for tpil's own envs."""
+def _shipped(env_id: str) -> Any:
+    """An adapted env's adapter for the worker processes, in Gymnasium's ``CloudpickleWrapper`` (the
+    library's, as SB3's ``SubprocVecEnv`` ships its env factories), so that one defined in a script or a
+    test travels by value; None for tpil's own envs. Process-to-process only: nothing is read from disk."""
     adapter = adapter_of(env_id)
     if adapter is None:
-        return b""
-    import cloudpickle
+        return None
+    from gymnasium.vector.utils import CloudpickleWrapper
 
-    return bytes(cloudpickle.dumps(adapter))
+    return CloudpickleWrapper(adapter)  # type: ignore[arg-type]
 
 
 def validate(cfg: CollectConfig) -> str:
