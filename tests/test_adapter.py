@@ -5,6 +5,7 @@ subprocess envs) run on it unchanged."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -175,3 +176,17 @@ def test_unknown_names_and_bad_adapters_are_refused() -> None:
     with pytest.raises(ValueError, match="must start with 'train'"):
         EnvAdapter(name="x", make=PointEnv, cameras=PointCameras, expert=lambda e: Greedy(),
                    success=_success, distance=_distance, max_steps=5, rigs=("other",))  # fmt: skip
+
+
+EP_TOY = replace(TOY, name="toy-entry-v0")
+
+
+def test_an_adapter_published_as_an_entry_point_is_found_by_its_name(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.metadata
+
+    ep = importlib.metadata.EntryPoint(name="toy-entry-v0", value=f"{__name__}:EP_TOY", group="tpil.envs")
+    monkeypatch.setattr(
+        importlib.metadata, "entry_points", lambda group=None: [ep] if group == "tpil.envs" else []
+    )
+    assert resolve("toy-entry-v0") == "tpil/toy-entry-v0"
+    assert adapter_of("tpil/toy-entry-v0") is EP_TOY
