@@ -1,7 +1,7 @@
 """The scripted expert of each Meta-World task through tpil's adapter: success rate over seeds and steps to
 the first success, within tpil's episode (150 steps). Physics only (``observation="state"``, no rendering).
 
-    python scripts/metaworld_experts.py [--tasks reach-v3 ...|all] [--seeds 50] [--out results/metaworld_experts.json]
+    python scripts/metaworld_experts.py [--tasks reach-v3 ...|all] [--seeds 50] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -59,7 +59,8 @@ def main() -> None:
     for task in a.tasks:
         row = measure(task, a.seeds)
         rows.append(row)
-        print(f"{task:32s} {row['success_rate']:.2f}  steps {row['steps_to_success']}  {row['seconds']:.0f} s")
+        steps, took = row["steps_to_success"], row["seconds"]
+        print(f"{task:32s} {row['success_rate']:.2f}  steps {steps}  {took:.0f} s")
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(rows, indent=2))  # after every task: a killed run keeps its rows
 
