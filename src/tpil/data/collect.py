@@ -295,15 +295,15 @@ def _shipped(env_id: str) -> Any:
     return CloudpickleWrapper(adapter)  # type: ignore[arg-type]
 
 
-def validate(cfg: CollectConfig) -> str:
-    """Check the flags before anything is written; returns the resolved env id."""
+def validate(cfg: CollectConfig) -> tuple[str, int]:
+    """Check the flags before anything is written; returns the resolved env id and its rig's size."""
     env_id = resolve_env_id(cfg.env)
-    rigs = env_rigs(env_id)
     adapter = adapter_of(env_id)
-    problem = adapter.check_rig(cfg.rig) if adapter is not None else None
-    if problem:
-        raise TpilError(f"--rig: {problem}")
-    if adapter is None and cfg.rig != "train" and cfg.rig not in rigs:
+    if adapter is not None:
+        problem = adapter.check_rig(cfg.rig)
+        if problem:
+            raise TpilError(f"--rig: {problem}")
+    elif cfg.rig != "train" and cfg.rig not in (rigs := env_rigs(env_id)):
         raise TpilError(
             f"--rig: {env_id} has no rig {cfg.rig!r}"
             + (
@@ -316,14 +316,13 @@ def validate(cfg: CollectConfig) -> str:
     n = rig_size(env_id, cfg)
     if not 0 <= cfg.views <= n:
         raise TpilError(f"--views must be between 1 and {n} (the cameras of {env_id}), got {cfg.views}")
-    return env_id
+    return env_id, n
 
 
 def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     """Record ``cfg.trajectories`` expert trajectories into ``cfg.out``. Returns the file's summary."""
-    env_id = validate(cfg)
-    if not cfg.views:
-        cfg = replace(cfg, views=rig_size(env_id, cfg))  # recorded as the number it stands for
+    env_id, n = validate(cfg)
+    cfg = replace(cfg, views=cfg.views or n)  # 0 (all) recorded as the number it stands for
     names = [f"traj_{i:04d}" for i in range(cfg.trajectories)]
     split = assign_split(names, cfg.test_fraction, cfg.seed)
     probe = make_env(env_id, cfg.size, env_kwargs_of(cfg))

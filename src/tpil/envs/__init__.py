@@ -65,9 +65,6 @@ def resolve(name: str) -> str:
         return ENV_IDS[name]
     if name in ENTRY_POINTS or name in ADAPTERS:
         return name
-    for adapter in ADAPTERS.values():
-        if name == adapter.env_id:
-            return name
     for prefix, module in PROVIDERS.items():
         short = name.removeprefix("tpil/").replace("-", "/", 1) if name.startswith("tpil/") else name
         if short.startswith(prefix):

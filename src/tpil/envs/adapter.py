@@ -175,6 +175,7 @@ class AdaptedEnv(MultiViewEnv[Any]):
         self._obs: Any = None
         self._success = False
         self._cont = 0.0
+        self._distance = 0.0  # the distance to the target after the last reset or step
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -183,14 +184,16 @@ class AdaptedEnv(MultiViewEnv[Any]):
         self._obs, _ = self.inner.reset(seed=seed)
         self.cams.redraw(self.np_random)
         self._steps, self._success, self._cont = 0, False, 0.0
-        self._start_progress(self.adapter.distance(self.inner))
+        self._distance = float(self.adapter.distance(self.inner))
+        self._start_progress(self._distance)
         return self._observe(), self._info()
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         self._obs, reward, terminated, truncated, info = self.inner.step(action)
         self._steps += 1
         self._success = bool(self.adapter.success(self.inner, info))
-        self._cont = self._progress(self.adapter.distance(self.inner))
+        self._distance = float(self.adapter.distance(self.inner))
+        self._cont = self._progress(self._distance)
         terminated = bool(terminated) or (self.terminate_on_success and self._success)
         truncated = bool(truncated) or self._steps >= self.max_steps
         return self._observe(), float(reward), terminated, truncated, self._info()
@@ -230,7 +233,7 @@ class AdaptedEnv(MultiViewEnv[Any]):
 
     def state(self) -> AdaptedState:
         obs = np.asarray(self._obs, dtype=np.float64).reshape(-1)
-        return AdaptedState(obs, float(self.adapter.distance(self.inner)), self._cont, self._success)
+        return AdaptedState(obs, self._distance, self._cont, self._success)
 
     def make_expert(self) -> AdaptedExpert:
         return AdaptedExpert(self)

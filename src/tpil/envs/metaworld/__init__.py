@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.util
 import warnings
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -134,17 +135,23 @@ class _Parts:
         """Why ``rig`` is not one of this task's rigs (None if it is)."""
         if rig in RIGS:
             return None
-        import mujoco
-        from metaworld.env_dict import ALL_V3_ENVIRONMENTS
-
-        model = ALL_V3_ENVIRONMENTS[self.task]().model
-        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
-        fixed = [n for n in names if n not in MOVING]
+        fixed = _fixed_cameras(self.task)
         bad = [n.strip() for n in rig.split(",") if n.strip() not in fixed]
         if bad or not rig.strip():
             return (f"metaworld/{self.task} has no fixed camera {bad[0] if bad else rig!r}; give train, "
                     f"random or camera names from {', '.join(fixed)}")  # fmt: skip
         return None
+
+
+@cache
+def _fixed_cameras(task: str) -> tuple[str, ...]:
+    """The task model's cameras that do not move with the arm (built once per task and process)."""
+    import mujoco
+    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+    model = ALL_V3_ENVIRONMENTS[task]().model
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+    return tuple(n for n in names if n not in MOVING)
 
 
 def adapter(task: str) -> EnvAdapter:
