@@ -128,3 +128,14 @@ def test_reproduce_takes_an_adapted_env_for_the_representation_tables() -> None:
         ReproduceConfig(table="1", env="nowhere")
     with pytest.raises(TpilError, match=r"--rows: unknown \['ours_9d_v'\]"):
         ReproduceConfig(table="1", env="metaworld/reach-v3", rows=("ours_9d_v",))
+
+
+def test_ppo_discount_of_an_adapted_env_not_yet_registered_in_this_process() -> None:
+    # A run records "tpil/metaworld-TASK"; imitate and reward-check read its discount before anything in
+    # the process has registered the adapter (a bug once gave Panda's 0.95 to Meta-World's 150 steps).
+    import tpil.envs as envs
+    from tpil.rl.config import env_gamma
+
+    envs.ADAPTERS.pop("tpil/metaworld-drawer-close-v3", None)
+    assert env_gamma("tpil/metaworld-drawer-close-v3") == 0.99
+    assert env_gamma("tpil/metaworld-drawer-close-v3", 0.9) == 0.9
