@@ -515,3 +515,53 @@ def test_a_policy_far_above_the_expert_on_its_own_reward_is_flagged() -> None:
     hacked = reward_exploit({"learned_return": {"expert": -18.9, "random": -34.1}}, -0.25)
     assert hacked is not None and hacked["suspected"]
     assert reward_exploit(None, 0.0) is None  # no check, no verdict
+
+
+def test_imitate_with_sac_saves_an_actor_that_acts_as_its_weights_say(
+    tiny_dataset: Path, tmp_path: Path
+) -> None:
+    from safetensors.numpy import load_file
+
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import imitate, load_imitation
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path / "rep"
+    tiny = {"steps": 2, "k": 4, "xi": 2, "groups": 2, "h_groups": 2, "h_views": 2, "width": 4}
+    train(TrainConfig(data=str(tiny_dataset), out=str(run), **tiny), progress=False)
+    cfg = ImitateConfig(run=str(run), algo="sac", steps=192, learning_starts=64, n_envs=2, vec="dummy",
+                        eval_every=96, eval_episodes=2, final_episodes=2, batch_size=32, policy_width=8,
+                        check_episodes=0)  # fmt: skip
+    r = imitate(cfg, progress=False)
+    out = run / "imitate-tpv"
+    assert r["config"]["algo"] == "sac" and [h["step"] for h in r["history"]] == [96, 192, 192]
+    assert (out / "tb" / "sac_1").is_dir()
+    w = load_file(str(out / "policy.safetensors"))
+    assert "policy.actor.mu.weight" in w and "policy.critic.qf0.0.weight" in w
+    assert w["policy.actor.latent_pi.0.weight"].shape == (8, 16)  # --policy-width 8 on the 16-d h
+    pol = load_imitation(out)
+    obs = np.random.default_rng(1).normal(size=(3, 16)).astype(np.float32)
+    x = np.clip((obs - w["obs_rms.mean"]) / np.sqrt(w["obs_rms.var"] + 1e-8), -10, 10)
+    for i in (0, 2):  # two ReLU layers, then the mean squashed by tanh into Panda's [-1, 1] box
+        x = np.maximum(
+            x @ w[f"policy.actor.latent_pi.{i}.weight"].T + w[f"policy.actor.latent_pi.{i}.bias"], 0
+        )
+    want = np.tanh(x @ w["policy.actor.mu.weight"].T + w["policy.actor.mu.bias"])
+    np.testing.assert_allclose(pol.act(obs), want, rtol=1e-4, atol=1e-5)
+
+
+def test_sac_refuses_discrete_actions_and_bad_sac_flags() -> None:
+    from gymnasium import spaces
+
+    from tpil.rl.algos import make_policy, sac_gradient_steps
+    from tpil.rl.config import ImitateConfig
+
+    cfg = ImitateConfig(run="r", algo="sac", n_envs=6)
+    assert sac_gradient_steps(cfg) == 3  # one update per two transitions
+    assert sac_gradient_steps(ImitateConfig(run="r", algo="sac", n_envs=1)) == 1
+    with pytest.raises(TpilError, match="--algo sac needs continuous"):
+        make_policy(cfg, spaces.Box(-1, 1, (4,)), spaces.Discrete(6))
+    with pytest.raises(TpilError, match="--algo must be one of ppo, sac"):
+        ImitateConfig(run="r", algo="td3")
+    with pytest.raises(TpilError, match="--gradient-steps must be at least 1"):
+        ImitateConfig(run="r", algo="sac", gradient_steps=0)

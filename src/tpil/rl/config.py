@@ -15,6 +15,7 @@ LEARNED_REWARDS = ("paper", "cosine", "progress", "goal")
 THRESHOLDED = ("paper", "progress")  # the rewards that use the calibrated xi_r
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
+ALGOS = ("ppo", "sac")  # tpil.rl.algos
 
 # ``--preset``: the reward and policy width a preset gives when ``--reward`` / ``--policy-width`` are not set.
 # ``default`` is the best recipe measured (docs/imitation.md); ``paper`` the paper's (section IV-D: the
@@ -96,8 +97,13 @@ class ImitateConfig:
         are evaluated at the end and reported.
     :param check_episodes: episodes per behaviour of the reward check run before PPO (expert, noisy and
         random rollouts scored by the reward); 0 skips it.
+    :param algo: the learner: ``ppo`` (the paper's) or ``sac`` (off-policy, from a replay buffer of every
+        transition; Meta-World's recipe, docs/imitation.md "Learners").
+    :param learning_starts: SAC: random-action steps before its first update.
+    :param gradient_steps: SAC: gradient steps per vec-env step (default: half of ``n_envs``, one update
+        per two transitions).
     :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
-    :param n_steps: PPO rollout steps per env. :param batch_size: PPO minibatch.
+    :param n_steps: PPO rollout steps per env. :param batch_size: PPO's minibatch, SAC's batch.
     :param n_epochs: PPO epochs per rollout. :param learning_rate: Adam learning rate.
     :param gamma: discount (default: the env's, see :data:`ENV_GAMMA`). :param ent_coef: entropy bonus.
     :param episode_length: PPO episode length (default: the env's own; past the demonstration's end the
@@ -133,6 +139,9 @@ class ImitateConfig:
     final_episodes: int = 100
     select: str = "best"
     check_episodes: int = 6
+    algo: str = "ppo"
+    learning_starts: int = 2000
+    gradient_steps: int | None = None
     seed: int = 0
     threads: int = 1
     n_steps: int = 256
@@ -172,7 +181,11 @@ class ImitateConfig:
         for name in (*positive, "n_epochs"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
-        for name in ("seed", "threads"):
+        if self.algo not in ALGOS:
+            raise TpilError(f"--algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
+        if self.gradient_steps is not None and self.gradient_steps < 1:
+            raise TpilError(f"--gradient-steps must be at least 1, got {self.gradient_steps}")
+        for name in ("seed", "threads", "learning_starts"):
             if getattr(self, name) < 0:
                 raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(self, name)}")
         if not 0.0 <= self.xi_quantile <= 1.0:

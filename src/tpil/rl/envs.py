@@ -144,7 +144,9 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
                 venv, enc.fpv, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
             )
         if cfg.normalize:
-            venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=training, gamma=gamma)
+            # SAC's Q-targets need a reward whose scale does not drift: only PPO's is normalised
+            norm_reward = training and cfg.algo == "ppo"
+            venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=norm_reward, gamma=gamma)
         return venv
 
     train_env = wrap(make_vec_env(env_id, enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw), True)

@@ -23,8 +23,8 @@ from tpil.outputs import Claim, check_output_dir, staged_output_dir
 from tpil.rl.config import LEARNED_REWARDS, THRESHOLDED, ImitateConfig, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
+from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
-from tpil.rl.ppo import train_policy
 from tpil.rl.reward_check import reward_check, verdict
 
 __all__ = ["format_result", "imitate", "load_imitation"]

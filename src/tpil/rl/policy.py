@@ -11,22 +11,14 @@ import torch
 from gymnasium import spaces
 from safetensors.torch import load_file
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
+from tpil.rl.algos import make_policy
 from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import greedy
 from tpil.rl.reward import DemoReward
-
-
-def policy_kwargs(cfg: ImitateConfig, obs_dim: int, continuous: bool) -> dict[str, Any]:
-    width = cfg.policy_width or obs_dim
-    kw: dict[str, Any] = {"net_arch": {"pi": [width, width], "vf": [width, width]}}
-    if continuous:
-        kw["log_std_init"] = cfg.log_std_init
-    return kw
 
 
 def action_space_json(space: spaces.Space[Any]) -> dict[str, Any]:
@@ -91,9 +83,7 @@ class ImitationPolicy:
             else spaces.Discrete(int(act["n"]))
         )
         obs_space = spaces.Box(-np.inf, np.inf, (int(pol["obs_dim"]),), dtype=np.float32)
-        continuous = act["type"] == "box"
-        self.policy = ActorCriticPolicy(obs_space, action_space, lambda _: 0.0,
-                                        **policy_kwargs(cfg, int(pol["obs_dim"]), continuous))  # fmt: skip
+        self.policy = make_policy(cfg, obs_space, action_space)
         self.policy.load_state_dict({k[7:]: v for k, v in tensors.items() if k.startswith("policy.")})
         self.policy.set_training_mode(False)
         self.obs_mean = tensors["obs_rms.mean"].numpy() if "obs_rms.mean" in tensors else None

@@ -1,23 +1,21 @@
-"""PPO (Stable-Baselines3) on the imitation envs: the evaluation callback that keeps the selected policy,
-and the training loop."""
+"""The learner's training loop on the imitation envs (PPO or SAC, :mod:`tpil.rl.algos`): the evaluation
+callback that keeps the selected policies, and the final evaluation of each."""
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
-from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 from tqdm import tqdm
 
+from tpil.rl.algos import make_model
 from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import run_episodes
-from tpil.rl.policy import Snapshot, policy_kwargs
+from tpil.rl.policy import Snapshot
 
 
 class ImitationCallback(BaseCallback):
@@ -84,42 +82,19 @@ class ImitationCallback(BaseCallback):
         self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best['best'][0]:.2f}")
 
 
-def make_ppo(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> PPO:
-    """SB3's PPO with the settings of ``cfg`` (docs/imitation.md), logging to ``out/tb``."""
-    obs_shape = train_env.observation_space.shape
-    assert obs_shape is not None and cfg.gamma is not None  # imitate() resolved the env's discount
-    continuous = isinstance(train_env.action_space, spaces.Box)
-    # a budget below one rollout gets one shorter rollout (SB3 would run a whole n_steps x n_envs one)
-    n_steps = max(2, min(cfg.n_steps, math.ceil(cfg.steps / cfg.n_envs)))
-    return PPO(
-        "MlpPolicy",
-        train_env,
-        n_steps=n_steps,
-        batch_size=min(cfg.batch_size, n_steps * cfg.n_envs),
-        n_epochs=cfg.n_epochs,
-        learning_rate=cfg.learning_rate,
-        gamma=cfg.gamma,
-        ent_coef=cfg.ent_coef,
-        policy_kwargs=policy_kwargs(cfg, int(obs_shape[0]), continuous),
-        tensorboard_log=str(out / "tb"),
-        seed=cfg.seed,
-        device="cpu",
-        verbose=0,
-    )
-
-
 def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: Path, progress: bool
                  ) -> tuple[dict[str, Any], Snapshot]:  # fmt: skip
-    """PPO with the evaluation callback, then ``final_episodes`` of each selection (``best``, ``last``,
-    ``learned-return``). Closes both envs. Returns the result (the fields of ``cfg.select``'s evaluation
-    at the top level, every selection under ``selections``) and the selected policy."""
-    model = make_ppo(cfg, train_env, out)
+    """The learner (PPO or SAC) with the evaluation callback, then ``final_episodes`` of each selection
+    (``best``, ``last``, ``learned-return``). Closes both envs. Returns the result (the fields of
+    ``cfg.select``'s evaluation at the top level, every selection under ``selections``) and the selected
+    policy."""
+    model = make_model(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
     cb = ImitationCallback(eval_env, cfg, bar)
     t0 = time.perf_counter()
     selections: dict[str, dict[str, Any]] = {}
     try:
-        model.learn(total_timesteps=cfg.steps, callback=cb, tb_log_name="ppo")
+        model.learn(total_timesteps=cfg.steps, callback=cb, tb_log_name=cfg.algo)
         train_seconds = time.perf_counter() - t0
         cb.evaluate(last=True)
         by_step: dict[int, dict[str, Any]] = {}
