@@ -126,3 +126,44 @@ def test_the_report_shows_the_demos_table(tmp_path: Path) -> None:
     page = Path(r["path"]).read_text()
     assert "demos" in r["sections"] and "Imitation from many demonstrations" in page
     assert "a/traj_0001 0.75, a/traj_0002 0.25" in page and "<td>1 of 2</td>" in page
+
+
+def test_imitate_set_is_checked_and_refuses_what_the_table_sets() -> None:
+    cfg = ReproduceConfig(table="demos", data="a.h5", imitate_set=("policy_width=256", "algo=sac"))
+    assert cfg.imitate_overrides() == (("algo", "sac"), ("policy_width", 256))  # sorted, converted
+    assert cfg.recipe_tag == "-algo=sac,policy_width=256"
+    assert ReproduceConfig(table="demos", data="a.h5").recipe_tag == ""
+    with pytest.raises(
+        TpilError, match="--imitate-set: steps is set by the table itself \\(use --ppo-steps\\)"
+    ):
+        ReproduceConfig(table="demos", data="a.h5", imitate_set=("steps=5",))
+    with pytest.raises(TpilError, match="--imitate-set: 'algoo' is not a field of ImitateConfig"):
+        ReproduceConfig(table="demos", data="a.h5", imitate_set=("algoo=sac",))
+    with pytest.raises(TpilError, match="--algo must be one of ppo, sac"):
+        ReproduceConfig(table="demos", data="a.h5", imitate_set=("algo=td3",))
+    with pytest.raises(TpilError, match="--imitate-set is for --table demos only"):
+        ReproduceConfig(table="1", imitate_set=("algo=sac",))
+
+
+def test_a_recipe_of_imitate_set_has_its_own_folder_and_shares_the_representations(
+    tiny_dataset: Path, tmp_path: Path
+) -> None:
+    from tpil.reproduce.demos import reproduce_demos
+
+    cfg = ReproduceConfig(table="demos", data=str(tiny_dataset), out=str(tmp_path), demos=1,
+                          imitation_steps=2, ppo_steps=64, seeds=(0,), rows=("ours-tpv",), n_envs=2,
+                          eval_episodes=2, final_episodes=2, vec="dummy",
+                          imitate_set=("algo=sac", "learning_starts=16", "batch_size=16"),
+                          set=("k=4", "xi=2", "groups=1", "h_groups=1", "h_views=2", "width=4"))  # fmt: skip
+    s = reproduce_demos(cfg)
+    assert s["recipe"]["algo"] == "sac" and s["recipe"]["reward"] == "progress"
+    tag = "demos-algo=sac,batch_size=16,learning_starts=16"
+    run = tmp_path / tag / "ours-tpv-tiny-traj_0002-s0"
+    used = json.loads((run / "imitate.json").read_text())["config"]
+    assert (
+        used["algo"] == "sac"
+        and used["learning_starts"] == 16
+        and used["run"].startswith(str(tmp_path / "demos" / "reps"))
+    )
+    assert json.loads((tmp_path / f"{tag}.json").read_text())["rows"][0]["n"] == 1
+    assert not (tmp_path / "demos.json").exists()  # the default recipe's table is untouched

@@ -22,6 +22,11 @@ from tpil.reproduce.rows import (
 from tpil.train import TrainConfig
 
 VECS = ("subproc", "dummy")
+# ImitateConfig fields the demos table sets itself: --imitate-set refuses them (value: the flag to use)
+OWN_IMITATE_FIELDS = {"run": "", "demo": "", "demo_traj": "", "out": "", "seed": "", "overwrite": "",
+                      "quiet": "", "steps": "ppo-steps", "n_envs": "n-envs", "vec": "vec",
+                      "eval_every": "eval-every", "eval_episodes": "eval-episodes",
+                      "final_episodes": "final-episodes"}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -64,6 +69,9 @@ class ReproduceConfig:
     :param shard: i/n: run only every n-th (row, seed) still to run, so that n processes (a job array)
         share one table; they may write into one results folder at once (the ledger merges their records).
     :param set: a tpil train field for every row's representation, KEY=VALUE (repeatable).
+    :param imitate_set: demos: a tpil imitate field for every run, KEY=VALUE (repeatable), for example
+        algo=sac or policy_width=256; the runs go to their own folder (demos-KEY=VALUE,...), so recipes
+        never mix in one table.
     :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
         during PPO. :param final_episodes: episodes of each row's final evaluation.
     :param eval_every: Table 3, ladder, fig5, demos: PPO env steps between evaluations.
@@ -94,6 +102,7 @@ class ReproduceConfig:
     demos: int = 5
     shard: str = ""
     set: tuple[str, ...] = field(default=(), metadata={"append": True, "metavar": "KEY=VALUE"})
+    imitate_set: tuple[str, ...] = field(default=(), metadata={"append": True, "metavar": "KEY=VALUE"})
     n_envs: int = 8
     eval_episodes: int = 40
     final_episodes: int = 100
@@ -119,6 +128,7 @@ class ReproduceConfig:
         if self.table in ("1", "2") and set(self.rows) - set(slugs):
             bad = sorted(set(self.rows) - set(slugs))
             raise TpilError(f"--rows: unknown {bad}; Table {self.table}'s rows are {', '.join(slugs)}")
+        self.imitate_overrides()
         if self.table == "demos" and unknown:
             raise TpilError(f"--rows: unknown {unknown}; this table's rows are {[r.slug for r in DEMO_ROWS]}")
 
@@ -193,6 +203,31 @@ class ReproduceConfig:
     def demos_seed(self) -> int:
         """demos: the PPO seed of every run (the first of ``--seeds``)."""
         return self.seeds[0]
+
+    def imitate_overrides(self) -> tuple[tuple[str, Any], ...]:
+        """``--imitate-set``'s (key, value)s, sorted; a field the table sets itself, or out of range, is
+        refused here."""
+        from tpil.rl.config import ImitateConfig
+
+        pairs = tuple(
+            sorted(parse_override(ImitateConfig, item, "--imitate-set") for item in self.imitate_set)
+        )
+        for key, _ in pairs:
+            if key in OWN_IMITATE_FIELDS:
+                use = OWN_IMITATE_FIELDS[key]
+                raise TpilError(
+                    f"--imitate-set: {key} is set by the table itself" + (f" (use --{use})" if use else "")
+                )
+        if pairs and self.table != "demos":
+            raise TpilError("--imitate-set is for --table demos only")
+        ImitateConfig(run="-", **dict(pairs))
+        return pairs
+
+    @property
+    def recipe_tag(self) -> str:
+        """``demos``' folder suffix for ``--imitate-set`` (empty for the default recipe)."""
+        pairs = self.imitate_overrides()
+        return "-" + ",".join(f"{k}={v}" for k, v in pairs) if pairs else ""
 
     def overrides(self) -> tuple[tuple[str, Any], ...]:
         """``--set``'s (key, value)s, converted like the train flags; out of range is refused here."""

@@ -42,8 +42,18 @@ CHECK_STATS = ("auc_success", "gap_expert_30", "expert_path_spearman")
 
 
 def demos_dir(cfg: ReproduceConfig) -> Path:
-    """Where the table's runs go (its JSON is ``OUT/demos.json``)."""
-    return Path(cfg.out_dir) / "demos"
+    """Where the table's runs go (its JSON is ``OUT/demos.json``; ``--imitate-set``: ``OUT/demos-TAG``,
+    ``OUT/demos-TAG.json``)."""
+    return Path(cfg.out_dir) / f"demos{cfg.recipe_tag}"
+
+
+def reps_dir(cfg: ReproduceConfig) -> Path:
+    """The table's representations, shared by every recipe."""
+    return Path(cfg.out_dir) / "demos" / "reps"
+
+
+def summary_path(cfg: ReproduceConfig) -> Path:
+    return Path(cfg.out_dir) / f"demos{cfg.recipe_tag}.json"
 
 
 def selected(cfg: ReproduceConfig) -> list[Row]:
@@ -80,7 +90,7 @@ def representation(cfg: ReproduceConfig, name: str, data: str) -> str:
     setting imitation was measured with on every CPU)."""
     model, v_dim = REPRESENTATIONS[name]
     steps = cfg.imitation_rep_steps
-    path = demos_dir(cfg) / "reps" / f"{name}-{Path(data).stem}-{steps}"
+    path = reps_dir(cfg) / f"{name}-{Path(data).stem}-{steps}"
     if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
         compute = {"precision": "fp32", "channels_last": "off"}
         tc = TrainConfig(data=data, out=str(path), model=model, v_dim=v_dim, steps=steps, seed=0,
@@ -138,7 +148,7 @@ def book(cfg: ReproduceConfig) -> Ledger:
 
     def legacy() -> Records:
         try:
-            old = json.loads((Path(cfg.out_dir) / "demos.json").read_text())
+            old = json.loads((summary_path(cfg)).read_text())
             fp = {"ppo_steps": old["ppo_steps"], "rep_steps": old["rep_steps"], "seed": old["seed"]}
             return {f"{r['slug']}-{rec['data']}-{rec['traj']}": {int(old["seed"]): {
                         **rec, "slug": r["slug"], "row": f"{r['slug']}-{rec['data']}-{rec['traj']}",
@@ -148,7 +158,7 @@ def book(cfg: ReproduceConfig) -> Ledger:
             return {}
 
     runs = demos_dir(cfg)
-    return Ledger(cfg.out_dir, "demos", legacy=legacy,
+    return Ledger(cfg.out_dir, f"demos{cfg.recipe_tag}", legacy=legacy,
                   from_run=lambda key, seed: _from_folder(cfg, runs / f"{key}-s{seed}"))  # fmt: skip
 
 
@@ -180,7 +190,7 @@ def reproduce_demos(cfg: ReproduceConfig) -> dict[str, Any]:
                 run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_budget, reward=row.reward,
                 policy_width=row.policy_width, seed=cfg.demos_seed, out=str(run_dir(cfg, row, data, traj)),
                 n_envs=cfg.n_envs, vec=cfg.vec, eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes,
-                final_episodes=cfg.final_episodes,
+                final_episodes=cfg.final_episodes, **dict(cfg.imitate_overrides()),
             )  # fmt: skip
             res = imitate(ic, overwrite=True, progress=False)
             rec = {**demo_record(res, Path(data).stem, traj), "slug": row.slug}
@@ -188,9 +198,9 @@ def reproduce_demos(cfg: ReproduceConfig) -> dict[str, Any]:
         finally:
             ledger.release(key, cfg.demos_seed)
         print(f"  {row.name}, {Path(data).stem} {traj}: success {res['success_rate']:.2f}", flush=True)
-        ckpt.write_json(Path(cfg.out_dir) / "demos.json", summarise(cfg, time.perf_counter() - t0))
+        ckpt.write_json(summary_path(cfg), summarise(cfg, time.perf_counter() - t0))
     summary = summarise(cfg, time.perf_counter() - t0)
-    ckpt.write_json(Path(cfg.out_dir) / "demos.json", summary)
+    ckpt.write_json(summary_path(cfg), summary)
     return summary
 
 
@@ -250,6 +260,7 @@ def row_summary(
 def summarise(cfg: ReproduceConfig, wall: float) -> dict[str, Any]:
     found = _found(cfg)
     rows = [row_summary(r, found[r.slug], found) for r in DEMO_ROWS if found.get(r.slug)]
+    recipe = {**RECIPE, **dict(cfg.imitate_overrides())}
     return {"table": "demos", "datasets": [str(d) for d in cfg.datasets], "demos_per_dataset": cfg.demos,
             "ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,
-            "recipe": RECIPE, "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip
+            "recipe": recipe, "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip

@@ -48,4 +48,4 @@ def _reproduce_demos(cfg: ReproduceConfig) -> None:
         print(f"table demos: {n - len(todo)} of {n} recorded; {len(todo)} to run")
         return
     print(format_demos_table(reproduce_demos(cfg)))
-    print(f"{cfg.out_dir}/demos.json written")
+    print(f"{cfg.out_dir}/demos{cfg.recipe_tag}.json written")
