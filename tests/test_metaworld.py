@@ -139,3 +139,17 @@ def test_ppo_discount_of_an_adapted_env_not_yet_registered_in_this_process() -> 
     envs.ADAPTERS.pop("tpil/metaworld-drawer-close-v3", None)
     assert env_gamma("tpil/metaworld-drawer-close-v3") == 0.99
     assert env_gamma("tpil/metaworld-drawer-close-v3", 0.9) == 0.9
+
+
+def test_proprio_is_the_hand_and_the_gripper_of_meta_worlds_own_observation() -> None:
+    import tpil.envs as envs
+
+    env = envs.make("metaworld/drawer-open-v3", observation="state")
+    try:
+        obs, info = env.reset(seed=3)
+        np.testing.assert_allclose(info["proprio"], obs[:4])
+        obs, _, _, _, info = env.step(np.array([1.0, 0.0, 0.0, 1.0], np.float32))  # right, gripper closing
+        np.testing.assert_allclose(info["proprio"], obs[:4])
+        assert info["proprio"][3] < 1.0 and info["proprio"].dtype == np.float32
+    finally:
+        env.close()

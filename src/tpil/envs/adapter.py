@@ -13,7 +13,9 @@ You give an adapter:
 * ``success(env, info) -> bool``, from the outside env's ``info`` after a step;
 * ``distance(env) -> float``: the agent's distance to the task's target; the continuous reward of the
   paper's Table III is the share of the starting distance closed at best, in percent (normalised per
-  episode).
+  episode);
+* optionally ``proprio(env) -> array``: the agent's own body state (a hand's position, a gripper's
+  opening), what ``tpil imitate --obs h+proprio`` appends to the state code.
 
 ``register(adapter)`` makes ``tpil/<name>`` a Gymnasium id and ``<name>`` a name that ``tpil collect``
 takes. Processes that tpil starts (collection workers, PPO's vectorised envs) receive the adapter with
@@ -81,6 +83,8 @@ class EnvAdapter:
     :param rig_problem: ``rig -> None`` when ``cameras`` takes the rig, else why not (one line); for
         adapters that take more than the names of ``rigs`` (Meta-World: a list of camera names). Default:
         the names of ``rigs``.
+    :param proprio: ``env -> array``, the agent's own body state (``--obs h+proprio``); None: the env
+        reports none.
     """
 
     name: str
@@ -97,6 +101,7 @@ class EnvAdapter:
     demo_after_success: int | None = None
     make_kwargs: Mapping[str, Any] = field(default_factory=dict)
     rig_problem: Callable[[str], str | None] | None = None
+    proprio: Callable[[gym.Env[Any, Any]], np.ndarray] | None = None
 
     @property
     def env_id(self) -> str:
@@ -199,7 +204,10 @@ class AdaptedEnv(MultiViewEnv[Any]):
         return self._observe(), float(reward), terminated, truncated, self._info()
 
     def _info(self) -> dict[str, Any]:
-        return {"is_success": self._success, "continuous_reward": self._cont}
+        info: dict[str, Any] = {"is_success": self._success, "continuous_reward": self._cont}
+        if self.adapter.proprio is not None:
+            info["proprio"] = np.asarray(self.adapter.proprio(self.inner), dtype=np.float32)
+        return info
 
     def _observe(self) -> Any:
         if self.observation == "state":

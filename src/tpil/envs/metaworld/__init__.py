@@ -128,6 +128,11 @@ class _Parts:
         obj = np.asarray(env._get_pos_objects()[:3])
         return float(np.linalg.norm(tcp - obj) + np.linalg.norm(obj - goal))
 
+    def proprio(self, env: Any) -> np.ndarray:
+        """The hand's position and the gripper's opening (0 closed, 1 open): the first four entries of
+        Meta-World's own observation."""
+        return np.asarray(env._get_curr_obs_combined_no_goal()[:4], dtype=np.float32)
+
     def cameras(self, env: Any, rig: str) -> MetaWorldCameras:
         return MetaWorldCameras(env, rig)
 
@@ -177,4 +182,5 @@ def adapter(task: str) -> EnvAdapter:
         gamma=0.99,
         demo_after_success=5,
         rig_problem=parts.rig_problem,
+        proprio=parts.proprio,
     )
