@@ -153,11 +153,11 @@ def test_a_recipe_of_imitate_set_has_its_own_folder_and_shares_the_representatio
     cfg = ReproduceConfig(table="demos", data=str(tiny_dataset), out=str(tmp_path), demos=1,
                           imitation_steps=2, ppo_steps=64, seeds=(0,), rows=("ours-tpv",), n_envs=2,
                           eval_episodes=2, final_episodes=2, vec="dummy",
-                          imitate_set=("algo=sac", "learning_starts=16", "batch_size=16"),
+                          imitate_set=("algo=sac", "learning_starts=16", "batch_size=16", "policy_width=8"),
                           set=("k=4", "xi=2", "groups=1", "h_groups=1", "h_views=2", "width=4"))  # fmt: skip
     s = reproduce_demos(cfg)
     assert s["recipe"]["algo"] == "sac" and s["recipe"]["reward"] == "progress"
-    tag = "demos-algo=sac,batch_size=16,learning_starts=16"
+    tag = "demos-algo=sac,batch_size=16,learning_starts=16,policy_width=8"
     run = tmp_path / tag / "ours-tpv-tiny-traj_0002-s0"
     used = json.loads((run / "imitate.json").read_text())["config"]
     assert (

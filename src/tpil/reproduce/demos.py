@@ -186,11 +186,12 @@ def reproduce_demos(cfg: ReproduceConfig) -> dict[str, Any]:
         try:
             assert row.rep is not None
             run = representation(cfg, row.rep, data)
+            recipe = {"reward": row.reward, "policy_width": row.policy_width, **dict(cfg.imitate_overrides())}
             ic = ImitateConfig(
-                run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_budget, reward=row.reward,
-                policy_width=row.policy_width, seed=cfg.demos_seed, out=str(run_dir(cfg, row, data, traj)),
-                n_envs=cfg.n_envs, vec=cfg.vec, eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes,
-                final_episodes=cfg.final_episodes, **dict(cfg.imitate_overrides()),
+                run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_budget, seed=cfg.demos_seed,
+                out=str(run_dir(cfg, row, data, traj)), n_envs=cfg.n_envs, vec=cfg.vec,
+                eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
+                **recipe,
             )  # fmt: skip
             res = imitate(ic, overwrite=True, progress=False)
             rec = {**demo_record(res, Path(data).stem, traj), "slug": row.slug}
