@@ -190,3 +190,20 @@ def test_an_adapter_published_as_an_entry_point_is_found_by_its_name(monkeypatch
     )
     assert resolve("toy-entry-v0") == "tpil/toy-entry-v0"
     assert adapter_of("tpil/toy-entry-v0") is EP_TOY
+
+
+def test_expert_noise_replaces_that_share_of_the_actions_by_seeded_random_ones() -> None:
+    from tpil.data.collect import make_env, make_expert, rollout
+
+    env = make_env(register(TOY), 16, {})
+    expert = make_expert(env)
+    clean = rollout(env, expert, 7, 1)["actions"]
+    space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)  # PointEnv's, seeded as rollout seeds it
+    space.seed(7)
+    noisy = rollout(env, expert, 7, 1, noise=1.0)["actions"]
+    np.testing.assert_array_equal(noisy, np.stack([space.sample() for _ in noisy]))
+    np.testing.assert_array_equal(rollout(env, expert, 7, 1)["actions"], clean)  # noise 0: the expert's
+    half = rollout(env, expert, 7, 1, noise=0.5)["actions"]
+    np.testing.assert_array_equal(half, rollout(env, expert, 7, 1, noise=0.5)["actions"])  # seeded
+    assert len(noisy) == 12 and not np.allclose(half[: len(clean)], clean[: len(half)])
+    env.close()

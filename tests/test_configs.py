@@ -65,7 +65,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
     CollectConfig: (
         {},
         {"trajectories": 0, "views": -1, "size": 8, "test_fraction": 1.0, "seed": -1, "workers": -1,
-         "chunk_frames": 0},
+         "chunk_frames": 0, "expert_noise": 1.5},
         {"after_success": "any value: negative keeps the whole episode, None the env's default"},
     ),
     DemoConfig: ({}, {"steps": 0, "ppo_steps": 0, "policy_width": -1, "episodes": 0, "check_episodes": 1},

@@ -51,6 +51,9 @@ class CollectConfig:
     :param chunk_frames: frames per HDF5 chunk (1: cheapest random reads, for streaming large datasets).
     :param after_success: frames kept after the expert's first successful frame (0: the trajectory ends on
         it; negative: the full episode; ``None``: the env's ``demo_after_success`` default).
+    :param expert_noise: share of the expert's actions replaced by random ones (seeded by the trajectory's
+        seed; the executed action is recorded): frames off the expert's paths for a representation to
+        train on. 0 for demonstrations.
     """
 
     env: str = "panda"
@@ -70,6 +73,7 @@ class CollectConfig:
     shard: str = ""
     compression: str = "lzf"
     chunk_frames: int = 16
+    expert_noise: float = 0.0
 
     def __post_init__(self) -> None:
         """The checks that need no env (the env name and the number of views are checked by
@@ -91,6 +95,8 @@ class CollectConfig:
             raise TpilError(f"--compression must be lzf, gzip or none, got {self.compression!r}")
         if self.chunk_frames < 1:
             raise TpilError(f"--chunk-frames must be at least 1, got {self.chunk_frames}")
+        if not 0.0 <= self.expert_noise <= 1.0:  # False for NaN too
+            raise TpilError(f"--expert-noise must be a share in [0, 1], got {self.expert_noise}")
 
     def shard_of(self) -> tuple[int, int]:
         """``(i, n)`` of ``--shard i/n``; ``(0, 1)`` for a whole run."""
@@ -194,14 +200,19 @@ def after_success_frames(env: Any, after_success: int | None) -> int | None:
     return None if n is None or n < 0 else int(n)
 
 
-def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | None = None) -> dict[str, Any]:
-    """One expert episode. Frame ``t`` is the observation the expert acted on with ``actions[t]``.
+def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | None = None,
+            noise: float = 0.0) -> dict[str, Any]:  # fmt: skip
+    """One expert episode. Frame ``t`` is the observation the expert acted on with ``actions[t]``; with
+    ``noise``, that share of the actions is the action space's random sample instead (seeded by ``seed``).
 
     With ``after_success = n`` the trajectory stops ``n`` frames after the first frame whose state is a
     success (that frame included), so a demonstration does not end in a long stretch of the expert
     idling at the goal; ``None`` records the full ``max_steps`` episode."""
     obs, info = env.reset(seed=seed)
     expert.reset()
+    rng = np.random.default_rng(seed)
+    if noise:
+        env.action_space.seed(seed)
     view_idx = list(range(views))
     fpv, tpv, actions = [], [], []
     states: dict[str, list[Any]] = {}
@@ -213,6 +224,8 @@ def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | N
         for k, v in asdict(env.state()).items():
             states.setdefault(k, []).append(v)
         action = expert.act()
+        if noise and rng.random() < noise:
+            action = env.action_space.sample()
         actions.append(action)
         if (
             after_success is not None
@@ -251,21 +264,20 @@ def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any], adapter: An
     _WORKER["expert"] = make_expert(env)
 
 
-def _worker_rollout(args: tuple[int, int, int | None]) -> dict[str, Any]:
-    seed, views, after = args
-    return rollout(_WORKER["env"], _WORKER["expert"], seed, views, after)
+def _worker_rollout(args: tuple[int, int, int | None, float]) -> dict[str, Any]:
+    return rollout(_WORKER["env"], _WORKER["expert"], *args)
 
 
 def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Generator[dict[str, Any], None, None]:
-    jobs = [(cfg.seed + i, cfg.views, after) for i in cfg.indices()]
+    jobs = [(cfg.seed + i, cfg.views, after, cfg.expert_noise) for i in cfg.indices()]
     workers = cfg.workers or mp.cpu_count() or 1
     workers = max(1, min(workers, len(jobs)))
     if workers == 1:
         env = make_env(env_id, cfg.size, env_kwargs_of(cfg))
         expert = make_expert(env)
         try:
-            for seed, views, _ in jobs:
-                yield rollout(env, expert, seed, views, after)
+            for job in jobs:
+                yield rollout(env, expert, *job)
         finally:
             env.close()
         return
