@@ -210,7 +210,7 @@ def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | N
     idling at the goal; ``None`` records the full ``max_steps`` episode."""
     obs, info = env.reset(seed=seed)
     expert.reset()
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed) if noise else None
     if noise:
         env.action_space.seed(seed)
     view_idx = list(range(views))
@@ -224,7 +224,7 @@ def rollout(env: Any, expert: Any, seed: int, views: int, after_success: int | N
         for k, v in asdict(env.state()).items():
             states.setdefault(k, []).append(v)
         action = expert.act()
-        if noise and rng.random() < noise:
+        if rng is not None and rng.random() < noise:
             action = env.action_space.sample()
         actions.append(action)
         if (

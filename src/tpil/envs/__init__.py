@@ -77,7 +77,13 @@ def resolve(name: str) -> str:
 
 
 def adapter_of(env_id: str) -> EnvAdapter | None:
-    """The adapter of an adapted env id (None for tpil's own envs)."""
+    """The adapter of an adapted env id or name, registered first where a provider or an entry point
+    builds it (None for tpil's own envs and unknown names)."""
+    if env_id not in ADAPTERS:
+        try:
+            env_id = resolve(env_id)
+        except ValueError:
+            return None
     return ADAPTERS.get(env_id)
 
 

@@ -40,6 +40,11 @@ def sac_gradient_steps(cfg: ImitateConfig) -> int:
     return cfg.gradient_steps if cfg.gradient_steps is not None else max(1, cfg.n_envs // 2)
 
 
+def _check_sac_actions(continuous: bool) -> None:
+    if not continuous:
+        raise TpilError("--algo sac needs continuous (Box) actions; this env's are discrete: use ppo")
+
+
 def make_model(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> BaseAlgorithm:
     """SB3's PPO or SAC with the settings of ``cfg`` (docs/imitation.md), logging to ``out/tb``."""
     obs_shape = train_env.observation_space.shape
@@ -55,8 +60,7 @@ def make_model(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> BaseAlgorith
         "verbose": 0,
     }
     if cfg.algo == "sac":
-        if not continuous:
-            raise TpilError("--algo sac needs continuous (Box) actions; this env's are discrete: use ppo")
+        _check_sac_actions(continuous)
         return SAC("MlpPolicy", train_env, buffer_size=max(cfg.steps, 1), learning_starts=cfg.learning_starts,
                    batch_size=cfg.batch_size, train_freq=1, gradient_steps=sac_gradient_steps(cfg),
                    **common)  # fmt: skip
@@ -70,7 +74,7 @@ def make_policy(cfg: ImitateConfig, obs_space: spaces.Box, action_space: spaces.
     """An untrained policy network of ``cfg``'s learner, to load saved weights into."""
     kwargs = policy_kwargs(cfg, int(obs_space.shape[0]), isinstance(action_space, spaces.Box))
     if cfg.algo == "sac":
-        if not isinstance(action_space, spaces.Box):
-            raise TpilError("--algo sac needs continuous (Box) actions; this env's are discrete: use ppo")
+        _check_sac_actions(isinstance(action_space, spaces.Box))
+        assert isinstance(action_space, spaces.Box)  # for the type checker
         return SACPolicy(obs_space, action_space, lambda _: 0.0, **kwargs)
     return ActorCriticPolicy(obs_space, action_space, lambda _: 0.0, **kwargs)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from tpil.envs import adapter_of, resolve
+from tpil.envs import adapter_of
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
 
@@ -36,11 +36,7 @@ def env_gamma(env_id: str, requested: float | None = None) -> float:
     """``requested`` when given, else the env's discount (:data:`ENV_GAMMA`, or an adapted env's own)."""
     if requested is not None:
         return float(requested)
-    try:
-        env_id = resolve(env_id)  # an adapted env is registered on first use, in this process too
-    except ValueError:
-        pass
-    adapter = adapter_of(env_id)
+    adapter = adapter_of(env_id)  # registers an adapted env not yet known to this process
     return adapter.gamma if adapter is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)
 
 
