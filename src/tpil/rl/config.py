@@ -10,9 +10,10 @@ from tpil.envs import adapter_of
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
 
-REWARDS = ("paper", "cosine", "progress", "goal", "env")
-LEARNED_REWARDS = ("paper", "cosine", "progress", "goal")
-THRESHOLDED = ("paper", "progress")  # the rewards that use the calibrated xi_r
+REWARDS = ("paper", "cosine", "progress", "ordered", "goal", "env")
+LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "goal")
+THRESHOLDED = ("paper", "progress", "ordered")  # the rewards that use the calibrated xi_r
+ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation.md, "The ordered reward")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
 ALGOS = ("ppo", "sac")  # tpil.rl.algos
@@ -77,6 +78,8 @@ class ImitateConfig:
     :param xi_r: threshold of the ``paper`` reward and gate of ``progress``; default: calibrated, see
         :func:`calibrate_xi`.
     :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps).
+    :param window: the ``ordered`` reward's window: how many demonstration frames past its pointer one step
+        may reach (1 to the demonstration's length; 3 lets the agent go up to 3x the demonstrator's speed).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
         default: the preset's.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
@@ -124,6 +127,7 @@ class ImitateConfig:
     obs: str = "h"
     xi_r: float | None = None
     xi_quantile: float = 0.2
+    window: int = ORDERED_WINDOW
     policy_width: int | None = None
     normalize: bool = True
     log_std_init: float = -1.0
@@ -186,6 +190,9 @@ class ImitateConfig:
                 raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(self, name)}")
         if not 0.0 <= self.xi_quantile <= 1.0:
             raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
+        if self.window < 1:
+            raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
+                            f"{self.window}")  # fmt: skip
         if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
             raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
         if self.demo not in ("tpv", "fpv"):
@@ -224,6 +231,7 @@ class RewardCheckConfig:
         0..29, so the default 10000 gives new object positions and layouts).
     :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
     :param xi_quantile: the calibration's quantile.
+    :param window: the ``ordered`` reward's window (demonstration frames its pointer may advance a step).
     :param episode_length: steps per episode (default: the env's).
     :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
@@ -243,6 +251,7 @@ class RewardCheckConfig:
     seed: int = 10_000
     xi_r: float | None = None
     xi_quantile: float = 0.2
+    window: int = ORDERED_WINDOW
     episode_length: int | None = None
     terminate_on_success: bool = True
     gamma: float | None = None
@@ -265,6 +274,9 @@ class RewardCheckConfig:
         object.__setattr__(self, "demo_view", check_demo_view(self.demo_view))
         if not 0.0 <= self.xi_quantile <= 1.0:
             raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
+        if self.window < 1:
+            raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
+                            f"{self.window}")  # fmt: skip
         if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
             raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
         _check_gamma(self.gamma)

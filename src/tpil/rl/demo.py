@@ -107,5 +107,5 @@ def reward_of(
         if xi_r is None:
             xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     assert cfg.reward is not None  # the preset resolved it
-    reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r)
+    reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r, cfg.window)
     return reward, xi_r

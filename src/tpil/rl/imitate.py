@@ -51,6 +51,7 @@ def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None,
         "xi_r": xi_r,
         "xi_quantile": cfg.xi_quantile if cfg.reward in THRESHOLDED and cfg.xi_r is None else None,
         "reward": cfg.reward,
+        "window": cfg.window,
         "obs": cfg.obs,
         "episode_length": T,
         "demo_length": len(demo["h"]),
@@ -70,7 +71,7 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
         return None
     rc = RewardCheckConfig(
         run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, reward=cfg.reward,
-        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, episode_length=cfg.episode_length,
+        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window, episode_length=cfg.episode_length,
         terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma, device=cfg.device,
     )  # fmt: skip
     s = reward_check(rc, enc, demo)

@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.rl.algos import make_policy
-from tpil.rl.config import ImitateConfig
+from tpil.rl.config import ORDERED_WINDOW, ImitateConfig
 from tpil.rl.envs import greedy
 from tpil.rl.reward import DemoReward
 
@@ -71,7 +71,16 @@ class ImitationPolicy:
         cfg = ImitateConfig(**ckpt.read_json(out / "imitate.json")["config"])
         demo_h = load_file(str(out / "demo.safetensors"))["demo_h"].numpy()
         kind = self.reward_config["reward"]
-        self.reward = None if kind == "env" else DemoReward(kind, demo_h, self.reward_config["xi_r"])
+        self.reward = (
+            None
+            if kind == "env"
+            else DemoReward(
+                kind,
+                demo_h,
+                self.reward_config["xi_r"],
+                int(self.reward_config.get("window", ORDERED_WINDOW)),
+            )
+        )
         tensors = load_file(str(out / "policy.safetensors"))
         pol = self.reward_config.get("policy")
         if pol is None:

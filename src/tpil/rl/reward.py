@@ -14,6 +14,14 @@ The frozen FPV encoder F_theta turns every agent frame into ``h^F_t``; the obser
   policy for every step it lived. Without the ``xi_r`` gate PPO found frames whose *nearest* demonstration
   frame was the last one at cosine 0.8 (the hand pulled back from the cube, high above the tray), and
   collected nearly the whole reward without touching the cube (docs/imitation.md);
+- ``ordered``: ``p_t / (T_E - 1) - 1`` with a pointer ``p_t`` into the demonstration that only moves
+  forward: the agent's frame is compared with the demonstration frames ``p_{t-1} .. p_{t-1} + window`` and
+  the pointer moves to the nearest of them (best cosine) when that cosine reaches ``xi_r``; otherwise the
+  pointer holds and the step earns -1 (off the demonstration, as in ``progress``). The pointer starts at
+  the demonstration's first frame with every episode, so the reward pays for covering the demonstration
+  in order, at most ``window`` frames a step: a frame that looks like the demonstration's end earns
+  nothing until the frames before it have been shown. Its fraction ``p_t / (T_E - 1)`` is appended to the
+  policy's observation, which keeps the reward Markov in what the policy sees;
 - ``goal``: ``-|u(h^F_t) - g| / |u(h^E_0) - g|`` with ``u`` the unit-norm code and ``g`` the mean unit code
   of the demonstration's last :data:`GOAL_FRAMES` frames: XIRL's distance to the goal embedding, normalised
   by this demonstration's own start-to-goal distance (0 at the goal, -1 as far as the demonstration's start);
@@ -33,7 +41,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from tpil.errors import TpilError
-from tpil.rl.config import LEARNED_REWARDS, REWARDS, THRESHOLDED
+from tpil.rl.config import LEARNED_REWARDS, ORDERED_WINDOW, REWARDS, THRESHOLDED
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # uint8 (N, H, W, 3) -> float32 (N, D)
 GOAL_FRAMES = 3  # the demonstration's frames averaged into the goal code of the ``goal`` reward
@@ -62,12 +70,15 @@ def cosine_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class DemoReward:
     """One of the learned rewards of :data:`LEARNED_REWARDS`, computed from the demonstration's codes.
 
-    :param kind: ``paper``, ``cosine``, ``progress`` or ``goal``.
+    :param kind: ``paper``, ``cosine``, ``progress``, ``ordered`` or ``goal``.
     :param demo_h: (T, D) the demonstration's state codes.
-    :param xi_r: the threshold of ``paper`` and the gate of ``progress`` (required for both).
+    :param xi_r: the threshold of ``paper`` and the gate of ``progress`` and ``ordered`` (required for them).
+    :param window: ``ordered``: how many demonstration frames past the pointer a step may reach (1 to T).
     """
 
-    def __init__(self, kind: str, demo_h: np.ndarray, xi_r: float | None = None) -> None:
+    def __init__(
+        self, kind: str, demo_h: np.ndarray, xi_r: float | None = None, window: int = ORDERED_WINDOW
+    ) -> None:
         if kind not in LEARNED_REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {kind!r}")
         if kind in THRESHOLDED and xi_r is None:
@@ -75,8 +86,12 @@ class DemoReward:
         self.kind = kind
         self.demo_h = np.asarray(demo_h, dtype=np.float32)
         self.xi_r = None if xi_r is None else float(xi_r)
-        if kind in ("progress", "goal") and len(self.demo_h) < 2:
+        if kind in ("progress", "ordered", "goal") and len(self.demo_h) < 2:
             raise TpilError(f"the demonstration has {len(self.demo_h)} frame(s); {kind} needs at least 2")
+        if kind == "ordered" and not 1 <= window <= len(self.demo_h):
+            raise TpilError(f"--window must be in [1, {len(self.demo_h)}] (the demonstration's length) for "
+                            f"the ordered reward, got {window}")  # fmt: skip
+        self.window = int(window)
         self.goal = unit(self.demo_h[-GOAL_FRAMES:]).mean(axis=0)
         self.goal_scale = max(float(np.linalg.norm(unit(self.demo_h[:1])[0] - self.goal)), 1e-6)
 
@@ -84,9 +99,33 @@ class DemoReward:
         """The demonstration's code at timestep ``t`` (its last one past its end)."""
         return self.demo_h[np.minimum(np.asarray(t), len(self.demo_h) - 1)]
 
+    @property
+    def stateful(self) -> bool:
+        """Whether the reward carries a pointer from step to step (``ordered``): see :meth:`ordered`."""
+        return self.kind == "ordered"
+
+    def ordered(self, h: np.ndarray, pointer: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The ``ordered`` reward of codes ``h`` (N, D) for pointers ``pointer`` (N,) (demonstration frame
+        indices, 0 at an episode's reset): ``(rewards (N,) float32, new pointers (N,) int64)``."""
+        assert self.xi_r is not None
+        pointer = np.asarray(pointer, dtype=np.int64)
+        last = len(self.demo_h) - 1
+        sims = cosine_matrix(h, self.demo_h)
+        j = np.arange(len(self.demo_h))
+        window = (j >= pointer[:, None]) & (j <= np.minimum(pointer + self.window, last)[:, None])
+        masked = np.where(window, sims, -np.inf)
+        nearest = masked.argmax(axis=1)
+        on = masked[np.arange(len(h)), nearest] >= self.xi_r
+        new = np.where(on, nearest, pointer)
+        rewards = np.where(on, new / last - 1.0, -1.0)
+        return rewards.astype(np.float32), new.astype(np.int64)
+
     def __call__(self, h: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rewards (N,) float32 of codes ``h`` (N, D) at timesteps ``t`` (N,), and the time-indexed
-        cosines (N,) (logged for every kind)."""
+        cosines (N,) (logged for every kind). Not for ``ordered``, whose reward needs its pointer
+        (:meth:`ordered`)."""
+        if self.stateful:
+            raise ValueError("the ordered reward needs its pointer: call DemoReward.ordered")
         cos = cosine(h, self.reference(t))
         if self.kind == "paper":
             assert self.xi_r is not None
@@ -106,7 +145,20 @@ class DemoReward:
     def episode(self, h: np.ndarray) -> np.ndarray:
         """Rewards of one episode from its codes (T' + 1, D), the reset frame first: frame ``k`` is the
         one after step ``k``, so the T' rewards are those the wrapper pays for frames 1..T'."""
-        return self(h[1:], np.arange(1, len(h)))[0]
+        if not self.stateful:
+            return self(h[1:], np.arange(1, len(h)))[0]
+        return self.pointer_path(h)[0]
+
+    def pointer_path(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``ordered``: the T' rewards of an episode's codes (T' + 1, D), reset frame first, and the
+        pointer after each step (T',): the pointer starts at 0 on the reset frame."""
+        pointer = np.zeros(1, dtype=np.int64)
+        rewards, pointers = [], []
+        for k in range(1, len(h)):
+            r, pointer = self.ordered(h[k : k + 1], pointer)
+            rewards.append(float(r[0]))
+            pointers.append(int(pointer[0]))
+        return np.asarray(rewards, dtype=np.float32), np.asarray(pointers, dtype=np.int64)
 
 
 def absorbing_bonus(reward: float, t: int, horizon: int, gamma: float) -> float:
@@ -144,7 +196,9 @@ class EmbeddingReward(VecEnvWrapper):
         self.encoder = encoder
         self.absorbing = absorbing
         self.reward = reward
-        self.logger_reward = reward or DemoReward("cosine", demo_h)
+        self.cosine = DemoReward("cosine", demo_h)  # the time-indexed cosine, logged for every reward
+        self.logger_reward = reward if reward is not None and not reward.stateful else self.cosine
+        self.with_pointer = reward is not None and reward.stateful
         self.proprio = proprio
         self.proprio_dim = 0
         if proprio:
@@ -153,21 +207,28 @@ class EmbeddingReward(VecEnvWrapper):
             if first is None:
                 raise TpilError("--obs h+proprio: this environment reports no proprioception")
             self.proprio_dim = int(np.asarray(first).size)
-        d = int(np.asarray(demo_h).shape[1]) + self.proprio_dim
+        d = int(np.asarray(demo_h).shape[1]) + self.proprio_dim + int(self.with_pointer)
         obs_space = spaces.Box(-np.inf, np.inf, (d,), dtype=np.float32)
         super().__init__(venv, observation_space=obs_space)
         self.t = np.zeros(self.num_envs, dtype=np.int64)
+        self.pointer = np.zeros(self.num_envs, dtype=np.int64)
+        self.demo_last = max(len(demo_h) - 1, 1)
 
-    def _with_proprio(self, h: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
-        if not self.proprio:
-            return h
-        extra = np.stack([np.asarray(info["proprio"], dtype=np.float32) for info in infos])
-        return np.concatenate([h, extra], axis=1)
+    def _observe(self, h: np.ndarray, infos: list[dict[str, Any]], pointer: np.ndarray) -> np.ndarray:
+        """The policy's observation: ``h``, then the proprioception, then the ordered reward's pointer
+        as a fraction of the demonstration (each when it applies)."""
+        parts = [h]
+        if self.proprio:
+            parts.append(np.stack([np.asarray(info["proprio"], dtype=np.float32) for info in infos]))
+        if self.with_pointer:
+            parts.append((np.asarray(pointer, dtype=np.float32) / self.demo_last)[:, None])
+        return np.concatenate(parts, axis=1) if len(parts) > 1 else h
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
         self.t[:] = 0
-        return self._with_proprio(self.encoder(np.asarray(obs)), self.venv.reset_infos)
+        self.pointer[:] = 0
+        return self._observe(self.encoder(np.asarray(obs)), self.venv.reset_infos, self.pointer)
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, env_rewards, dones, infos = self.venv.step_wait()
@@ -180,6 +241,10 @@ class EmbeddingReward(VecEnvWrapper):
                 frames[i] = infos[i]["terminal_observation"]
         h = self.encoder(frames)
         learned, cos = self.logger_reward(h, self.t)
+        if self.with_pointer:
+            assert self.reward is not None
+            learned, self.pointer = self.reward.ordered(h, self.pointer)
+        stepped = self.pointer.copy()
         rewards = learned if self.reward is not None else np.asarray(env_rewards, dtype=np.float32)
         if self.absorbing is not None and self.reward is not None and len(done_idx):
             gamma, horizon = self.absorbing
@@ -187,18 +252,21 @@ class EmbeddingReward(VecEnvWrapper):
             for i in done_idx:
                 if not infos[i].get("TimeLimit.truncated", False):
                     rewards[i] += absorbing_bonus(float(learned[i]), int(self.t[i]), horizon, gamma)
-        new_obs = self._with_proprio(h, list(infos))
+        new_obs = self._observe(h, list(infos), self.pointer)
         if len(done_idx):
             new_obs = new_obs.copy()
             reset_h = self.encoder(np.asarray(obs)[done_idx])
             reset_infos = [self.venv.reset_infos[i] for i in done_idx]
-            reset_obs = self._with_proprio(reset_h, reset_infos)
+            reset_obs = self._observe(reset_h, reset_infos, np.zeros(len(done_idx), dtype=np.int64))
             for k, i in enumerate(done_idx):
                 infos[i]["terminal_observation"] = new_obs[i].copy()
                 new_obs[i] = reset_obs[k]
             self.t[done_idx] = 0
+            self.pointer[done_idx] = 0
         for j, info in enumerate(infos):
             info["env_reward"] = float(env_rewards[j])
             info["learned_reward"] = float(learned[j])
             info["cosine"] = float(cos[j])
+            if self.with_pointer:
+                info["pointer"] = int(stepped[j])  # where this step left it, before any reset
         return new_obs, rewards.astype(np.float32), dones, infos

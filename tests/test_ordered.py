@@ -1,0 +1,149 @@
+"""The ordered reward (``--reward ordered``): a pointer into the demonstration that only moves forward,
+checked on hand-made codes whose cosines are known exactly.
+
+The demonstration's codes lie on the unit circle, frame ``j`` at ``20 j`` degrees (11 frames, 0..200), so the
+cosine of an agent code at angle ``a`` with frame ``j`` is ``cos(a - 20 j)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from tpil.errors import TpilError
+from tpil.rl.reward import DemoReward, EmbeddingReward
+
+STEP = 20.0
+DEMO_FRAMES = 11
+LAST = DEMO_FRAMES - 1
+
+
+def at(degrees: list[float] | np.ndarray) -> np.ndarray:
+    a = np.radians(np.asarray(degrees, dtype=np.float64))
+    return np.stack([np.cos(a), np.sin(a)], axis=1).astype(np.float32)
+
+
+DEMO = at(STEP * np.arange(DEMO_FRAMES))
+TIGHT = float(np.cos(np.radians(5.0)))  # only a frame within 5 degrees passes the gate
+LOOSE = float(np.cos(np.radians(45.0)))  # the frames two either side pass too
+
+
+def episode(frames_at: list[float], xi: float = TIGHT, window: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """(rewards, pointers) of an episode whose reset frame is the demonstration's first."""
+    r = DemoReward("ordered", DEMO, xi_r=xi, window=window)
+    return r.pointer_path(at([0.0, *frames_at]))
+
+
+def test_following_the_demonstration_at_any_speed_earns_the_full_reward() -> None:
+    # the demonstrator's own speed: the pointer is where the agent is; minus the share still ahead
+    rewards, pointers = episode(list(STEP * np.arange(1, DEMO_FRAMES)))
+    np.testing.assert_array_equal(pointers, np.arange(1, DEMO_FRAMES))
+    np.testing.assert_allclose(rewards, np.arange(1, DEMO_FRAMES) / LAST - 1.0, atol=1e-6)
+    # half its speed: every frame shown twice; the pointer waits, the episode ends at the demonstration's end
+    slow = [STEP * (k // 2) for k in range(2, 2 * DEMO_FRAMES)]
+    rewards, pointers = episode(slow)
+    np.testing.assert_array_equal(pointers, [k // 2 for k in range(2, 2 * DEMO_FRAMES)])
+    assert pointers[-1] == LAST and rewards[-1] == pytest.approx(0.0)
+    # three times its speed, the window's limit: frames 3, 6, 9 and then the last one
+    rewards, pointers = episode([60.0, 120.0, 180.0, 200.0])
+    np.testing.assert_array_equal(pointers, [3, 6, 9, 10])
+    np.testing.assert_allclose(rewards, [3 / LAST - 1, 6 / LAST - 1, 9 / LAST - 1, 0.0], atol=1e-6)
+    # between the demonstration's frames (10 degrees off, inside a 45-degree gate): the nearer frame is taken
+    rewards, pointers = episode([10.0, 30.0, 50.0], xi=LOOSE)
+    assert list(pointers) == [0, 1, 2]  # 10 is as near to 0 as to 1: argmax keeps the first
+
+
+def test_jumping_to_the_last_frame_earns_only_what_one_window_allows() -> None:
+    # the demonstration's end at once: frames 0..3 are 140-200 degrees away, no gate passes, the pointer
+    # holds at 0 and every step earns -1 (the frame-level progress reward pays the maximum, 0, at once)
+    rewards, pointers = episode([200.0] * 8)
+    np.testing.assert_array_equal(pointers, np.zeros(8))
+    np.testing.assert_allclose(rewards, -1.0)
+    progress = DemoReward("progress", DEMO, xi_r=TIGHT).episode(at([0.0, *[200.0] * 8]))
+    np.testing.assert_allclose(progress, 0.0, atol=1e-6)
+    # a jump past the window (frame 5) is just as unseen; one into it (frame 3) is taken, and no more
+    assert list(episode([100.0])[1]) == [0]
+    assert list(episode([60.0, 200.0, 200.0])[1]) == [3, 3, 3]
+    # even with a gate that frames 2 either side pass, sitting at the end moves the pointer by nothing
+    rewards, pointers = episode([200.0] * 8, xi=LOOSE)
+    assert pointers.max() == 0 and np.all(rewards == -1.0)
+
+
+def test_stalling_halfway_earns_half() -> None:
+    halfway = LAST // 2
+    frames = [STEP * j for j in range(1, halfway + 1)] + [STEP * halfway] * 10
+    rewards, pointers = episode(frames)
+    assert pointers[-1] == halfway and rewards[-1] == pytest.approx(-0.5)
+    # with a gate its neighbours pass too, the pointer still holds: it moves to the NEAREST frame of its
+    # window, not the furthest one that passes (which would walk a still agent to the end)
+    rewards, pointers = episode(frames, xi=LOOSE)
+    assert pointers[-1] == halfway and rewards[-1] == pytest.approx(-0.5)
+
+
+def test_falling_back_holds_the_pointer_and_pays_minus_one() -> None:
+    # on to frame 6, back to frame 2 (80 degrees from the window 6..9: off the demonstration), then on again
+    rewards, pointers = episode([40.0, 80.0, 120.0, 40.0, 40.0, 120.0, 140.0])
+    np.testing.assert_array_equal(pointers, [2, 4, 6, 6, 6, 6, 7])
+    np.testing.assert_allclose(rewards, [-0.8, -0.6, -0.4, -1.0, -1.0, -0.4, -0.3], atol=1e-6)
+
+
+def test_window_bounds_are_refused() -> None:
+    with pytest.raises(TpilError, match=r"--window must be in \[1, 11\]"):
+        DemoReward("ordered", DEMO, xi_r=0.5, window=12)
+    with pytest.raises(TpilError, match=r"--window must be in \[1, 11\]"):
+        DemoReward("ordered", DEMO, xi_r=0.5, window=0)
+    with pytest.raises(ValueError, match="pointer"):
+        DemoReward("ordered", DEMO, xi_r=0.5)(DEMO[:1], np.zeros(1, dtype=np.int64))
+
+
+class Counting(gym.Env[np.ndarray, np.ndarray]):
+    """Frames filled with 10 * t + offset; episodes of 3 steps."""
+
+    def __init__(self, offset: int) -> None:
+        self.offset = offset
+        self.observation_space = spaces.Box(0, 255, (2, 2, 3), dtype=np.uint8)
+        self.action_space = spaces.Box(-1, 1, (1,), dtype=np.float32)
+        self.t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        super().reset(seed=seed)
+        self.t = 0
+        return np.full((2, 2, 3), self.offset, dtype=np.uint8), {}
+
+    def step(self, action: np.ndarray) -> Any:
+        self.t += 1
+        obs = np.full((2, 2, 3), 10 * self.t + self.offset, dtype=np.uint8)
+        return obs, 0.0, False, self.t >= 3, {}
+
+
+def encode(frames: np.ndarray) -> np.ndarray:
+    v = frames.reshape(len(frames), -1)[:, 0].astype(np.float32)
+    return np.stack([v, np.full_like(v, 10.0)], axis=1)
+
+
+def test_the_wrapper_carries_one_pointer_per_env_and_shows_it_to_the_policy() -> None:
+    demo = np.array([[0.0, 10.0], [10.0, 10.0], [20.0, 10.0], [30.0, 10.0]], dtype=np.float32)
+    venv = DummyVecEnv([lambda: Counting(0), lambda: Counting(5)])
+    env = EmbeddingReward(venv, encode, DemoReward("ordered", demo, xi_r=0.99, window=1), demo)
+    assert env.observation_space.shape == (3,)  # h, then the pointer's fraction
+    np.testing.assert_allclose(env.reset(), [[0, 10, 0], [5, 10, 0]])
+    act = np.zeros((2, 1), dtype=np.float32)
+    # env 0 shows the demonstration's frames in order; env 1's codes ([15, 10], [25, 10], ...) are 11-23
+    # degrees from every frame of its window (cosine < 0.99): off the demonstration, pointer at 0, -1
+    for t in (1, 2):
+        obs, r, done, infos = env.step(act)
+        np.testing.assert_allclose(r, [t / 3 - 1, -1.0], atol=1e-6)
+        np.testing.assert_allclose(obs[:, 2], [t / 3, 0.0], atol=1e-6)
+        assert [i["pointer"] for i in infos] == [t, 0]
+    obs, r, done, infos = env.step(act)  # the time limit: the demonstration's end, then a new episode
+    assert done.all()
+    np.testing.assert_allclose(r, [0.0, -1.0], atol=1e-6)
+    np.testing.assert_allclose(infos[0]["terminal_observation"], [30, 10, 1.0])
+    np.testing.assert_allclose(obs, [[0, 10, 0], [5, 10, 0]])  # the pointer restarts with the episode
+    obs, r, done, infos = env.step(act)
+    np.testing.assert_allclose(r, [1 / 3 - 1, -1.0], atol=1e-6)
