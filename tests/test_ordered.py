@@ -147,3 +147,63 @@ def test_the_wrapper_carries_one_pointer_per_env_and_shows_it_to_the_policy() ->
     np.testing.assert_allclose(obs, [[0, 10, 0], [5, 10, 0]])  # the pointer restarts with the episode
     obs, r, done, infos = env.step(act)
     np.testing.assert_allclose(r, [1 / 3 - 1, -1.0], atol=1e-6)
+
+
+def _tiny_run(tiny_dataset: Any, tmp_path: Any) -> Any:
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path / "rep"
+    train(TrainConfig(data=str(tiny_dataset), out=str(run), steps=2, k=4, xi=2, groups=2, h_groups=2,
+                      h_views=2, width=4), progress=False)  # fmt: skip
+    return run
+
+
+SMALL = dict(steps=256, n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=2, n_steps=32,
+             batch_size=64, check_episodes=2)  # fmt: skip
+
+
+def test_auto_gate_starts_again_stricter_and_stop_on_exploit_keeps_what_was_evaluated(
+    tiny_dataset: Any, tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With a bound every evaluation passes, ``auto`` abandons the 0.2 and 0.5 gates at their first
+    evaluation and runs 0.8 to its end; ``--stop-on-exploit`` stops at the first evaluation."""
+    import json
+
+    import tpil.rl.imitate as im
+    from tpil.rl.config import ImitateConfig
+
+    run = _tiny_run(tiny_dataset, tmp_path)
+    monkeypatch.setattr(im, "exploit_bound", lambda check: float("-inf"))
+    r = im.imitate(ImitateConfig(run=str(run), reward="ordered", xi_quantile="auto", out=str(tmp_path / "a"),
+                                 **SMALL), progress=False)  # fmt: skip
+    tried = [(a["xi_quantile"], a["stopped"]["step"] if a["stopped"] else None) for a in r["gate_attempts"]]
+    assert tried == [(0.2, 64), (0.5, 64), (0.8, None)]
+    xis = [a["xi_r"] for a in r["gate_attempts"]]
+    assert xis[0] < xis[1] < xis[2]  # stricter quantiles of the same held-out cosines
+    saved = json.loads((tmp_path / "a" / "imitate.json").read_text())
+    assert saved["xi_quantile"] == 0.8 and saved["xi_r"] == xis[2] and saved["steps_run"] == 256
+    assert saved["steps_all_attempts"] == 64 + 64 + 256
+    assert json.loads((tmp_path / "a" / "reward_config.json").read_text())["xi_quantile"] == 0.8
+
+    cfg = ImitateConfig(
+        run=str(run), reward="ordered", stop_on_exploit=True, out=str(tmp_path / "s"), **SMALL
+    )
+    r = im.imitate(cfg, progress=False)
+    assert r["stopped"]["step"] == 64 and r["steps_run"] == 64 and r["steps"] == 256
+    assert r["selections"]["last"]["step"] == 64 and (tmp_path / "s" / "policy.safetensors").exists()
+
+
+def test_auto_gate_and_stop_flags_refused_where_they_mean_nothing(tiny_dataset: Any, tmp_path: Any) -> None:
+    from cli_harness import assert_refused, cli
+
+    run = _tiny_run(tiny_dataset, tmp_path)
+    for bad, needle in (
+        (["--xi-quantile", "often"], "--xi-quantile must be a number in [0, 1] or auto, got 'often'"),
+        (["--xi-quantile", "1.5"], "--xi-quantile must be a number in [0, 1] or auto"),
+        (["--xi-quantile", "auto", "--reward", "cosine"], "the cosine reward has none"),
+        (["--xi-quantile", "auto", "--stop-on-exploit"], "give one of them"),
+        (["--xi-quantile", "auto", "--xi-r", "0.9"], "drop --xi-r"),
+        (["--stop-on-exploit", "--check-episodes", "0"], "need the reward check's returns"),
+    ):
+        assert_refused(cli("imitate", str(run), *bad, "--out", str(tmp_path / "im")), needle)
+        assert not (tmp_path / "im").exists()

@@ -50,7 +50,20 @@ def flag(name: str) -> str:
 
 
 def _scalar(typ: Any, name: str) -> Callable[[str], Any]:
-    """str -> value of a scalar field, with an error naming the flag."""
+    """str -> value of a scalar field, with an error naming the flag. A union of scalars (``float | str``:
+    a number or a word) takes the first type that converts the text."""
+    if typing.get_origin(typ) in (typing.Union, types.UnionType):
+        options = [_scalar(t, name) for t in typing.get_args(typ)]
+
+        def first(text: str) -> Any:
+            for conv in options[:-1]:
+                try:
+                    return conv(text)
+                except TpilError:
+                    continue
+            return options[-1](text)
+
+        return first
 
     def convert(text: str) -> Any:
         if typ is bool:

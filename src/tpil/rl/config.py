@@ -13,6 +13,7 @@ from tpil.models.registry import resolve_device
 REWARDS = ("paper", "cosine", "progress", "ordered", "goal", "env")
 LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "goal")
 THRESHOLDED = ("paper", "progress", "ordered")  # the rewards that use the calibrated xi_r
+AUTO_GATE = (0.2, 0.5, 0.8)  # --xi-quantile auto: the gates tried in turn (docs/imitation.md, "The gate")
 ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation.md, "The ordered reward")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
@@ -49,6 +50,20 @@ def check_demo_view(view: object) -> str:
     return text if text == "all" else str(int(text))
 
 
+def check_quantile(q: object, auto: bool = False) -> float | str:
+    """``--xi-quantile``: a number in [0, 1] (or, where ``auto``, the word auto)."""
+    if auto and isinstance(q, str) and q.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(q)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        words = "a number in [0, 1] or auto" if auto else "a number in [0, 1]"
+        raise TpilError(f"--xi-quantile must be {words}, got {q!r}")
+    return value
+
+
 def _check_gamma(gamma: float | None) -> None:
     if gamma is not None and not (math.isfinite(gamma) and 0 < gamma <= 1):
         raise TpilError(f"--gamma is out of range: {gamma} (a discount in (0, 1])")
@@ -77,7 +92,13 @@ class ImitateConfig:
         no images; only with ``--reward env``: the learnability ceiling of the task itself).
     :param xi_r: threshold of the ``paper`` reward and gate of ``progress``; default: calibrated, see
         :func:`calibrate_xi`.
-    :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps).
+    :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps), or
+        ``auto``: start at 0.2 and, when an evaluation's learned return passes the exploit bound (see
+        ``--stop-on-exploit``), start again at the next stricter gate of 0.5 and 0.8 (the last runs its
+        whole budget). Every attempt is recorded in ``imitate.json``; no oracle is used.
+    :param stop_on_exploit: stop at the first evaluation whose learned return passes the exploit bound (the
+        expert's return in the reward check plus half its gap to random's: the agent beats the
+        demonstrator at looking like the demonstration), keep what was evaluated, and say so.
     :param window: the ``ordered`` reward's window: how many demonstration frames past its pointer one step
         may reach (1 to the demonstration's length; 3 lets the agent go up to 3x the demonstrator's speed).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
@@ -126,7 +147,8 @@ class ImitateConfig:
     reward: str | None = None
     obs: str = "h"
     xi_r: float | None = None
-    xi_quantile: float = 0.2
+    xi_quantile: float | str = 0.2
+    stop_on_exploit: bool = False
     window: int = ORDERED_WINDOW
     policy_width: int | None = None
     normalize: bool = True
@@ -188,8 +210,19 @@ class ImitateConfig:
         for name in ("seed", "threads", "learning_starts"):
             if getattr(self, name) < 0:
                 raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(self, name)}")
-        if not 0.0 <= self.xi_quantile <= 1.0:
-            raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
+        object.__setattr__(self, "xi_quantile", check_quantile(self.xi_quantile, auto=True))
+        if self.xi_quantile == "auto" and self.stop_on_exploit:
+            raise TpilError(
+                "--xi-quantile auto restarts where --stop-on-exploit would stop: give one of them"
+            )
+        if self.xi_quantile == "auto" and self.reward not in THRESHOLDED:
+            raise TpilError(f"--xi-quantile auto sets a gate; the {self.reward} reward has none (use it with "
+                            f"{', '.join(THRESHOLDED)})")  # fmt: skip
+        if self.xi_quantile == "auto" and self.xi_r is not None:
+            raise TpilError("--xi-quantile auto calibrates the gate itself: drop --xi-r")
+        if (self.xi_quantile == "auto" or self.stop_on_exploit) and self.check_episodes == 0:
+            raise TpilError("--xi-quantile auto and --stop-on-exploit need the reward check's returns: "
+                            "--check-episodes at least 2")  # fmt: skip
         if self.window < 1:
             raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
                             f"{self.window}")  # fmt: skip

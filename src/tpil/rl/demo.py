@@ -105,7 +105,8 @@ def reward_of(
     if cfg.reward in THRESHOLDED:
         xi_r = cfg.xi_r
         if xi_r is None:
-            xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
+            assert cfg.xi_quantile != "auto", "imitate() resolves the auto gate to each quantile it tries"
+            xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], float(cfg.xi_quantile))
     assert cfg.reward is not None  # the preset resolved it
     reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r, cfg.window)
     return reward, xi_r

@@ -20,7 +20,14 @@ from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.evaluate import run_dataset
 from tpil.outputs import Claim, check_output_dir, staged_output_dir
-from tpil.rl.config import LEARNED_REWARDS, THRESHOLDED, ImitateConfig, RewardCheckConfig, env_gamma
+from tpil.rl.config import (
+    AUTO_GATE,
+    LEARNED_REWARDS,
+    THRESHOLDED,
+    ImitateConfig,
+    RewardCheckConfig,
+    env_gamma,
+)
 from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
 from tpil.rl.learn import train_policy
@@ -71,8 +78,9 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
         return None
     rc = RewardCheckConfig(
         run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, reward=cfg.reward,
-        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window, episode_length=cfg.episode_length,
-        terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma, device=cfg.device,
+        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window,
+        episode_length=cfg.episode_length, terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma,
+        device=cfg.device,
     )  # fmt: skip
     s = reward_check(rc, enc, demo)
     ok, line = verdict(s, cfg.reward)
@@ -90,12 +98,21 @@ def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[s
     reward check. A policy that beats the demonstrator at looking
     like the demonstration has most likely found frames the reward overpays (BENCHMARKS.md, "Imitation
     from any demonstration"): no oracle is needed to see it."""
+    bound = exploit_bound(check)
+    if check is None or bound is None:
+        return None
+    expert = check["learned_return"]["expert"]
+    return {"policy_return": policy_return, "expert_return": expert, "bound": bound,
+            "suspected": bool(policy_return > bound)}  # fmt: skip
+
+
+def exploit_bound(check: dict[str, Any] | None) -> float | None:
+    """The learned return past which a policy is suspected of exploiting the reward: the expert's return
+    in the reward check plus half its gap to the random policy's (None without a check)."""
     if check is None:
         return None
     expert, random = check["learned_return"]["expert"], check["learned_return"]["random"]
-    bound = expert + 0.5 * abs(expert - random)
-    return {"policy_return": policy_return, "expert_return": expert, "bound": bound,
-            "suspected": bool(policy_return > bound)}  # fmt: skip
+    return float(expert + 0.5 * abs(expert - random))
 
 
 def imitate(
@@ -124,20 +141,43 @@ def imitate(
 def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: str | Path, inputs: list[Any],
              overwrite: bool, progress: bool) -> dict[str, Any]:  # fmt: skip
     torch.set_num_threads(cfg.threads)
-    reward, xi_r = reward_of(cfg, enc, demo)
     T = episode_length(demo["env_id"], cfg.episode_length)
-    check = check_reward(cfg, enc, demo, xi_r)
+    quantiles = AUTO_GATE if cfg.xi_quantile == "auto" else (cfg.xi_quantile,)
+    attempts: list[dict[str, Any]] = []
     with staged_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json") as out:
-        train_env, eval_env = build_envs(cfg, enc, demo, reward, T)
-        ckpt.write_json(out / "reward_config.json", _reward_config(cfg, demo, xi_r, T, train_env))
         demo_tensors = {"demo_h": torch.as_tensor(demo["h"]), "demo_frames": torch.as_tensor(demo["frames"])}
         save_file(demo_tensors, str(out / "demo.safetensors"))  # the frames: figures need no dataset either
-        result, policy = train_policy(cfg, train_env, eval_env, out, progress)
+        for n, q in enumerate(quantiles):
+            qcfg = replace(cfg, xi_quantile=q)
+            reward, xi_r = reward_of(qcfg, enc, demo)
+            check = check_reward(qcfg, enc, demo, xi_r)
+            last_try = n == len(quantiles) - 1
+            stop_above = exploit_bound(check) if cfg.stop_on_exploit or not last_try else None
+            train_env, eval_env = build_envs(qcfg, enc, demo, reward, T)
+            ckpt.write_json(out / "reward_config.json", _reward_config(qcfg, demo, xi_r, T, train_env))
+            result, policy = train_policy(qcfg, train_env, eval_env, out, progress, stop_above, last_try)
+            attempts.append({"xi_quantile": q, "xi_r": xi_r, "stopped": result["stopped"],
+                             "train_seconds": result["train_seconds"]})  # fmt: skip
+            if policy is not None:
+                break
+            s = result["stopped"]
+            print(f"gate {q} (xi_r {xi_r:.3f}): the learned return {s['learned_return']:.1f} passed the "
+                  f"exploit bound {s['bound']:.1f} at step {s['step']}; starting again with a stricter gate",
+                  flush=True)  # fmt: skip
+        assert policy is not None  # the last attempt always finishes
+        if result["stopped"] is not None:
+            s = result["stopped"]
+            print(f"stopped at step {s['step']} of {cfg.steps} (--stop-on-exploit): the learned return "
+                  f"{s['learned_return']:.1f} passed the exploit bound {s['bound']:.1f}",
+                  flush=True)  # fmt: skip
         save_file(policy.tensors(), str(out / "policy.safetensors"))
         config = {k: v for k, v in asdict(cfg).items() if k not in ("overwrite", "quiet")}  # how it ran
         best_return = max(h["return_mean"] for h in result["history"])
-        result |= {"xi_r": xi_r, "demo_traj": demo["name"], "reward_check": check, "config": config,
-                   "reward_exploit": reward_exploit(check, best_return)}  # fmt: skip
+        result |= {"xi_r": xi_r, "xi_quantile": q, "demo_traj": demo["name"], "reward_check": check,
+                   "config": config, "reward_exploit": reward_exploit(check, best_return),
+                   "gate_attempts": attempts,
+                   "steps_all_attempts": sum(a["stopped"]["step"] if a["stopped"] else result["steps_run"]
+                                             for a in attempts)}  # fmt: skip
         ckpt.write_json(out / "imitate.json", result)
     return result
 

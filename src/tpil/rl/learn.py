@@ -23,8 +23,11 @@ class ImitationCallback(BaseCallback):
     ``eval_every`` steps and keeps, with its normaliser statistics, the best one by true success (ties:
     continuous reward) and the best one by the learned reward's return."""
 
-    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm) -> None:
+    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm, stop_above: float | None = None
+                 ) -> None:  # fmt: skip
         super().__init__()
+        self.stop_above = stop_above  # stop at an evaluation whose learned return passes this (an exploit)
+        self.stopped: dict[str, Any] | None = None
         self.eval_env, self.cfg, self.bar = eval_env, cfg, bar
         self.best: dict[str, tuple[float, ...]] = {"best": (-np.inf,), "learned-return": (-np.inf,)}
         self.snapshots: dict[str, tuple[int, Snapshot]] = {}
@@ -54,7 +57,7 @@ class ImitationCallback(BaseCallback):
             while self.next_eval <= self.num_timesteps:
                 self.next_eval += self.cfg.eval_every
             self.evaluate()
-        return True
+        return self.stopped is None
 
     def evaluate(self, last: bool = False) -> None:
         """One evaluation; ``last`` also keeps the policy as the ``last`` selection."""
@@ -80,22 +83,32 @@ class ImitationCallback(BaseCallback):
         if last:
             self.snapshots["last"] = (self.num_timesteps, snap or Snapshot(self.model, train_env))
         self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best['best'][0]:.2f}")
+        if self.stop_above is not None and not last and r["return_mean"] > self.stop_above:
+            self.stopped = {"step": self.num_timesteps, "learned_return": r["return_mean"],
+                            "bound": self.stop_above}  # fmt: skip
 
 
-def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: Path, progress: bool
-                 ) -> tuple[dict[str, Any], Snapshot]:  # fmt: skip
+def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: Path, progress: bool,
+                 stop_above: float | None = None, finish: bool = True,
+                 ) -> tuple[dict[str, Any], Snapshot | None]:  # fmt: skip
     """The learner (PPO or SAC) with the evaluation callback, then ``final_episodes`` of each selection
     (``best``, ``last``, ``learned-return``). Closes both envs. Returns the result (the fields of
     ``cfg.select``'s evaluation at the top level, every selection under ``selections``) and the selected
-    policy."""
+    policy.
+
+    ``stop_above``: stop at the first evaluation whose learned return passes it (``result["stopped"]``
+    says where). ``finish`` False: a run so stopped is abandoned (``--xi-quantile auto`` starts again),
+    with no final evaluations and no policy."""
     model = make_model(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
-    cb = ImitationCallback(eval_env, cfg, bar)
+    cb = ImitationCallback(eval_env, cfg, bar, stop_above)
     t0 = time.perf_counter()
     selections: dict[str, dict[str, Any]] = {}
     try:
         model.learn(total_timesteps=cfg.steps, callback=cb, tb_log_name=cfg.algo)
         train_seconds = time.perf_counter() - t0
+        if cb.stopped is not None and not finish:
+            return {"stopped": cb.stopped, "history": cb.history, "train_seconds": train_seconds}, None
         cb.evaluate(last=True)
         by_step: dict[int, dict[str, Any]] = {}
         for name, (step, snap) in sorted(cb.snapshots.items()):
@@ -114,8 +127,10 @@ def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: P
         "best_step": chosen["step"],
         "selections": selections,
         "steps": cfg.steps,
+        "steps_run": int(model.num_timesteps),
+        "stopped": cb.stopped,
         "train_seconds": train_seconds,
-        "env_steps_per_s": cfg.steps / train_seconds,
+        "env_steps_per_s": model.num_timesteps / train_seconds,
         "history": cb.history,
     }
     return result, cb.snapshots[cfg.select][1]
