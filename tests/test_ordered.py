@@ -207,3 +207,20 @@ def test_auto_gate_and_stop_flags_refused_where_they_mean_nothing(tiny_dataset: 
     ):
         assert_refused(cli("imitate", str(run), *bad, "--out", str(tmp_path / "im")), needle)
         assert not (tmp_path / "im").exists()
+
+
+def test_a_success_is_paid_as_staying_in_its_final_state_with_the_pointer_moving_on() -> None:
+    """The absorbing payment of an episode the env ended on success: the final frame repeats until the
+    horizon and the pointer follows its rule, so a final frame that looks like the demonstration's end is
+    paid as reaching it, one window a step; a frame-level reward is paid its final value every step."""
+    final = at([200.0])[0]  # the demonstration's last frame
+    loose = DemoReward("ordered", DEMO, xi_r=LOOSE)
+    # pointer 5: the window 5..8 reaches frame 8 (40 degrees, cosine 0.77 >= 0.71): -0.2, then 10: 0, 0
+    assert loose.absorbing(final, 5, -0.5, t=5, horizon=9, gamma=0.5) == pytest.approx(0.5 * -0.2)
+    # at a tight gate the final frame matches no frame of the window: -1 at every repeat
+    tight = DemoReward("ordered", DEMO, xi_r=TIGHT)
+    want = -(0.5 + 0.25 + 0.125 + 0.0625)
+    assert tight.absorbing(final, 5, -0.5, t=5, horizon=9, gamma=0.5) == pytest.approx(want)
+    assert tight.absorbing(final, 5, -0.5, t=9, horizon=9, gamma=0.5) == 0.0  # the time limit: nothing
+    progress = DemoReward("progress", DEMO, xi_r=TIGHT)
+    assert progress.absorbing(final, 0, -0.5, t=5, horizon=9, gamma=0.5) == pytest.approx(0.5 * want)

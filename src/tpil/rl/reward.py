@@ -149,6 +149,25 @@ class DemoReward:
             return self(h[1:], np.arange(1, len(h)))[0]
         return self.pointer_path(h)[0]
 
+    def absorbing(self, h_last: np.ndarray, pointer: int, reward: float, t: int, horizon: int, gamma: float
+                  ) -> float:  # fmt: skip
+        """What staying in an episode's final state (codes ``h_last`` (D,), the step's ``reward``, the
+        pointer it left) from step ``t`` until ``horizon`` would earn, discounted: the final frame repeats,
+        and the reward's own rule judges each repeat. For a frame-level reward that is ``reward`` every
+        step (:func:`absorbing_bonus`); for ``ordered`` the pointer keeps moving to the nearest frame of
+        its window until the final frame is nearest to where it stands (a success whose frame looks like
+        the demonstration's later frames is paid as reaching them: the demonstration runs on past the
+        moment the env ends the episode)."""
+        if not self.stateful:
+            return absorbing_bonus(reward, t, horizon, gamma)
+        p = np.asarray([pointer], dtype=np.int64)
+        total, discount = 0.0, 1.0
+        for _ in range(max(horizon - t, 0)):
+            r, p = self.ordered(h_last[None], p)
+            discount *= gamma
+            total += discount * float(r[0])
+        return total
+
     def pointer_path(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``ordered``: the T' rewards of an episode's codes (T' + 1, D), reset frame first, and the
         pointer after each step (T',): the pointer starts at 0 on the reset frame."""
@@ -251,7 +270,8 @@ class EmbeddingReward(VecEnvWrapper):
             rewards = rewards.copy()
             for i in done_idx:
                 if not infos[i].get("TimeLimit.truncated", False):
-                    rewards[i] += absorbing_bonus(float(learned[i]), int(self.t[i]), horizon, gamma)
+                    rewards[i] += self.reward.absorbing(h[i], int(stepped[i]), float(learned[i]),
+                                                        int(self.t[i]), horizon, gamma)  # fmt: skip
         new_obs = self._observe(h, list(infos), self.pointer)
         if len(done_idx):
             new_obs = new_obs.copy()

@@ -22,7 +22,7 @@ from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
-from tpil.rl.reward import DemoReward, absorbing_bonus
+from tpil.rl.reward import DemoReward
 
 BEHAVIOURS: tuple[tuple[str, float], ...] = (
     ("expert", 0.0),
@@ -143,11 +143,13 @@ def _score_behaviours(
             ep = rollout(env, expert, cfg.seed + i, p, rng)
             h = enc.fpv(ep["frames"])
             probe.append((h, ep["relative_target"], np.full(len(h), i % 2 == 0)))  # even episodes fit
-            per_step = {k: r.episode(h) for k, r in rewards.items()}
+            paths = {k: r.pointer_path(h) if r.stateful else (r.episode(h), None) for k, r in rewards.items()}
+            per_step = {k: v for k, (v, _) in paths.items()}
             bonus = {
-                k: absorbing_bonus(float(v[-1]), len(v), T, cfg.gamma) if ep["terminated"] else 0.0
-                for k, v in per_step.items()
-            }
+                k: rewards[k].absorbing(h[-1], int(p[-1]) if p is not None else 0, float(v[-1]), len(v), T,
+                                        cfg.gamma) if ep["terminated"] else 0.0
+                for k, (v, p) in paths.items()
+            }  # fmt: skip
             if i == 0 and name in ("expert", "random"):
                 traces[name] = {k: v.tolist() for k, v in per_step.items()}
             episodes.append(
