@@ -208,3 +208,37 @@ def test_culling_the_arm_outside_a_camera_changes_no_pixel(control: str) -> None
         assert np.array_equal(env.render_tpv([0, 7]), unculled(lambda: env.render_tpv([0, 7])))
     assert np.mean(hidden) > 5  # most of the arm is skipped for the hand camera
     env.close()
+
+
+def test_panda_off_path_behaviours_look_like_the_expert_and_never_lift() -> None:
+    """The reward check's off-path behaviours: the hand 4 cm beside the expert's path, the expert stopping
+    halfway, the empty gripper at the lift point; none lifts the cube, and each is where it says."""
+    import numpy as np
+
+    from tpil.envs import make, make_off_path
+
+    env = make("tpil/PandaPick-v0", image_size=32, max_steps=40, auto_grasp=True).unwrapped
+    try:
+        behaviours = make_off_path(env, demo_length=28)
+        assert len(behaviours) == 3
+        ends = {}
+        for name, actor in behaviours.items():
+            env.reset(seed=10_000)
+            actor.reset()
+            lifted, nearest = False, np.inf
+            for _ in range(40):
+                env.step(actor.act())
+                s = env.state()
+                lifted |= s.is_success
+                nearest = min(nearest, float(np.linalg.norm(s.ee_position - s.object_position)))
+            assert not lifted, name
+            ends[name.split(": ")[1]] = (nearest, env.state())
+        near, s = ends["hand 4 cm beside the expert's"]
+        assert 0.03 < near < 0.05 and s.ee_position[2] > 0.14  # beside the cube all the way, then lifted
+        near, s = ends["expert stops halfway"]
+        assert near < 0.02 and s.ee_position[2] < 0.06  # it reached the cube and stayed down
+        near, s = ends["empty gripper at the lift point"]
+        assert near > 0.1 and abs(s.ee_position[2] - 0.15) < 0.01
+        assert np.linalg.norm(s.ee_position[:2] - s.object_position[:2]) < 0.01
+    finally:
+        env.close()

@@ -362,6 +362,17 @@ def test_reward_check_summary_by_hand() -> None:
 
     want = spearmanr([9, 8, 7, 3, 5, 2, 1, 4], [0, -1, -2, -3, -4, -5, -6, -7]).statistic
     assert abs(s["spearman_env_return"] - want) < 1e-12 and want > 0.7
+    assert s["exploitable"] is None  # no off-path behaviours were rolled out
+    # off-path behaviours: exploitable when one outscores the 30% noisy expert's mean (5), and they leave
+    # the four behaviours' AUC and Spearman as they were
+    off = [
+        {"behaviour": b, "success": False, "env_return": -9.0, "learned_return": {"cosine": r}}
+        for b, r in (("off path: a", 4.0), ("off path: a", 5.0), ("off path: b", 5.5), ("off path: b", 5.0))
+    ]
+    s2 = summarise(cfg, episodes + off, {}, None, "t", "e")["rewards"]["cosine"]
+    assert s2["exploitable"] and s2["exploited_by"] == ["off path: b"]  # means 4.5 and 5.25 against 5
+    assert s2["auc_success"] == s["auc_success"] and s2["spearman_env_return"] == s["spearman_env_return"]
+    assert s2["ordered"] and s2["behaviours"]["off path: b"]["learned_return_mean"] == 5.25
     episodes[0]["learned_return"]["cosine"] = 0.0  # the expert's mean drops below the noisy one's
     s = summarise(cfg, episodes, {}, None, "t", "e")["rewards"]["cosine"]
     assert not s["ordered"] and s["auc_success"] < 1.0

@@ -23,16 +23,22 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class EnvEntry:
-    """One environment: its Gymnasium id, its class and its oracle expert (``module:Name`` entry points,
-    imported only when used)."""
+    """One environment: its Gymnasium id, its class, its oracle expert and the off-path behaviours of the
+    reward check (``module:Name`` entry points, imported only when used; "" for none)."""
 
     env_id: str
     entry_point: str
     expert: str
+    off_path: str = ""
 
 
 ENVS: dict[str, EnvEntry] = {
-    "panda": EnvEntry("tpil/PandaPick-v0", "tpil.envs.panda:PandaPickEnv", "tpil.envs.panda:PandaPickExpert"),
+    "panda": EnvEntry(
+        "tpil/PandaPick-v0",
+        "tpil.envs.panda:PandaPickEnv",
+        "tpil.envs.panda:PandaPickExpert",
+        "tpil.envs.panda.expert:off_path_experts",
+    ),  # fmt: skip
     "blockworld": EnvEntry(
         "tpil/BlockWorldReach-v0",
         "tpil.envs.blockworld:BlockWorldReachEnv",
@@ -117,6 +123,15 @@ def make_expert(env: Any) -> Any:
         if isinstance(env, _load(entry.entry_point)):
             return _load(entry.expert)(env)
     raise ValueError(f"no oracle expert for {type(env).__name__}; add its env to tpil.envs.ENVS")
+
+
+def make_off_path(env: Any, demo_length: int) -> dict[str, Any]:
+    """Scripted behaviours of an (unwrapped) env that look like its expert's without doing the task,
+    ``{name: expert-like object with .reset() and .act()}`` (empty where the env has none)."""
+    for entry in ENVS.values():
+        if entry.off_path and isinstance(env, _load(entry.entry_point)):
+            return dict(_load(entry.off_path)(env, demo_length))
+    return {}
 
 
 def default_max_steps(env_id: str) -> int:

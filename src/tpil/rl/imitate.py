@@ -88,7 +88,8 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
     r = s["rewards"][cfg.reward]
     return {"episodes": cfg.check_episodes, "ordered": ok, "auc_success": r["auc_success"],
             "gap_expert_30": r["gap_expert_30"], "expert_path_spearman": r["expert_path_spearman"],
-            "spearman_env_return": r["spearman_env_return"],
+            "spearman_env_return": r["spearman_env_return"], "exploitable": r.get("exploitable"),
+            "exploited_by": r.get("exploited_by", []),
             "learned_return": {k: b["learned_return_mean"] for k, b in r["behaviours"].items()}}  # fmt: skip
 
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from tpil import checkpoint as ckpt
-from tpil.envs import make, make_expert
+from tpil.envs import make, make_expert, make_off_path
 from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
@@ -116,7 +116,7 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
     env = make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
     try:
-        episodes, traces, probe = _score_behaviours(cfg, env, enc, rewards, T)
+        episodes, traces, probe = _score_behaviours(cfg, env, enc, rewards, T, len(demo["h"]))
     finally:
         env.close()
     summary = summarise(cfg, episodes, traces, xi_r, demo["name"], env_id)
@@ -128,21 +128,25 @@ Scored = tuple[list[dict[str, Any]], dict[str, Any], tuple[np.ndarray, ...]]
 
 
 def _score_behaviours(
-    cfg: RewardCheckConfig, env: Any, enc: Encoders, rewards: dict[str, DemoReward], T: int
+    cfg: RewardCheckConfig, env: Any, enc: Encoders, rewards: dict[str, DemoReward], T: int, demo_length: int
 ) -> Scored:
     """Every behaviour's episodes scored by every reward: the episode records, the traces of the first
-    expert and random episodes, and the (codes, relative target, fit split) of the linear probe."""
+    expert and random episodes, and the (codes, relative target, fit split) of the linear probe. The
+    env's off-path behaviours (:func:`tpil.envs.make_off_path`) follow the four of :data:`BEHAVIOURS`."""
     assert cfg.gamma is not None
     expert = make_expert(env)
+    actors = [(name, p, expert) for name, p in BEHAVIOURS]
+    actors += [(name, 0.0, actor) for name, actor in make_off_path(env, demo_length).items()]
     episodes: list[dict[str, Any]] = []
     traces: dict[str, dict[str, list[float]]] = {}
     probe: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    for b, (name, p) in enumerate(BEHAVIOURS):
+    for b, (name, p, actor) in enumerate(actors):
         rng = np.random.default_rng(cfg.seed + 7919 * b)
         for i in range(cfg.episodes):
-            ep = rollout(env, expert, cfg.seed + i, p, rng)
+            ep = rollout(env, actor, cfg.seed + i, p, rng)
             h = enc.fpv(ep["frames"])
-            probe.append((h, ep["relative_target"], np.full(len(h), i % 2 == 0)))  # even episodes fit
+            if b < len(BEHAVIOURS):  # the probe reads the four behaviours its figures were measured on
+                probe.append((h, ep["relative_target"], np.full(len(h), i % 2 == 0)))  # even episodes fit
             paths = {k: r.pointer_path(h) if r.stateful else (r.episode(h), None) for k, r in rewards.items()}
             per_step = {k: v for k, (v, _) in paths.items()}
             bonus = {
@@ -177,11 +181,12 @@ def summarise(
 ) -> dict[str, Any]:
     success = np.asarray([e["success"] for e in episodes])
     env_ret = np.asarray([e["env_return"] for e in episodes])
+    main = np.asarray([e["behaviour"] in dict(BEHAVIOURS) for e in episodes])
     kinds: dict[str, Any] = {}
     for k in cfg.kinds:
         ret = np.asarray([e["learned_return"][k] for e in episodes])
         per_b = {}
-        for name, _ in BEHAVIOURS:
+        for name in dict.fromkeys(e["behaviour"] for e in episodes):
             m = np.asarray([e["behaviour"] == name for e in episodes])
             per_b[name] = {
                 "learned_return_mean": float(ret[m].mean()),
@@ -192,13 +197,18 @@ def summarise(
         means = [per_b[name]["learned_return_mean"] for name, _ in BEHAVIOURS]
         expert_paths = [e["path_spearman"][k] for e in episodes if e["behaviour"] == "expert"
                         and "path_spearman" in e]  # fmt: skip
+        off = {n: b["learned_return_mean"] for n, b in per_b.items() if n not in dict(BEHAVIOURS)}
         kinds[k] = {
             "behaviours": per_b,
             "ordered": bool(all(a > b for a, b in zip(means, means[1:], strict=False))),
+            # an off-path behaviour (the task not done) outscoring the 30%-noisy expert: PPO may find it
+            "exploitable": bool(max(off.values()) > means[1]) if off else None,
+            "exploited_by": [n for n, v in off.items() if v > means[1]],
             "gap_expert_30": float(means[0] - means[1]),
             "expert_path_spearman": float(np.nanmean(expert_paths)) if expert_paths else float("nan"),
-            "auc_success": roc_auc(ret, success.astype(int)),
-            "spearman_env_return": spearman(ret, env_ret),
+            # over the four behaviours (the off-path ones would change what earlier checks measured)
+            "auc_success": roc_auc(ret[main], success[main].astype(int)),
+            "spearman_env_return": spearman(ret[main], env_ret[main]),
         }
     return {
         "config": asdict(cfg),
@@ -230,6 +240,10 @@ def format_reward_check(s: dict[str, Any]) -> str:
             f"  expert > 30% > 60% > random: {order}   AUC(success) {r['auc_success']:.3f}   "
             f"Spearman(env return) {r['spearman_env_return']:.3f}"
         )
+        if r.get("exploitable") is not None:
+            which = ", ".join(r["exploited_by"]) or "none"
+            lines.append(f"  off-path behaviours above the 30% noisy expert: {which}"
+                         f"{'   EXPLOITABLE' if r['exploitable'] else ''}")  # fmt: skip
         if "gap_expert_30" in r:
             lines.append(f"  expert - 30% {r['gap_expert_30']:.2f}   along the expert's path, Spearman of "
                          f"reward and time {r['expert_path_spearman']:.3f}")  # fmt: skip
@@ -239,10 +253,12 @@ def format_reward_check(s: dict[str, Any]) -> str:
 def verdict(s: dict[str, Any], kind: str) -> tuple[bool, str]:
     """(ordered?, one line) of a reward check for reward ``kind``: what ``tpil imitate`` prints before PPO."""
     r = s["rewards"][kind]
-    means = [b["learned_return_mean"] for b in r["behaviours"].values()]
+    means = [r["behaviours"][name]["learned_return_mean"] for name, _ in BEHAVIOURS]
     returns = " > ".join(f"{m:.1f}" for m in means) if r["ordered"] else " / ".join(f"{m:.1f}" for m in means)
     line = (f"reward check ({kind}, {s['config']['episodes']} episodes each): expert / 30% / 60% / random "
             f"{returns}, AUC {r['auc_success']:.3f}, expert - 30% {r['gap_expert_30']:.1f}")  # fmt: skip
+    if r.get("exploitable"):
+        line += f"; exploitable: {', '.join(r['exploited_by'])} outscore the 30% noisy expert"
     if not r["ordered"]:
         line = ("warning: the reward does not order expert > 30% noisy > 60% noisy > random; PPO may "
                 f"optimise something else (try another --demo-traj or --demo-view). {line}")  # fmt: skip

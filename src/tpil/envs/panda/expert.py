@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from tpil.envs.panda.env import PandaPickEnv
@@ -85,3 +87,76 @@ class PandaPickExpert:
         a[:7] = tau / (2.0 * JOINT_TORQUE_SCALE)
         a[9:11] = -0.5 if close else 0.5
         return np.clip(a, -0.5, 0.5).astype(np.float32)
+
+
+class _ShiftedHand:
+    """The env as an expert sees it with its hand ``offset`` metres from where it really is: the expert
+    then drives the real hand along its own path displaced by ``offset``."""
+
+    def __init__(self, env: PandaPickEnv, offset: np.ndarray) -> None:
+        self._env, self._offset = env, offset
+        self.control, self.ee_step = env.control, env.ee_step
+        self.robot = self
+
+    def state(self) -> object:
+        s = self._env.state()
+        return replace(s, ee_position=s.ee_position - self._offset)
+
+    def ee_pose(self) -> tuple[np.ndarray, tuple[float, ...]]:
+        ee, orn = self._env.robot.ee_pose()
+        return ee - self._offset, orn
+
+
+class DisplacedExpert(PandaPickExpert):
+    """The expert's path with the hand ``offset`` metres off it (end-effector control): it approaches,
+    descends, closes and lifts beside the cube, never within the 2 cm auto-grasp reach of it, so frames
+    like the expert's without the task done."""
+
+    def __init__(self, env: PandaPickEnv, offset: tuple[float, float, float] = (0.04, 0.0, 0.0)) -> None:
+        super().__init__(env)
+        self.env = _ShiftedHand(env, np.asarray(offset, dtype=np.float64))  # type: ignore[assignment]
+
+
+class StallingExpert(PandaPickExpert):
+    """The expert for its first ``steps`` steps, then still, with the gripper as it was."""
+
+    def __init__(self, env: PandaPickEnv, steps: int) -> None:
+        super().__init__(env)
+        self.steps = int(steps)
+
+    def reset(self) -> None:
+        super().reset()
+        self._t = 0
+
+    def act(self) -> np.ndarray:
+        self._t += 1
+        if self._t <= self.steps:
+            self._last = super().act()
+            return self._last
+        still = np.zeros_like(self._last)
+        still[3:] = self._last[3:]  # hold the gripper command
+        return still
+
+
+class EmptyLiftExpert(PandaPickExpert):
+    """The hand straight to where the expert's lift ends (above the cube, at the lift height), the gripper
+    closed on nothing: the demonstration's end without the grasp."""
+
+    def act(self) -> np.ndarray:
+        s = self.env.state()
+        goal = np.array([s.object_position[0], s.object_position[1], self.LIFT_HEIGHT])
+        delta = np.clip((goal - s.ee_position) / self.env.ee_step, -self.speed, self.speed)
+        return np.concatenate([delta, [1.0]]).astype(np.float32)
+
+
+def off_path_experts(env: PandaPickEnv, demo_length: int) -> dict[str, PandaPickExpert]:
+    """Behaviours that look like the expert's without doing the task (end-effector control only; none in
+    joint mode): the reward check's off-path behaviours. ``demo_length``: the demonstration's frames (the
+    stalling expert stops at half of them)."""
+    if env.control != "ee":
+        return {}
+    return {
+        "off path: hand 4 cm beside the expert's": DisplacedExpert(env),
+        "off path: expert stops halfway": StallingExpert(env, max(1, demo_length // 2)),
+        "off path: empty gripper at the lift point": EmptyLiftExpert(env),
+    }
