@@ -10,8 +10,9 @@ from tpil.envs import adapter_of
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
 
-REWARDS = ("paper", "cosine", "progress", "ordered", "goal", "env")
-LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "goal")
+REWARDS = ("paper", "cosine", "progress", "ordered", "ot", "temporal-ot", "goal", "env")
+LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "ot", "temporal-ot", "goal")
+EPISODIC = ("ot", "temporal-ot")  # rewards known when the episode ends (tpil.rl.sequence)
 THRESHOLDED = ("paper", "progress", "ordered")  # the rewards that use the calibrated xi_r
 AUTO_GATE = (0.2, 0.5, 0.8)  # --xi-quantile auto: the gates tried in turn (docs/imitation.md, "The gate")
 ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation.md, "The ordered reward")
@@ -215,6 +216,9 @@ class ImitateConfig:
             raise TpilError(
                 "--xi-quantile auto restarts where --stop-on-exploit would stop: give one of them"
             )
+        if self.reward in EPISODIC and self.algo != "ppo":
+            raise TpilError(f"--reward {self.reward} is known when the episode ends and is relabelled in "
+                            "PPO's rollouts; with --algo sac use progress or ordered")  # fmt: skip
         if self.xi_quantile == "auto" and self.reward not in THRESHOLDED:
             raise TpilError(f"--xi-quantile auto sets a gate; the {self.reward} reward has none (use it with "
                             f"{', '.join(THRESHOLDED)})")  # fmt: skip

@@ -14,7 +14,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 
 from tpil.envs import adapter_of, default_max_steps, register
 from tpil.errors import TpilError
-from tpil.rl.config import ImitateConfig
+from tpil.rl.config import EPISODIC, ImitateConfig
 from tpil.rl.demo import Encoders
 from tpil.rl.reward import DemoReward, EmbeddingReward
 
@@ -145,7 +145,8 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
             )
         if cfg.normalize:
             # SAC's Q-targets need a reward whose scale does not drift: only PPO's is normalised
-            norm_reward = training and cfg.algo == "ppo"
+            # nor an episodic reward's, relabelled after the rollout in its own scale (tpil.rl.learn)
+            norm_reward = training and cfg.algo == "ppo" and cfg.reward not in EPISODIC
             venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=norm_reward, gamma=gamma)
         return venv
 

@@ -8,14 +8,65 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 from tqdm import tqdm
 
 from tpil.rl.algos import make_model
-from tpil.rl.config import ImitateConfig
+from tpil.rl.config import EPISODIC, ImitateConfig
 from tpil.rl.envs import run_episodes
 from tpil.rl.policy import Snapshot
+from tpil.rl.reward import EmbeddingReward
+
+
+class EpisodicRelabel(BaseCallback):
+    """PPO with a reward known when the episode ends (``ot``, ``temporal-ot``): the wrapper pays 0 a step
+    and the episode's whole return on its last step; at the rollout's end every step of the rollout gets
+    its own reward instead, and the returns and advantages are computed again.
+
+    An episode cut by the rollout's end is paid the rewards of its frames so far (the transport of its
+    prefix onto the whole demonstration); when it ends in a later rollout, its steps there get the
+    whole episode's rewards (the steps already trained on keep theirs)."""
+
+    def __init__(self, wrapper: EmbeddingReward) -> None:
+        super().__init__()
+        self.wrapper = wrapper
+        self.steps: list[list[tuple[int, float]]] = [[] for _ in range(wrapper.num_envs)]
+        self.fixes: list[tuple[int, int, float]] = []
+
+    def _on_rollout_start(self) -> None:
+        self.steps = [[] for _ in range(self.wrapper.num_envs)]
+        self.fixes = []
+
+    def _relabel(self, i: int, per_step: np.ndarray) -> None:
+        k = len(self.steps[i])
+        for (pos, paid), r in zip(self.steps[i], per_step[len(per_step) - k :], strict=True):
+            self.fixes.append((pos, i, float(r) - paid))
+        self.steps[i] = []
+
+    def _on_step(self) -> bool:
+        pos, paid = int(self.locals["n_steps"]), self.locals["rewards"]
+        for i, (done, info) in enumerate(zip(self.locals["dones"], self.locals["infos"], strict=True)):
+            self.steps[i].append((pos, float(paid[i])))
+            if done:
+                self._relabel(i, np.asarray(info["episode_rewards"]))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        for i in range(self.wrapper.num_envs):
+            if self.steps[i]:
+                self._relabel(i, self.wrapper.episode_so_far(i))
+        buf = self.model.rollout_buffer  # type: ignore[attr-defined]
+        for pos, i, delta in self.fixes:
+            buf.rewards[pos, i] += delta
+        buf.compute_returns_and_advantage(last_values=self.locals["values"], dones=self.locals["dones"])
+
+
+def embedding_wrapper(venv: VecEnv) -> EmbeddingReward:
+    """The :class:`EmbeddingReward` under a vec env's wrappers (VecNormalize)."""
+    while not isinstance(venv, EmbeddingReward):
+        venv = venv.venv  # type: ignore[attr-defined]
+    return venv
 
 
 class ImitationCallback(BaseCallback):
@@ -102,10 +153,13 @@ def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: P
     model = make_model(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
     cb = ImitationCallback(eval_env, cfg, bar, stop_above)
+    callbacks: list[BaseCallback] = [cb]
+    if cfg.reward in EPISODIC:
+        callbacks.append(EpisodicRelabel(embedding_wrapper(train_env)))
     t0 = time.perf_counter()
     selections: dict[str, dict[str, Any]] = {}
     try:
-        model.learn(total_timesteps=cfg.steps, callback=cb, tb_log_name=cfg.algo)
+        model.learn(total_timesteps=cfg.steps, callback=CallbackList(callbacks), tb_log_name=cfg.algo)
         train_seconds = time.perf_counter() - t0
         if cb.stopped is not None and not finish:
             return {"stopped": cb.stopped, "history": cb.history, "train_seconds": train_seconds}, None

@@ -41,7 +41,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from tpil.errors import TpilError
-from tpil.rl.config import LEARNED_REWARDS, ORDERED_WINDOW, REWARDS, THRESHOLDED
+from tpil.rl.config import EPISODIC, LEARNED_REWARDS, ORDERED_WINDOW, REWARDS, THRESHOLDED
+from tpil.rl.sequence import ot_rewards
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # uint8 (N, H, W, 3) -> float32 (N, D)
 GOAL_FRAMES = 3  # the demonstration's frames averaged into the goal code of the ``goal`` reward
@@ -100,6 +101,11 @@ class DemoReward:
         return self.demo_h[np.minimum(np.asarray(t), len(self.demo_h) - 1)]
 
     @property
+    def episodic(self) -> bool:
+        """Whether the reward is known only when the episode ends (``ot``, ``temporal-ot``)."""
+        return self.kind in EPISODIC
+
+    @property
     def stateful(self) -> bool:
         """Whether the reward carries a pointer from step to step (``ordered``): see :meth:`ordered`."""
         return self.kind == "ordered"
@@ -126,6 +132,10 @@ class DemoReward:
         (:meth:`ordered`)."""
         if self.stateful:
             raise ValueError("the ordered reward needs its pointer: call DemoReward.ordered")
+        if self.episodic:
+            raise ValueError(
+                f"the {self.kind} reward is known when the episode ends: call DemoReward.episode"
+            )
         cos = cosine(h, self.reference(t))
         if self.kind == "paper":
             assert self.xi_r is not None
@@ -145,6 +155,8 @@ class DemoReward:
     def episode(self, h: np.ndarray) -> np.ndarray:
         """Rewards of one episode from its codes (T' + 1, D), the reset frame first: frame ``k`` is the
         one after step ``k``, so the T' rewards are those the wrapper pays for frames 1..T'."""
+        if self.episodic:
+            return ot_rewards(h[1:], self.demo_h, self.kind)
         if not self.stateful:
             return self(h[1:], np.arange(1, len(h)))[0]
         return self.pointer_path(h)[0]
@@ -216,7 +228,10 @@ class EmbeddingReward(VecEnvWrapper):
         self.absorbing = absorbing
         self.reward = reward
         self.cosine = DemoReward("cosine", demo_h)  # the time-indexed cosine, logged for every reward
-        self.logger_reward = reward if reward is not None and not reward.stateful else self.cosine
+        self.logger_reward = (
+            reward if reward is not None and not (reward.stateful or reward.episodic) else self.cosine
+        )
+        self.episodic = reward is not None and reward.episodic
         self.with_pointer = reward is not None and reward.stateful
         self.proprio = proprio
         self.proprio_dim = 0
@@ -232,6 +247,7 @@ class EmbeddingReward(VecEnvWrapper):
         self.t = np.zeros(self.num_envs, dtype=np.int64)
         self.pointer = np.zeros(self.num_envs, dtype=np.int64)
         self.demo_last = max(len(demo_h) - 1, 1)
+        self.codes: list[list[np.ndarray]] = [[] for _ in range(self.num_envs)]  # episodic: since the reset
 
     def _observe(self, h: np.ndarray, infos: list[dict[str, Any]], pointer: np.ndarray) -> np.ndarray:
         """The policy's observation: ``h``, then the proprioception, then the ordered reward's pointer
@@ -247,7 +263,17 @@ class EmbeddingReward(VecEnvWrapper):
         obs = self.venv.reset()
         self.t[:] = 0
         self.pointer[:] = 0
-        return self._observe(self.encoder(np.asarray(obs)), self.venv.reset_infos, self.pointer)
+        h = self.encoder(np.asarray(obs))
+        self.codes = [[h[i]] for i in range(self.num_envs)]
+        return self._observe(h, self.venv.reset_infos, self.pointer)
+
+    def episode_so_far(self, i: int) -> np.ndarray:
+        """Episodic rewards: the per-step rewards of env ``i``'s unfinished episode, from its codes so far
+        (a rollout that ends mid-episode is paid these; the episode's end relabels the steps after)."""
+        assert self.reward is not None
+        if len(self.codes[i]) < 2:
+            return np.zeros(0, dtype=np.float32)
+        return self.reward.episode(np.stack(self.codes[i]))
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, env_rewards, dones, infos = self.venv.step_wait()
@@ -264,10 +290,25 @@ class EmbeddingReward(VecEnvWrapper):
             assert self.reward is not None
             learned, self.pointer = self.reward.ordered(h, self.pointer)
         stepped = self.pointer.copy()
+        episode_rewards: dict[int, np.ndarray] = {}
+        if self.episodic:  # paid 0 a step and, at the episode's end, the whole episode's return at once
+            assert self.reward is not None
+            learned = np.zeros(self.num_envs, dtype=np.float32)
+            for e in range(self.num_envs):
+                self.codes[e].append(h[e])
         rewards = learned if self.reward is not None else np.asarray(env_rewards, dtype=np.float32)
-        if self.absorbing is not None and self.reward is not None and len(done_idx):
+        rewards = rewards.copy()
+        for i in done_idx if self.episodic else ():
+            assert self.reward is not None
+            per_step = self.reward.episode(np.stack(self.codes[int(i)]))
+            learned[i] = float(per_step.sum())
+            if self.absorbing is not None and not infos[i].get("TimeLimit.truncated", False):
+                gamma, horizon = self.absorbing
+                per_step[-1] += absorbing_bonus(float(per_step[-1]), int(self.t[i]), horizon, gamma)
+            episode_rewards[int(i)] = per_step
+            rewards[i] = float(per_step.sum())
+        if self.absorbing is not None and self.reward is not None and not self.episodic and len(done_idx):
             gamma, horizon = self.absorbing
-            rewards = rewards.copy()
             for i in done_idx:
                 if not infos[i].get("TimeLimit.truncated", False):
                     rewards[i] += self.reward.absorbing(h[i], int(stepped[i]), float(learned[i]),
@@ -283,10 +324,14 @@ class EmbeddingReward(VecEnvWrapper):
                 new_obs[i] = reset_obs[k]
             self.t[done_idx] = 0
             self.pointer[done_idx] = 0
+            for k, i in enumerate(done_idx):
+                self.codes[i] = [reset_h[k]]
         for j, info in enumerate(infos):
             info["env_reward"] = float(env_rewards[j])
             info["learned_reward"] = float(learned[j])
             info["cosine"] = float(cos[j])
             if self.with_pointer:
                 info["pointer"] = int(stepped[j])  # where this step left it, before any reset
+            if j in episode_rewards:  # the finished episode's per-step rewards, for relabelling
+                info["episode_rewards"] = episode_rewards[j]
         return new_obs, rewards.astype(np.float32), dones, infos

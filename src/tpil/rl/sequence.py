@@ -1,0 +1,61 @@
+"""Rewards known only when an episode ends: optimal transport between the episode's codes and the
+demonstration's (``--reward ot``, as ROT, Haldar et al. 2022) and the same with the plan confined to a band
+around the diagonal (``--reward temporal-ot``, as TemporalOT, Fu et al. 2024).
+
+The cost of pairing the agent's frame ``i`` with the demonstration's frame ``j`` is ``1 - cos(h_i, h^E_j)``.
+Entropic OT (POT's Sinkhorn, uniform weights on both sequences) gives the plan ``P``; frame ``i`` is paid
+``-T' * sum_j P[i, j] C[i, j]``, minus the plan-weighted mean cost of its pairings (0 at best, -2 at
+worst): the whole episode has to cover the whole demonstration, so frames that all look like its end
+earn the cost of leaving its beginning uncovered. ``temporal-ot`` forbids pairs whose places in their
+sequences (``i / (T' - 1)`` and ``j / (T_E - 1)``) differ by more than :data:`BAND`, which keeps the plan in
+order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+EPISODIC = ("ot", "temporal-ot")
+REG = 0.05  # Sinkhorn's entropic regularisation, on costs in [0, 2] (ROT's setting)
+BAND = 0.2  # temporal-ot: the largest difference in normalised time of a pair of frames
+FORBIDDEN = 1e3  # the cost of a pair outside the band: no mass crosses it at REG 0.05
+
+
+def cost_matrix(h: np.ndarray, demo_h: np.ndarray) -> np.ndarray:
+    """(T', T_E) ``1 - cos`` of every agent frame with every demonstration frame."""
+    a = np.asarray(h, dtype=np.float64)
+    b = np.asarray(demo_h, dtype=np.float64)
+    an = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    bn = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+    return np.asarray(1.0 - an @ bn.T)
+
+
+def band_mask(n: int, m: int, band: float = BAND) -> np.ndarray:
+    """(n, m) True where ``|i / (n - 1) - j / (m - 1)| <= band``, the band widened to one frame of the
+    shorter sequence where that is wider: the monotone coupling of the two sequences (frame ``i`` with the
+    frames whose share of their sequence overlaps its own) then lies inside it, so a plan exists (checked
+    for every length up to 60 by hand-rolled enumeration); a one-frame sequence pairs with every frame."""
+    if n == 1 or m == 1:
+        return np.ones((n, m), dtype=bool)
+    ti, tj = np.arange(n) / (n - 1), np.arange(m) / (m - 1)
+    width = max(band, 1.0 / (n - 1), 1.0 / (m - 1))
+    return np.asarray(np.abs(ti[:, None] - tj[None, :]) <= width + 1e-12)
+
+
+def transport_plan(cost: np.ndarray, mask: np.ndarray | None = None, reg: float = REG) -> np.ndarray:
+    """Entropic OT plan with uniform weights (POT's log-domain Sinkhorn, stable at small ``reg``);
+    ``mask`` False pairs cost :data:`FORBIDDEN`."""
+    import ot
+
+    n, m = cost.shape
+    c = cost if mask is None else np.where(mask, cost, FORBIDDEN)
+    a, b = np.full(n, 1.0 / n), np.full(m, 1.0 / m)
+    return np.asarray(ot.sinkhorn(a, b, c, reg, method="sinkhorn_log", numItermax=2000, stopThr=1e-9))
+
+
+def ot_rewards(h: np.ndarray, demo_h: np.ndarray, kind: str = "ot", reg: float = REG) -> np.ndarray:
+    """The per-frame rewards (T',) of an episode's codes ``h`` (the frames after each step)."""
+    cost = cost_matrix(h, demo_h)
+    mask = band_mask(*cost.shape) if kind == "temporal-ot" else None
+    plan = transport_plan(cost, mask, reg)
+    return (-len(h) * (plan * cost).sum(axis=1)).astype(np.float32)
