@@ -31,7 +31,7 @@ from tpil.errors import TpilError
 from tpil.outputs import Claim, disk_error, publish
 
 IMPORT_ENV = "import"
-FORMATS = ("ftpv", "videos")
+FORMATS = ("ftpv", "videos", "lerobot")
 IMAGE_EXT = (".jpg", ".jpeg", ".png")
 
 
@@ -39,8 +39,11 @@ IMAGE_EXT = (".jpg", ".jpeg", ".png")
 class ImportConfig:
     """``tpil import``.
 
-    :param format: ftpv (folders of images) or videos (fpv.mp4 and tpv_<v>.mp4 per trajectory).
-    :param src: the folder holding one folder per trajectory.
+    :param format: ftpv (folders of images), videos (fpv.mp4 and tpv_<v>.mp4 per trajectory) or lerobot (a
+        local LeRobot dataset, v2.x or v3.0: docs/dataset.md).
+    :param src: the folder holding one folder per trajectory (lerobot: the dataset's root).
+    :param fpv: lerobot: the first-person camera's feature key (e.g. observation.images.wrist).
+    :param tpv: lerobot: the third-person cameras' feature keys, comma-separated.
     :param out: the dataset to write (.h5).
     :param size: side of the square images (centre crop, then bicubic resize).
     :param test_fraction: share of trajectories kept for test, seeded by trajectory.
@@ -53,6 +56,8 @@ class ImportConfig:
     format: str
     src: str
     out: str
+    fpv: str = ""
+    tpv: tuple[str, ...] = ()
     size: int = 64
     test_fraction: float = 0.2
     seed: int = 0
@@ -72,6 +77,10 @@ class ImportConfig:
             raise TpilError(f"--seed must be 0 or more, got {self.seed}")
         if not self.fps > 0:
             raise TpilError(f"--fps must be a positive number, got {self.fps}")
+        if self.format != "lerobot" and (self.fpv or self.tpv):
+            raise TpilError(
+                "--fpv and --tpv name a LeRobot dataset's cameras: use them with `tpil import lerobot`"
+            )
 
 
 def square(frame: np.ndarray, size: int) -> np.ndarray:
@@ -221,23 +230,34 @@ def _write_ftpv(file: str, out: Path) -> int:
 
 @dataclass(frozen=True)
 class ExportConfig:
-    """``tpil export``. :param format: ftpv (the only one). :param file: the dataset.
-    :param dest: a new folder for the frames (PNG, lossless)."""
+    """``tpil export``. :param format: ftpv (PNG frames, lossless) or lerobot (a LeRobot v3.0 dataset, H.264).
+    :param file: the dataset. :param dest: a new folder."""
 
     format: str
     file: str
     dest: str
 
     def __post_init__(self) -> None:
-        if self.format != "ftpv":
-            raise TpilError(f"format: only ftpv can be exported, got {self.format!r}")
+        if self.format not in ("ftpv", "lerobot"):
+            raise TpilError(f"format: ftpv or lerobot can be exported, got {self.format!r}")
 
 
 def run_import(cfg: ImportConfig) -> None:
     """``tpil import``: read the recordings, then print the dataset's summary."""
+    if cfg.format == "lerobot":
+        from tpil.data.lerobot import import_lerobot
+
+        print(format_summary(import_lerobot(cfg)))
+        return
     print(format_summary(import_dataset(cfg)))
 
 
 def run_export(cfg: ExportConfig) -> None:
+    if cfg.format == "lerobot":
+        from tpil.data.lerobot import export_lerobot
+
+        n = export_lerobot(cfg.file, cfg.dest)
+        print(f"wrote {n} frames into {cfg.dest} (LeRobot v3.0)")
+        return
     n = export_ftpv(cfg.file, cfg.dest)
     print(f"wrote {n} frames into {cfg.dest} (ftpv layout)")
