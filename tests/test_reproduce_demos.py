@@ -167,3 +167,37 @@ def test_a_recipe_of_imitate_set_has_its_own_folder_and_shares_the_representatio
     )
     assert json.loads((tmp_path / f"{tag}.json").read_text())["rows"][0]["n"] == 1
     assert not (tmp_path / "demos.json").exists()  # the default recipe's table is untouched
+
+
+def test_a_kept_representation_is_reused_checked_and_its_data_collected_again(tmp_path: Path) -> None:
+    """A representation in the results folder is used as it is when its fingerprint matches; a dataset
+    it was not made from is refused in one line; a missing dataset is collected as the fingerprint says,
+    with the same test trajectories."""
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.data.dataset import open_dataset
+    from tpil.reproduce.demos import _demonstrations, representation
+
+    data = tmp_path / "d.h5"
+    how = dict(trajectories=5, views=2, size=32, seed=3, workers=1, env_kwargs={"max_steps": 10})
+    collect(CollectConfig(out=str(data), **how), progress=False)  # type: ignore[arg-type]
+    small = ("k=4", "xi=2", "groups=1", "h_groups=1", "h_views=2", "width=4")
+    cfg = ReproduceConfig(table="demos", data=str(data), out=str(tmp_path / "res"), demos=1,
+                          imitation_steps=2, seeds=(0,), set=small)  # fmt: skip
+    run = Path(representation(cfg, "ours", str(data)))
+    fp = json.loads((run / "fingerprint.json").read_text())
+    assert fp["data"]["seed"] == 3 and fp["data"]["trajectories"] == 5 and fp["train"]["width"] == 4
+    stamp = (run / "model.safetensors").stat().st_mtime_ns
+    assert representation(cfg, "ours", str(data)) == str(run)  # kept: not trained again
+    assert (run / "model.safetensors").stat().st_mtime_ns == stamp
+    with open_dataset(data) as ds:
+        test = ds.split_names("test")
+    data.unlink()
+    assert _demonstrations(cfg) == [(str(data), test[0])]  # collected again from the fingerprint
+    other = tmp_path / "other" / "d.h5"
+    collect(CollectConfig(out=str(other), **{**how, "seed": 4}), progress=False)  # type: ignore[arg-type]
+    cfg2 = ReproduceConfig(table="demos", data=str(other), out=str(tmp_path / "res"), demos=1,
+                           imitation_steps=2, seeds=(0,), set=small)  # fmt: skip
+    with pytest.raises(
+        TpilError, match=r"made from other data than this table asks \(data seed: 3 there, 4 here\)"
+    ):
+        representation(cfg2, "ours", str(other))

@@ -71,7 +71,7 @@ def _demonstrations(cfg: ReproduceConfig) -> list[tuple[str, str]]:
     out = []
     for data in cfg.datasets:
         if not Path(data).is_file():
-            raise TpilError(f"--data: {data} does not exist; collect it with `tpil collect ... --out {data}`")
+            collect_from_fingerprint(cfg, data)
         with open_dataset(data) as ds:
             test = ds.split_names("test")
         if len(test) < cfg.demos:
@@ -85,18 +85,76 @@ def run_dir(cfg: ReproduceConfig, row: Row, data: str, traj: str) -> Path:
     return demos_dir(cfg) / f"{row.slug}-{Path(data).stem}-{traj}-s{cfg.demos_seed}"
 
 
+# what a representation's fingerprint keeps of its dataset's collect config, and leaves out of its train
+# config (paths and run-time settings that do not change the weights)
+DATA_FINGERPRINT = ("env", "trajectories", "views", "size", "seed", "test_fraction", "rig", "rig_param",
+                    "expert_noise", "after_success", "env_kwargs")  # fmt: skip
+TRAIN_RUNTIME = ("data", "out", "device", "threads", "eval_every", "ckpt_every", "stream", "val_data")
+FINGERPRINT = "fingerprint.json"
+
+
+def fingerprint(data: str, tc: TrainConfig) -> dict[str, Any]:
+    """What a representation of the table is made from: its dataset (how it was collected, its env and
+    test trajectories) and its training settings."""
+    from dataclasses import asdict
+
+    with open_dataset(data) as ds:
+        made = ds.config
+        data_fp = {k: made.get(k) for k in DATA_FINGERPRINT}
+        data_fp |= {"env_id": ds.env_id, "image_size": ds.image_size, "test": ds.split_names("test")}
+    train_fp = {k: v for k, v in asdict(tc).items() if k not in TRAIN_RUNTIME}
+    return json.loads(json.dumps({"data": data_fp, "train": train_fp}))
+
+
+def check_fingerprint(path: Path, want: dict[str, Any]) -> None:
+    """Refuse, in one line, a kept representation made from other data or settings than asked."""
+    f = path / FINGERPRINT
+    if not f.exists():
+        return  # trained here before fingerprints were kept: nothing to compare
+    have = json.loads(f.read_text())
+    for part in ("data", "train"):
+        for key in sorted(set(have.get(part, {})) | set(want[part])):
+            a, b = have.get(part, {}).get(key), want[part].get(key)
+            if a != b:
+                what = "data" if part == "data" else "settings"
+                raise TpilError(f"{path}: made from other {what} than this table asks ({part} {key}: {a!r} "
+                                f"there, {b!r} here); delete it to train it again, or give the data it was "
+                                "made from")  # fmt: skip
+
+
+def collect_from_fingerprint(cfg: ReproduceConfig, data: str) -> None:
+    """A missing dataset of the table, collected as the kept representations of it were made from (their
+    fingerprint holds how it was collected): on a new machine the table starts from the repository."""
+    from tpil.data.collect import CollectConfig, collect
+
+    made = sorted(reps_dir(cfg).glob(f"*-{Path(data).stem}-*/{FINGERPRINT}"))
+    if not made:
+        raise TpilError(f"--data: {data} does not exist; collect it with `tpil collect ... --out {data}`")
+    how = json.loads(made[0].read_text())["data"]
+    fields = {k: how[k] for k in DATA_FINGERPRINT if how.get(k) is not None}
+    fields["rig_param"] = tuple(fields.get("rig_param", ()))
+    print(f"  collecting {data} as {made[0].parent.name} was made from ({how['trajectories']} trajectories, "
+          f"seed {how['seed']})", flush=True)  # fmt: skip
+    collect(CollectConfig(out=data, **fields), progress=False)
+
+
 def representation(cfg: ReproduceConfig, name: str, data: str) -> str:
-    """The run of representation ``name`` on ``data`` (trained here once when missing; fp32 NCHW, the
-    setting imitation was measured with on every CPU)."""
+    """The run of representation ``name`` on ``data``: the one kept in the results folder when its
+    fingerprint matches (:func:`check_fingerprint`), else trained here (fp32 NCHW, the setting imitation
+    was measured with on every CPU)."""
     model, v_dim = REPRESENTATIONS[name]
     steps = cfg.imitation_rep_steps
     path = reps_dir(cfg) / f"{name}-{Path(data).stem}-{steps}"
-    if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
-        compute = {"precision": "fp32", "channels_last": "off"}
-        tc = TrainConfig(data=data, out=str(path), model=model, v_dim=v_dim, steps=steps, seed=0,
-                         eval_every=steps, **{**compute, **dict(cfg.overrides())})  # fmt: skip
-        print(f"  training representation {name} on {data} ({steps} steps) -> {path}", flush=True)
-        train(tc, overwrite=True, progress=False)
+    compute = {"precision": "fp32", "channels_last": "off"}
+    tc = TrainConfig(data=data, out=str(path), model=model, v_dim=v_dim, steps=steps, seed=0,
+                     eval_every=steps, **{**compute, **dict(cfg.overrides())})  # fmt: skip
+    want = fingerprint(data, tc)
+    if (path / "model.safetensors").exists() and (path / "train_summary.json").exists():
+        check_fingerprint(path, want)
+        return str(path)
+    print(f"  training representation {name} on {data} ({steps} steps) -> {path}", flush=True)
+    train(tc, overwrite=True, progress=False)
+    ckpt.write_json(path / FINGERPRINT, want)
     return str(path)
 
 
