@@ -99,7 +99,7 @@ def import_args(src: Path, out: Path, *extra: str) -> list[str]:
 
 
 def test_a_v21_dataset_imports_with_its_frames_actions_and_episodes(tmp_path: Path) -> None:
-    from tpil.data.importers import square
+    from tpil.data.images import square
 
     src = write_v21(tmp_path / "v21")
     r = cli(*import_args(src, tmp_path / "in.h5"))

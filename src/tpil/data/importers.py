@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
+from tpil.data.images import square
 from tpil.data.summary import format_summary
 from tpil.errors import TpilError
 from tpil.outputs import Claim, disk_error, publish
@@ -81,19 +82,6 @@ class ImportConfig:
             raise TpilError(
                 "--fpv and --tpv name a LeRobot dataset's cameras: use them with `tpil import lerobot`"
             )
-
-
-def square(frame: np.ndarray, size: int) -> np.ndarray:
-    """Centre crop to the shorter side, then bicubic resize to ``size`` (a no-op on size x size frames)."""
-    h, w = frame.shape[:2]
-    s = min(h, w)
-    top, left = (h - s) // 2, (w - s) // 2
-    crop = np.ascontiguousarray(frame[top : top + s, left : left + s, :3])
-    if s == size:
-        return crop.astype(np.uint8)
-    from PIL import Image
-
-    return np.asarray(Image.fromarray(crop.astype(np.uint8)).resize((size, size), Image.Resampling.BICUBIC))
 
 
 def _read_image(path: Path) -> np.ndarray:
@@ -254,7 +242,7 @@ def run_import(cfg: ImportConfig) -> None:
 
 def run_export(cfg: ExportConfig) -> None:
     if cfg.format == "lerobot":
-        from tpil.data.lerobot import export_lerobot
+        from tpil.data.lerobot_export import export_lerobot
 
         n = export_lerobot(cfg.file, cfg.dest)
         print(f"wrote {n} frames into {cfg.dest} (LeRobot v3.0)")

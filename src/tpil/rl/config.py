@@ -211,27 +211,7 @@ class ImitateConfig:
         for name in ("seed", "threads", "learning_starts"):
             if getattr(self, name) < 0:
                 raise TpilError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(self, name)}")
-        object.__setattr__(self, "xi_quantile", check_quantile(self.xi_quantile, auto=True))
-        if self.xi_quantile == "auto" and self.stop_on_exploit:
-            raise TpilError(
-                "--xi-quantile auto restarts where --stop-on-exploit would stop: give one of them"
-            )
-        if self.reward in EPISODIC and self.algo != "ppo":
-            raise TpilError(f"--reward {self.reward} is known when the episode ends and is relabelled in "
-                            "PPO's rollouts; with --algo sac use progress or ordered")  # fmt: skip
-        if self.xi_quantile == "auto" and self.reward not in THRESHOLDED:
-            raise TpilError(f"--xi-quantile auto sets a gate; the {self.reward} reward has none (use it with "
-                            f"{', '.join(THRESHOLDED)})")  # fmt: skip
-        if self.xi_quantile == "auto" and self.xi_r is not None:
-            raise TpilError("--xi-quantile auto calibrates the gate itself: drop --xi-r")
-        if (self.xi_quantile == "auto" or self.stop_on_exploit) and self.check_episodes == 0:
-            raise TpilError("--xi-quantile auto and --stop-on-exploit need the reward check's returns: "
-                            "--check-episodes at least 2")  # fmt: skip
-        if self.window < 1:
-            raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
-                            f"{self.window}")  # fmt: skip
-        if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
-            raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
+        self._check_reward_and_gate()
         if self.demo not in ("tpv", "fpv"):
             raise TpilError(f"--demo must be tpv or fpv, got {self.demo!r}")
         if self.reward not in REWARDS:
@@ -253,6 +233,31 @@ class ImitateConfig:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
         if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
             raise TpilError(f"--ent-coef must be a number >= 0, got {self.ent_coef}")
+
+    def _check_reward_and_gate(self) -> None:
+        """The episodic rewards' learner, the auto gate and the exploit stop: the combinations that mean
+        nothing are refused."""
+        object.__setattr__(self, "xi_quantile", check_quantile(self.xi_quantile, auto=True))
+        if self.xi_quantile == "auto" and self.stop_on_exploit:
+            raise TpilError(
+                "--xi-quantile auto restarts where --stop-on-exploit would stop: give one of them"
+            )
+        if self.reward in EPISODIC and self.algo != "ppo":
+            raise TpilError(f"--reward {self.reward} is known when the episode ends and is relabelled in "
+                            "PPO's rollouts; with --algo sac use progress or ordered")  # fmt: skip
+        if self.xi_quantile == "auto" and self.reward not in THRESHOLDED:
+            raise TpilError(f"--xi-quantile auto sets a gate; the {self.reward} reward has none (use it with "
+                            f"{', '.join(THRESHOLDED)})")  # fmt: skip
+        if self.xi_quantile == "auto" and self.xi_r is not None:
+            raise TpilError("--xi-quantile auto calibrates the gate itself: drop --xi-r")
+        if (self.xi_quantile == "auto" or self.stop_on_exploit) and self.check_episodes == 0:
+            raise TpilError("--xi-quantile auto and --stop-on-exploit need the reward check's returns: "
+                            "--check-episodes at least 2")  # fmt: skip
+        if self.window < 1:
+            raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
+                            f"{self.window}")  # fmt: skip
+        if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
+            raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
 
 
 @dataclass(frozen=True)
