@@ -18,7 +18,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("tpil.envs",),
     ("tpil.data",),
     ("tpil.models", "tpil.losses", "tpil.metrics"),
-    ("tpil.evaluate", "tpil.probes"),
+    ("tpil.evaluate", "tpil.probes", "tpil.offpath"),
     ("tpil.train",),
     ("tpil.rl",),
     ("tpil.viz",),

@@ -85,6 +85,8 @@ class EvaluateConfig:
     :param split: test, train (to tell overfitting from not learning) or all (every trajectory: for a
         dataset recorded only for evaluation, such as one with unseen cameras).
     :param probes: also fit the linear probes and the permutation reconstructions (tpil.probes).
+    :param off_path: also replay the test experts with the hand displaced 1-8 cm and report how the codes
+        decay off the path and how often such frames pass the imitation gate (tpil.offpath; Panda).
     :param device: auto (CUDA when torch sees a GPU), cpu or cuda.
     :param out: folder for the results (default: each run's own folder): run ``R``'s result goes to
         ``OUT/NAME-OF-R/eval*.json``; for runs in a folder that is read-only to you."""
@@ -95,6 +97,7 @@ class EvaluateConfig:
     frames: int | None = None
     split: str = "test"
     probes: bool = True
+    off_path: bool = False
     device: str = "auto"
     out: str | None = None
 
@@ -132,6 +135,7 @@ def evaluate_run(
     probes: bool = False,
     device: str = "cpu",
     out: str | None = None,
+    off_path: bool = False,
 ) -> dict[str, Any]:
     """Evaluate a run on the test split of its dataset (or ``data``); writes ``eval.json`` in the run
     (``eval-first<frames>.json`` when restricted to the first ``frames`` steps; ``eval-train.json`` for the
@@ -161,6 +165,10 @@ def evaluate_run(
         from tpil.probes import probe_model
 
         result["probes"] = probe_model(model, store)
+    if off_path:
+        from tpil.offpath import off_path_probe
+
+        result["off_path"] = off_path_probe(model, path, embed_frames)
     result |= {"run": str(run), "data": str(path), "split": split, "model": config["model"]}
     target = result_path(run, data, split, frames, config)
     if out is not None:
@@ -211,6 +219,19 @@ def format_probes(rows: list[tuple[str, dict[str, Any]]]) -> str:
     return "\n".join(lines)
 
 
+def format_off_path(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    """The off-path probe of each run: decay (ideal -1) and false matches (ideal 0)."""
+    lines = [f"{'run':<34}{'decay':>8}{'false matches':>15}   best cosine at 1 / 2 / 4 / 8 cm"]
+    for name, r in rows:
+        p = r.get("off_path")
+        if p is None:
+            lines.append(f"{name:<34}  (no off-path probe for this env)")
+            continue
+        cos = " / ".join(f"{v:.2f}" for v in p["best_cosine_by_displacement"].values())
+        lines.append(f"{name:<34}{p['decay_spearman']:>8.3f}{p['false_match_rate']:>15.3f}   {cos}")
+    return "\n".join(lines)
+
+
 def run_evaluate(cfg: EvaluateConfig) -> None:
     """``tpil evaluate``: every run's alignment (and probes) as one table."""
     for run in cfg.runs:  # where the results go must take them, before any work
@@ -220,11 +241,26 @@ def run_evaluate(cfg: EvaluateConfig) -> None:
             raise TpilError(f"{where}: cannot write there (read-only, or not yours); choose a folder with "
                             "--out")  # fmt: skip
     rows = [
-        (run, evaluate_run(run, cfg.data, cfg.metric, cfg.frames, cfg.split, cfg.probes, cfg.device, cfg.out))
+        (
+            run,
+            evaluate_run(
+                run,
+                cfg.data,
+                cfg.metric,
+                cfg.frames,
+                cfg.split,
+                cfg.probes,
+                cfg.device,
+                cfg.out,
+                cfg.off_path,
+            ),
+        )  # fmt: skip
         for run in cfg.runs
     ]
     print(format_table(rows))
     if cfg.probes:
         print(format_probes(rows))
+    if cfg.off_path:
+        print(format_off_path(rows))
     print(f"{cfg.split} split: alignment = mean |i - nn(i)| / L over trajectories and TPV views "
           "(lower is better)")  # fmt: skip
