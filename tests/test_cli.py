@@ -75,6 +75,8 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
         str(tmp_path / "demo.h5"),
         "--runs",
         str(tmp_path / "runs"),
+        "--trajectories",
+        "5",
         "--steps",
         "2",
         "--ppo-steps",
@@ -87,7 +89,7 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr[-2000:]
     for needle in (
         "[demo 1/5]",
-        "reward check (progress, 2 episodes each)",
+        "reward check (ordered, 2 episodes each)",
         "expert success",
         "dual-ae-v8",
         "tcn-multi",
@@ -95,7 +97,8 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
         "ours (third-person",
     ):
         assert needle in r.stdout
-    assert (tmp_path / "runs" / "dual-ae-v8" / "imitate-tpv" / "imitate.json").exists()
+    assert (tmp_path / "runs" / "imitate-tpv" / "imitate.json").exists()
+    assert "training dual-ae-v8 for 2 steps" in r.stdout  # 5 trajectories: not the kept one's data
     report = tmp_path / "runs" / "report.html"
     assert f"report: {report}" in r.stdout and "success ours" in r.stdout
     page = report.read_text()

@@ -20,14 +20,14 @@ from tpil.reproduce.markdown import format_demos_table
 
 
 def _fake_run(folder: Path, slug: str, rep: str, ds: str, traj: str, success: float, last: float,
-              auc: float, steps: int = 100) -> None:  # fmt: skip
+              auc: float, steps: int = 100, reward: str = "ordered") -> None:  # fmt: skip
     out = folder / f"{slug}-{ds}-{traj}-s0"
     out.mkdir(parents=True)
     check = {"ordered": auc > 0.9, "auc_success": auc, "gap_expert_30": 10 * auc, "expert_path_spearman": auc}
     res: dict[str, Any] = {
         "steps": steps, "demo_traj": traj, "success_rate": success, "continuous_reward_mean": 50.0,
         "best_step": 40, "train_seconds": 1.0,
-        "config": {"run": f"results/demos/reps/{rep}-{ds}-50", "seed": 0},
+        "config": {"run": f"results/demos/reps/{rep}-{ds}-50", "seed": 0, "reward": reward},
         "selections": {"best": {"success_rate": success}, "last": {"success_rate": last},
                        "learned-return": {"success_rate": last}},
         "reward_check": check,
@@ -56,6 +56,9 @@ def test_the_table_by_hand(tmp_path: Path) -> None:
     _fake_run(
         folder, "ours-tpv", "ours", "a", "traj_0009", 1.0, 1.0, 1.0, steps=7
     )  # another budget: not counted
+    _fake_run(
+        folder, "ours-tpv", "ours", "b", "traj_0008", 1.0, 1.0, 1.0, reward="progress"
+    )  # nor another reward
     cfg = ReproduceConfig(table="demos", data="a.h5", demo_data=("b.h5",), out=str(tmp_path), demos=2,
                           imitation_steps=50, ppo_steps=100, seeds=(0,))  # fmt: skip
     s = summarise(cfg, 0.0)
@@ -156,7 +159,7 @@ def test_a_recipe_of_imitate_set_has_its_own_folder_and_shares_the_representatio
                           imitate_set=("algo=sac", "learning_starts=16", "batch_size=16", "policy_width=8"),
                           set=("k=4", "xi=2", "groups=1", "h_groups=1", "h_views=2", "width=4"))  # fmt: skip
     s = reproduce_demos(cfg)
-    assert s["recipe"]["algo"] == "sac" and s["recipe"]["reward"] == "progress"
+    assert s["recipe"]["algo"] == "sac" and s["recipe"]["reward"] == "ordered"
     tag = "demos-algo=sac,batch_size=16,learning_starts=16,policy_width=8"
     run = tmp_path / tag / "ours-tpv-tiny-traj_0002-s0"
     used = json.loads((run / "imitate.json").read_text())["config"]

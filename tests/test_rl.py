@@ -200,7 +200,10 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
                    "traj_0000 is in the train split", "traj_0002")  # fmt: skip
     assert_refused(cli("imitate", str(run), "--demo", "side"), "--demo")
     for bad, needle in (
-        (["--reward", "bogus"], "--reward must be one of paper, cosine, progress, ordered, goal, env"),
+        (
+            ["--reward", "bogus"],
+            "--reward must be one of paper, cosine, progress, ordered, ot, temporal-ot, goal, env",
+        ),
         (["--reward", "ordered", "--window", "0"], "--window must be at least 1"),
         (["--reward", "ordered", "--window", "99"], "--window must be in [1, "),
         (["--select", "oracle"], "--select must be one of best, last, learned-return"),
@@ -397,7 +400,15 @@ def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> N
     lines = r.stdout.splitlines()
     # every reward kind, the behaviours in their order, each with its learned return
     heads = [i for i, line in enumerate(lines) if line.startswith("reward ")]
-    assert [lines[i].split()[1] for i in heads] == ["paper", "cosine", "progress", "ordered", "goal"]
+    assert [lines[i].split()[1] for i in heads] == [
+        "paper",
+        "cosine",
+        "progress",
+        "ordered",
+        "ot",
+        "temporal-ot",
+        "goal",
+    ]
     order = [line.split()[0] for line in lines[heads[0] + 2 : heads[0] + 6]]
     assert order == ["expert", "expert,", "expert,", "random"]
     saved = json.loads((run / "reward-check-tpv" / "reward_check.json").read_text())

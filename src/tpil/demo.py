@@ -18,28 +18,42 @@ from tpil.rl.imitate import format_result, imitate
 from tpil.train import TrainConfig, train
 from tpil.viz.figures import FiguresConfig, make_figures
 
+KEPT = (
+    "results/demos/reps/ours-panda-1500"  # ours 8-d v, 1500 steps on 30 trajectories: kept in the repository
+)
+
 
 @dataclass(frozen=True)
 class DemoConfig:
     """``tpil demo``. :param out: where the demo dataset goes. :param runs: where the demo's runs go.
-    :param steps: representation training steps. :param ppo_steps: PPO steps.
+    :param trajectories: Panda trajectories to collect (30: the kept representation's dataset).
+    :param steps: training steps of each representation trained here. :param ppo_steps: PPO steps.
+    :param kept: a representation to use instead of training ours, when its fingerprint matches the
+        collected data and these steps ("" trains it here): the repository keeps the 1500-step one of
+        the demonstration sweep, which the demo's 10 minutes could not train.
     :param reward: imitation reward (default: tpil imitate's). :param policy_width: policy width (0: the
-    paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy.
+        paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy.
     :param check_episodes: episodes per behaviour of the reward check before PPO."""
 
     out: str = "data/demo-panda.h5"
     runs: str = "runs/demo"
+    trajectories: int = 30
     steps: int = 300
-    ppo_steps: int = 50_000
+    ppo_steps: int = 80_000
+    kept: str = KEPT
     reward: str | None = None
     policy_width: int | None = None
     episodes: int = 40
     check_episodes: int = 6
 
     def __post_init__(self) -> None:
-        for name in ("steps", "ppo_steps", "episodes"):
+        for name in ("trajectories", "steps", "ppo_steps", "episodes"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.trajectories < 5:
+            raise TpilError(
+                f"--trajectories must be at least 5 (a test split to imitate), got {self.trajectories}"
+            )
         if self.reward is not None and self.reward not in REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
         if self.check_episodes < 0 or self.check_episodes == 1:
@@ -48,31 +62,63 @@ class DemoConfig:
             raise TpilError(f"--policy-width must be 0 (the paper's) or more, got {self.policy_width}")
 
 
-def run_demo(args: DemoConfig) -> None:
-    """The whole pipeline on a small default, in a few minutes on 2 cores: collect Panda trajectories,
-    train the dual AE (8-d v), evaluate its alignment against multi-view TCN, imitate one third-person
-    demonstration with PPO, and compare with a random policy on the same episodes."""
-    data, runs = args.out, Path(args.runs)
-    print(f"[demo 1/5] collecting 10 Panda trajectories (1 FPV + 9 TPV, 64x64) into {data}")
-    summary = collect(CollectConfig(env="panda", trajectories=10, views=9, size=64, out=data, overwrite=True))
-    print(format_summary(summary))
-    rows = []
-    for name, model, v_dim in (("dual-ae-v8", "dual-ae", 8), ("tcn-multi", "tcn-multi", 0)):
+def kept_representation(kept: str, data: str) -> str | None:
+    """``kept`` when it holds a representation made from data collected as ``data`` was (its fingerprint's
+    collect settings and test trajectories), else None."""
+    from tpil.reproduce.demos import FINGERPRINT, fingerprint
+    from tpil.train import TrainConfig
+
+    f = Path(kept) / FINGERPRINT
+    if not kept or not f.exists() or not (Path(kept) / "model.safetensors").exists():
+        return None
+    have = ckpt.read_json(f)
+    return kept if fingerprint(data, TrainConfig(data=data, out=kept))["data"] == have["data"] else None
+
+
+def _representations(args: DemoConfig, data: str, runs: Path) -> tuple[str, list[tuple[str, dict[str, Any]]]]:
+    """Ours (the kept one when it fits, else trained here) and multi-view TCN (trained here), with their
+    test alignment."""
+    from tpil.evaluate import evaluate_run
+
+    rows: list[tuple[str, dict[str, Any]]] = []
+    ours = kept_representation(args.kept, data)
+    if ours is not None:
+        steps = ckpt.read_json(Path(ours) / "fingerprint.json")["train"]["steps"]
+        print(f"[demo 2/5] ours (dual-ae-v8): the kept representation {ours} ({steps} steps on this data)")
+        rows.append((f"dual-ae-v8 ({steps} steps, kept)", evaluate_run(ours, data, out=str(runs / "eval"))))
+    todo = [("dual-ae-v8", "dual-ae", 8)] if ours is None else []
+    todo.append(("tcn-multi", "tcn-multi", 0))
+    for name, model, v_dim in todo:
         print(f"[demo 2/5] training {name} for {args.steps} steps")
         cfg = TrainConfig(  # fp32 NCHW: the same numbers on any CPU; what imitation was measured on
             data=data, out=str(runs / name), model=model, v_dim=v_dim, steps=args.steps,
             eval_every=args.steps, precision="fp32", channels_last="off",
         )  # fmt: skip
-        rows.append((name, train(cfg, overwrite=True)))
+        rows.append((f"{name} ({args.steps} steps)", train(cfg, overwrite=True)))
+    return ours or str(runs / "dual-ae-v8"), rows
+
+
+def run_demo(args: DemoConfig) -> None:
+    """The whole pipeline on a small default, in under 10 minutes on 2 cores: collect Panda trajectories,
+    take the kept dual AE (8-d v) or train one, evaluate its alignment against multi-view TCN, imitate one
+    third-person demonstration with PPO, and compare with a random policy on the same episodes."""
+    data, runs = args.out, Path(args.runs)
+    print(f"[demo 1/5] collecting {args.trajectories} Panda trajectories (1 FPV + 9 TPV, 64x64) into {data}")
+    summary = collect(CollectConfig(env="panda", trajectories=args.trajectories, views=9, size=64, out=data,
+                                    overwrite=True))  # fmt: skip
+    print(format_summary(summary))
+    ours, rows = _representations(args, data, runs)
     print("[demo 3/5] test-split alignment error (lower is better)")
     print(format_table(rows))
     icfg = ImitateConfig(
-        run=str(runs / "dual-ae-v8"),
+        run=ours,
         demo="tpv",
+        data=data,
+        out=str(runs / "imitate-tpv"),
         reward=args.reward,
         policy_width=args.policy_width,
         steps=args.ppo_steps,
-        eval_every=max(args.ppo_steps // 2, 1),
+        eval_every=max(args.ppo_steps // 4, 1),
         eval_episodes=min(20, args.episodes),
         final_episodes=args.episodes,
         check_episodes=args.check_episodes,
@@ -86,22 +132,22 @@ def run_demo(args: DemoConfig) -> None:
     rand = evaluate_random(env_id, 64, episode_length(env_id), icfg.final_episodes, icfg.seed + 20_000, icfg)
     print(format_result("random policy", rand))
     width = f", {icfg.policy_width}-{icfg.policy_width} policy" if icfg.policy_width else ""
-    ours = f"ours (third-person, {icfg.reward}{width})"
-    print(format_result(ours, result))
-    report = _demo_report(runs, data, rows, [("random policy", rand), (ours, result)])
+    label = f"ours (third-person, {icfg.reward}{width})"
+    print(format_result(label, result))
+    report = _demo_report(runs, data, ours, rows, [("random policy", rand), (label, result)])
     print(f"done: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")
     print(f"report: {report} (alignment ours {rows[0][1]['alignment_error']:.3f} vs TCN "
-          f"{rows[1][1]['alignment_error']:.3f}; success ours {result['success_rate']:.2f} vs random "
+          f"{rows[-1][1]['alignment_error']:.3f}; success ours {result['success_rate']:.2f} vs random "
           f"{rand['success_rate']:.2f})")  # fmt: skip
 
 
-def _demo_report(runs: Path, data: str, rows: list[tuple[str, dict[str, Any]]],
+def _demo_report(runs: Path, data: str, ours: str, rows: list[tuple[str, dict[str, Any]]],
                  imitation: list[tuple[str, dict[str, Any]]]) -> str:  # fmt: skip
     """The demo's figures (t-SNE of both models, permutations, the replayed imitation episode) and its
     headline numbers in one HTML page, runs/demo/report.html."""
-    make_figures(FiguresConfig(str(runs / "dual-ae-v8"), str(runs / "figures" / "representation"),
-                               compare=str(runs / "tcn-multi")))  # fmt: skip
-    make_figures(FiguresConfig(str(runs / "dual-ae-v8" / "imitate-tpv"), str(runs / "figures" / "imitation")))
+    figures = str(runs / "figures" / "representation")
+    make_figures(FiguresConfig(ours, figures, compare=str(runs / "tcn-multi"), data=data))
+    make_figures(FiguresConfig(str(runs / "imitate-tpv"), str(runs / "figures" / "imitation")))
     headline = [[f"{name}: test alignment error", f"{r['alignment_error']:.4f}"] for name, r in rows]
     headline += [
         [f"{name}: success", f"{r['success_rate']:.2f} ({r['episodes']} episodes)"] for name, r in imitation

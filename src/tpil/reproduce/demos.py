@@ -180,8 +180,12 @@ def _key(row: Row, data: str, traj: str) -> str:
     return f"{row.slug}-{Path(data).stem}-{traj}"
 
 
-def _fingerprint(cfg: ReproduceConfig) -> dict[str, int]:
-    return {"ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed}
+def _fingerprint(cfg: ReproduceConfig) -> dict[str, Any]:
+    """What a run of the table is made with: the budgets, the seed and the reward (the default recipe's
+    reward changes between versions: a run of another reward is not this table's)."""
+    reward = dict(cfg.imitate_overrides()).get("reward", RECIPE["reward"])
+    return {"ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,
+            "reward": reward}  # fmt: skip
 
 
 def _from_folder(cfg: ReproduceConfig, folder: Path) -> dict[str, Any] | None:
@@ -197,7 +201,8 @@ def _from_folder(cfg: ReproduceConfig, folder: Path) -> dict[str, Any] | None:
         return None
     steps = int(rep.rsplit("-", 1)[1]) if rep.rsplit("-", 1)[-1].isdigit() else -1
     ds = rep.removeprefix(f"{row.rep}-").rsplit("-", 1)[0]
-    fp = {"ppo_steps": int(res.get("steps", -1)), "rep_steps": steps, "seed": int(res["config"]["seed"])}
+    fp = {"ppo_steps": int(res.get("steps", -1)), "rep_steps": steps, "seed": int(res["config"]["seed"]),
+          "reward": res["config"].get("reward")}  # fmt: skip
     return {**demo_record(res, ds, res["demo_traj"]), "slug": row.slug, "fingerprint": fp}
 
 
@@ -207,7 +212,12 @@ def book(cfg: ReproduceConfig) -> Ledger:
     def legacy() -> Records:
         try:
             old = json.loads((summary_path(cfg)).read_text())
-            fp = {"ppo_steps": old["ppo_steps"], "rep_steps": old["rep_steps"], "seed": old["seed"]}
+            fp = {
+                "ppo_steps": old["ppo_steps"],
+                "rep_steps": old["rep_steps"],
+                "seed": old["seed"],
+                "reward": old.get("recipe", {}).get("reward", "progress"),
+            }  # before 0.2: the progress reward
             return {f"{r['slug']}-{rec['data']}-{rec['traj']}": {int(old["seed"]): {
                         **rec, "slug": r["slug"], "row": f"{r['slug']}-{rec['data']}-{rec['traj']}",
                         "seed": int(old["seed"]), "fingerprint": fp}}

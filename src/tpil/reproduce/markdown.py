@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from tpil.rl.config import PRESETS
+
 
 def format_markdown(summary: dict[str, Any]) -> str:
     n = len(summary["seeds"])
@@ -81,7 +83,8 @@ def format_imitation_table(summary: dict[str, Any]) -> str:
 PRESET_NOTE = (
     "\nRows that name no reward and no policy run the paper's settings (`tpil imitate --preset paper`: the "
     "thresholded time-indexed reward, an MLP as wide as its input); the others name what they change. "
-    "`tpil imitate`'s default is the progress reward with a 64-64 policy."
+    f"`tpil imitate`'s default is the {PRESETS['default']['reward']} reward with a "
+    f"{PRESETS['default']['policy_width']}-{PRESETS['default']['policy_width']} policy."
 )
 
 

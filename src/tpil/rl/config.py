@@ -24,7 +24,7 @@ ALGOS = ("ppo", "sac")  # tpil.rl.algos
 # ``default`` is the best recipe measured (docs/imitation.md); ``paper`` the paper's (section IV-D: the
 # thresholded time-indexed reward, an MLP as wide as its input).
 PRESETS: dict[str, dict[str, object]] = {
-    "default": {"reward": "progress", "policy_width": 64},
+    "default": {"reward": "ordered", "policy_width": 64},
     "paper": {"reward": "paper", "policy_width": 0},
 }
 
