@@ -129,7 +129,15 @@ def demos_section(t: dict[str, Any]) -> str:
     cmd = (f"tpil reproduce --table demos --data DATA --demo-data OTHER --demos {t['demos_per_dataset']} "
            f"--imitation-steps {t['rep_steps']} --ppo-steps {t['ppo_steps']} "
            f"--seeds {t['seed']}")  # fmt: skip
-    return ("<h2>Imitation from many demonstrations (one PPO seed each, the default recipe)</h2>"
+    recipe = t.get("recipe") or {}
+    tag = ",".join(f"{k}={v}" for k, v in sorted(recipe.items()) if k not in ("policy_width",))
+    extra = [f"{k}={v}" for k, v in sorted(recipe.items())]
+    if extra:
+        cmd += "".join(f" --imitate-set {x}" for x in extra)
+    title = (
+        f"Imitation from many demonstrations (one PPO seed each; {html.escape(tag or 'the default recipe')})"
+    )
+    return (f"<h2>{title}</h2>"
             + _table(head, rows) + f"<p class=note>Command: <code>{html.escape(cmd)}</code></p>")  # fmt: skip
 
 
@@ -207,7 +215,7 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         and fig5 is None
         and not figures
         and not (res / "demo.json").exists()
-        and not (res / "demos.json").exists()
+        and not list(res.glob("demos*.json"))
     ):
         raise TpilError(
             f"{res}: holds no table*.json, fig5.json or figures/*.png; make them with `tpil reproduce --all "
@@ -234,9 +242,9 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         if name in tables:
             parts.append(imitation_section(tables[name]))
             sections.append(name)
-    if (res / "demos.json").exists():
-        parts.append(demos_section(json.loads((res / "demos.json").read_text())))
-        sections.append("demos")
+    for f in sorted(res.glob("demos*.json")):  # the default recipe's table and every --imitate-set one
+        parts.append(demos_section(json.loads(f.read_text())))
+        sections.append(f.stem)
     if fig5 is not None:
         png = (res / "fig5.png").read_bytes() if (res / "fig5.png").exists() else None
         parts.append(fig5_section(fig5, png))
