@@ -54,3 +54,7 @@ def main() -> None:
                 f"{len(pairs)} "
                 f"demonstrations (flagged {sum(x for x, _ in pairs)}, failed {sum(y for _, y in pairs)})"
             )
+
+
+if __name__ == "__main__":
+    main()
