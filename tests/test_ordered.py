@@ -224,3 +224,31 @@ def test_a_success_is_paid_as_staying_in_its_final_state_with_the_pointer_moving
     assert tight.absorbing(final, 5, -0.5, t=9, horizon=9, gamma=0.5) == 0.0  # the time limit: nothing
     progress = DemoReward("progress", DEMO, xi_r=TIGHT)
     assert progress.absorbing(final, 0, -0.5, t=5, horizon=9, gamma=0.5) == pytest.approx(0.5 * want)
+
+
+def test_per_frame_gates_judge_each_frame_by_its_own_gate() -> None:
+    """``--gate per-frame``: the nearest frame of the window passes by its own gate; the gates are the
+    quantile of held-out runs' best cosines to each frame."""
+    from tpil.rl.demo import calibrate_frame_gates
+
+    # 10 degrees off frame 1 (cosine 0.985): a tight gate there refuses it, a loose one takes it
+    gates = np.full(DEMO_FRAMES, TIGHT)
+    assert list(
+        DemoReward("ordered", DEMO, xi_r=0.0, frame_gates=gates).pointer_path(at([0.0, 30.0]))[1]
+    ) == [0]
+    gates[1] = LOOSE
+    assert list(
+        DemoReward("ordered", DEMO, xi_r=0.0, frame_gates=gates).pointer_path(at([0.0, 30.0]))[1]
+    ) == [1]
+
+    class Identity:
+        def fpv(self, frames: np.ndarray) -> np.ndarray:
+            return frames
+
+    # two held-out runs: one passes through frames 0 and 2 exactly, the other 20 degrees from each frame
+    runs = [at([0.0, 40.0]), at([10.0, 30.0, 50.0])]
+    demo = at([0.0, 20.0, 40.0])
+    got = calibrate_frame_gates(Identity(), demo, runs, 0.0)  # type: ignore[arg-type]
+    # best cosines: run 1: 1, cos 20, 1; run 2: cos 10, cos 10, cos 10; the minimum over runs
+    c10, c20 = np.cos(np.radians(10.0)), np.cos(np.radians(20.0))
+    np.testing.assert_allclose(got, [c10, c20, c10], rtol=1e-6)

@@ -206,6 +206,7 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
         ),
         (["--reward", "ordered", "--window", "0"], "--window must be at least 1"),
         (["--reward", "ordered", "--window", "99"], "--window must be in [1, "),
+        (["--gate", "local"], "--gate must be one of global, per-frame"),
         (["--select", "oracle"], "--select must be one of best, last, learned-return"),
         (["--preset", "fast"], "--preset must be one of default, paper"),
         (["--demo-view", "left"], "--demo-view must be a camera index (0, 1, ...) or all"),

@@ -15,6 +15,7 @@ LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "ot", "temporal-ot"
 EPISODIC = ("ot", "temporal-ot")  # rewards known when the episode ends (tpil.rl.sequence)
 THRESHOLDED = ("paper", "progress", "ordered")  # the rewards that use the calibrated xi_r
 AUTO_GATE = (0.2, 0.5, 0.8)  # --xi-quantile auto: the gates tried in turn (docs/imitation.md, "The gate")
+GATES = ("global", "per-frame")  # --gate of the ordered reward (docs/imitation.md, "The gate")
 ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation.md, "The ordered reward")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
@@ -102,6 +103,8 @@ class ImitateConfig:
         demonstrator at looking like the demonstration), keep what was evaluated, and say so.
     :param window: the ``ordered`` reward's window: how many demonstration frames past its pointer one step
         may reach (1 to the demonstration's length; 3 lets the agent go up to 3x the demonstrator's speed).
+    :param gate: the ``ordered`` reward's gate: ``global`` (``xi_r`` for every frame) or ``per-frame`` (frame
+        ``j``'s own: the ``--xi-quantile`` of the held-out experts' best cosines to it).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
         default: the preset's.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
@@ -151,6 +154,7 @@ class ImitateConfig:
     xi_quantile: float | str = 0.2
     stop_on_exploit: bool = False
     window: int = ORDERED_WINDOW
+    gate: str = "global"
     policy_width: int | None = None
     normalize: bool = True
     log_std_init: float = -1.0
@@ -256,6 +260,8 @@ class ImitateConfig:
         if self.window < 1:
             raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
                             f"{self.window}")  # fmt: skip
+        if self.gate not in GATES:
+            raise TpilError(f"--gate must be one of {', '.join(GATES)}, got {self.gate!r}")
         if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
             raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
 
@@ -274,6 +280,7 @@ class RewardCheckConfig:
     :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
     :param xi_quantile: the calibration's quantile.
     :param window: the ``ordered`` reward's window (demonstration frames its pointer may advance a step).
+    :param gate: the ``ordered`` reward's gate: ``global`` or ``per-frame``.
     :param episode_length: steps per episode (default: the env's).
     :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
@@ -294,6 +301,7 @@ class RewardCheckConfig:
     xi_r: float | None = None
     xi_quantile: float = 0.2
     window: int = ORDERED_WINDOW
+    gate: str = "global"
     episode_length: int | None = None
     terminate_on_success: bool = True
     gamma: float | None = None
@@ -319,6 +327,8 @@ class RewardCheckConfig:
         if self.window < 1:
             raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
                             f"{self.window}")  # fmt: skip
+        if self.gate not in GATES:
+            raise TpilError(f"--gate must be one of {', '.join(GATES)}, got {self.gate!r}")
         if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
             raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
         _check_gamma(self.gamma)

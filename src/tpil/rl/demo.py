@@ -13,7 +13,7 @@ from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, run_dataset
 from tpil.models import load, resolve_device
 from tpil.rl.config import THRESHOLDED, ImitateConfig
-from tpil.rl.reward import DemoReward, cosine, unit
+from tpil.rl.reward import DemoReward, cosine, cosine_matrix, unit
 
 
 class Encoders:
@@ -97,6 +97,16 @@ def calibrate_xi(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[np.ndarra
     return float(np.quantile(np.concatenate(cos), quantile))
 
 
+def calibrate_frame_gates(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[np.ndarray], quantile: float
+                          ) -> np.ndarray:  # fmt: skip
+    """One gate per demonstration frame ``j``: the ``quantile`` over held-out expert runs of each run's best
+    cosine to frame ``j`` (its frame that looks most like it, wherever it is in the run). Where the two
+    views look alike less (the wrist camera at the cube, say) the gate is lower, so an expert's path keeps
+    the ordered reward's pointer; where every expert looks alike it is higher."""
+    best = np.stack([cosine_matrix(enc.fpv(frames), demo_h).max(axis=0) for frames in held_out_fpv])
+    return np.asarray(np.quantile(best, quantile, axis=0), dtype=np.float64)
+
+
 def reward_of(
     cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any]
 ) -> tuple[DemoReward | None, float | None]:
@@ -108,5 +118,13 @@ def reward_of(
             assert cfg.xi_quantile != "auto", "imitate() resolves the auto gate to each quantile it tries"
             xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], float(cfg.xi_quantile))
     assert cfg.reward is not None  # the preset resolved it
-    reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r, cfg.window)
+    gates = frame_gates(cfg, enc, demo)
+    reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r, cfg.window, gates)
     return reward, xi_r
+
+
+def frame_gates(cfg: Any, enc: Encoders, demo: dict[str, Any]) -> np.ndarray | None:
+    """``--gate per-frame`` of the ordered reward: each demonstration frame's gate (None otherwise)."""
+    if cfg.reward != "ordered" or cfg.gate != "per-frame":
+        return None
+    return calibrate_frame_gates(enc, demo["h"], demo["held_out_fpv"], float(cfg.xi_quantile))

@@ -32,6 +32,7 @@ from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
+from tpil.rl.reward import DemoReward
 from tpil.rl.reward_check import reward_check, verdict
 
 __all__ = ["format_result", "imitate", "load_imitation"]
@@ -46,8 +47,8 @@ def _encoders_and_demo(cfg: ImitateConfig) -> tuple[Encoders, dict[str, Any]]:
     return enc, demo
 
 
-def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None, T: int, train_env: VecEnv
-                   ) -> dict[str, Any]:  # fmt: skip
+def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None, T: int, train_env: VecEnv,
+                   reward: DemoReward | None = None) -> dict[str, Any]:  # fmt: skip
     """``reward_config.json``: everything needed to rebuild the reward and the policy without the data."""
     return {
         "run": str(Path(cfg.run).resolve()),
@@ -59,6 +60,8 @@ def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None,
         "xi_quantile": cfg.xi_quantile if cfg.reward in THRESHOLDED and cfg.xi_r is None else None,
         "reward": cfg.reward,
         "window": cfg.window,
+        "gate": cfg.gate,
+        "frame_gates": None if reward is None or reward.frame_gates is None else reward.frame_gates.tolist(),
         "obs": cfg.obs,
         "episode_length": T,
         "demo_length": len(demo["h"]),
@@ -78,7 +81,7 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
         return None
     rc = RewardCheckConfig(
         run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, reward=cfg.reward,
-        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window,
+        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window, gate=cfg.gate,
         episode_length=cfg.episode_length, terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma,
         device=cfg.device,
     )  # fmt: skip
@@ -155,7 +158,9 @@ def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: s
             last_try = n == len(quantiles) - 1
             stop_above = exploit_bound(check) if cfg.stop_on_exploit or not last_try else None
             train_env, eval_env = build_envs(qcfg, enc, demo, reward, T)
-            ckpt.write_json(out / "reward_config.json", _reward_config(qcfg, demo, xi_r, T, train_env))
+            ckpt.write_json(
+                out / "reward_config.json", _reward_config(qcfg, demo, xi_r, T, train_env, reward)
+            )
             result, policy = train_policy(qcfg, train_env, eval_env, out, progress, stop_above, last_try)
             attempts.append({"xi_quantile": q, "xi_r": xi_r, "stopped": result["stopped"],
                              "train_seconds": result["train_seconds"]})  # fmt: skip

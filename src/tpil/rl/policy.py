@@ -71,14 +71,13 @@ class ImitationPolicy:
         cfg = ImitateConfig(**ckpt.read_json(out / "imitate.json")["config"])
         demo_h = load_file(str(out / "demo.safetensors"))["demo_h"].numpy()
         kind = self.reward_config["reward"]
+        gates = self.reward_config.get("frame_gates")
+        window = int(self.reward_config.get("window", ORDERED_WINDOW))
         self.reward = (
             None
             if kind == "env"
             else DemoReward(
-                kind,
-                demo_h,
-                self.reward_config["xi_r"],
-                int(self.reward_config.get("window", ORDERED_WINDOW)),
+                kind, demo_h, self.reward_config["xi_r"], window, None if gates is None else np.asarray(gates)
             )
         )
         tensors = load_file(str(out / "policy.safetensors"))

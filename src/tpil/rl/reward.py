@@ -75,10 +75,17 @@ class DemoReward:
     :param demo_h: (T, D) the demonstration's state codes.
     :param xi_r: the threshold of ``paper`` and the gate of ``progress`` and ``ordered`` (required for them).
     :param window: ``ordered``: how many demonstration frames past the pointer a step may reach (1 to T).
+    :param frame_gates: ``ordered``: one gate per demonstration frame (T,) instead of ``xi_r`` for all
+        (``--gate per-frame``, :func:`tpil.rl.demo.calibrate_frame_gates`).
     """
 
     def __init__(
-        self, kind: str, demo_h: np.ndarray, xi_r: float | None = None, window: int = ORDERED_WINDOW
+        self,
+        kind: str,
+        demo_h: np.ndarray,
+        xi_r: float | None = None,
+        window: int = ORDERED_WINDOW,
+        frame_gates: np.ndarray | None = None,
     ) -> None:
         if kind not in LEARNED_REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {kind!r}")
@@ -93,6 +100,11 @@ class DemoReward:
             raise TpilError(f"--window must be in [1, {len(self.demo_h)}] (the demonstration's length) for "
                             f"the ordered reward, got {window}")  # fmt: skip
         self.window = int(window)
+        self.frame_gates = None if frame_gates is None else np.asarray(frame_gates, dtype=np.float64)
+        if self.frame_gates is not None and self.frame_gates.shape != (len(self.demo_h),):
+            raise ValueError(
+                f"frame_gates must have one gate per demonstration frame, got {self.frame_gates.shape}"
+            )
         self.goal = unit(self.demo_h[-GOAL_FRAMES:]).mean(axis=0)
         self.goal_scale = max(float(np.linalg.norm(unit(self.demo_h[:1])[0] - self.goal)), 1e-6)
 
@@ -121,7 +133,8 @@ class DemoReward:
         window = (j >= pointer[:, None]) & (j <= np.minimum(pointer + self.window, last)[:, None])
         masked = np.where(window, sims, -np.inf)
         nearest = masked.argmax(axis=1)
-        on = masked[np.arange(len(h)), nearest] >= self.xi_r
+        gate = self.xi_r if self.frame_gates is None else self.frame_gates[nearest]
+        on = masked[np.arange(len(h)), nearest] >= gate
         new = np.where(on, nearest, pointer)
         rewards = np.where(on, new / last - 1.0, -1.0)
         return rewards.astype(np.float32), new.astype(np.int64)

@@ -20,7 +20,7 @@ from tpil import checkpoint as ckpt
 from tpil.envs import make, make_expert, make_off_path
 from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
-from tpil.rl.demo import Encoders, calibrate_xi, load_demo
+from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
 from tpil.rl.reward import DemoReward
 
@@ -112,7 +112,9 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     xi_r = cfg.xi_r
     if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
-    rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None, cfg.window) for k in cfg.kinds}
+    gates = frame_gates(replace(cfg, reward="ordered"), enc, demo)
+    rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None, cfg.window,
+                             gates if k == "ordered" else None) for k in cfg.kinds}  # fmt: skip
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
     env = make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
     try:
