@@ -553,9 +553,21 @@ def test_imitate_with_sac_saves_an_actor_that_acts_as_its_weights_say(
     run = tmp_path / "rep"
     tiny = {"steps": 2, "k": 4, "xi": 2, "groups": 2, "h_groups": 2, "h_views": 2, "width": 4}
     train(TrainConfig(data=str(tiny_dataset), out=str(run), **tiny), progress=False)
-    cfg = ImitateConfig(run=str(run), algo="sac", steps=192, learning_starts=64, n_envs=2, vec="dummy",
-                        eval_every=96, eval_episodes=2, final_episodes=2, batch_size=32, policy_width=8,
-                        check_episodes=0)  # fmt: skip
+    cfg = ImitateConfig(
+        run=str(run),
+        algo="sac",
+        steps=192,
+        learning_starts=64,
+        n_envs=2,
+        vec="dummy",
+        eval_every=96,
+        eval_episodes=2,
+        final_episodes=2,
+        batch_size=32,
+        policy_width=8,
+        check_episodes=0,
+        reward="progress",
+    )  # fmt: skip  (h alone: no pointer entry)
     r = imitate(cfg, progress=False)
     out = run / "imitate-tpv"
     assert r["config"]["algo"] == "sac" and [h["step"] for h in r["history"]] == [96, 192, 192]
