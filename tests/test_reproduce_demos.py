@@ -204,3 +204,23 @@ def test_a_kept_representation_is_reused_checked_and_its_data_collected_again(tm
         TpilError, match=r"made from other data than this table asks \(data seed: 3 there, 4 here\)"
     ):
         representation(cfg2, "ours", str(other))
+
+
+def test_the_demo_takes_a_kept_representation_only_for_the_data_it_was_made_from(tmp_path: Path) -> None:
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.demo import kept_representation
+    from tpil.reproduce.demos import FINGERPRINT, fingerprint
+    from tpil.train import TrainConfig
+
+    how = dict(trajectories=5, views=2, size=32, workers=1, env_kwargs={"max_steps": 8})
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    collect(CollectConfig(out=str(a), seed=0, **how), progress=False)  # type: ignore[arg-type]
+    collect(CollectConfig(out=str(b), seed=1, **how), progress=False)  # type: ignore[arg-type]
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "model.safetensors").write_bytes(b"")
+    assert kept_representation(str(kept), str(a)) is None  # no fingerprint: not taken
+    ckpt.write_json(kept / FINGERPRINT, fingerprint(str(a), TrainConfig(data=str(a), out=str(kept))))
+    assert kept_representation(str(kept), str(a)) == str(kept)
+    assert kept_representation(str(kept), str(b)) is None  # collected with another seed
+    assert kept_representation("", str(a)) is None

@@ -136,7 +136,7 @@ def imitate(
     enc, demo = _encoders_and_demo(cfg)
     cfg = replace(cfg, gamma=env_gamma(demo["env_id"], cfg.gamma))  # the env's discount unless given
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
-    inputs = [cfg.run, run_dataset(cfg.run, enc.config)]
+    inputs = [cfg.run, cfg.data or run_dataset(cfg.run, enc.config)]  # the data the demonstration comes from
     check_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json")
     with Claim(out_arg):  # a second writer of the output is refused now, not after this one's PPO
         return _imitate(cfg, enc, demo, out_arg, inputs, overwrite, progress)
