@@ -184,9 +184,17 @@ def result_path(run: str | Path, data: str | None, split: str = "test", frames: 
     the dataset's name added when it is not the run's own (unseen cameras never overwrite the own eval)."""
     config = config if config is not None else ckpt.read_config(run)
     name = "eval" + ("" if split == "test" else f"-{split}") + ("" if frames is None else f"-first{frames}")
-    if data is not None and Path(data).resolve() != Path(run_dataset(run, config)).resolve():
+    if data is not None and not _same_file(data, run, config):
         name += f"-{Path(data).stem}"
     return Path(run) / f"{name}.json"
+
+
+def _same_file(data: str, run: str | Path, config: dict[str, Any]) -> bool:
+    """Whether ``data`` is the run's own dataset (False where that one is not on this machine)."""
+    try:
+        return Path(data).resolve() == Path(run_dataset(run, config)).resolve()
+    except TpilError:
+        return False
 
 
 def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
