@@ -32,6 +32,7 @@ def main(paths: list[str]) -> None:
             ex = (r.get("reward_exploit") or {}).get("suspected")
             cells.append(f"{r['success_rate']:.2f} / {r['selections']['last']:.2f}{' (yes)' if ex else ''}")
         print(f"| {data} {traj} | " + " | ".join(cells) + " |")
+    print()
     for name, t in tables.items():
         s = [r["success_rate"] for r in t.values()]
         half = sum(x >= 0.5 for x in s)

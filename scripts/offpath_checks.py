@@ -41,6 +41,7 @@ def main() -> None:
             mine = verdicts.setdefault((data, s["demo_traj"]), {})
             mine |= {k: bool(r["exploitable"]), k + "+expert": above}
         print(f"| {data} {s['demo_traj']} | " + " | ".join(cells) + " |")
+    print()
     for item in a.tables:
         reward, _, path = item.partition("=")
         t = json.loads(Path(path).read_text())
