@@ -209,4 +209,4 @@ def run_imitate(cfg: ImitateConfig) -> None:
     if ex and ex["suspected"]:
         print(f"warning: PPO's learned return reached {ex['policy_return']:.1f}, far above the expert's "
               f"{ex['expert_return']:.1f}: it likely exploits the reward rather than doing the task; try "
-              "a higher gate (--xi-quantile 0.5) or another demonstration")  # fmt: skip
+              "--xi-quantile auto (a stricter gate each time), or another demonstration")  # fmt: skip
