@@ -68,7 +68,8 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
          "chunk_frames": 0, "expert_noise": 1.5},
         {"after_success": "any value: negative keeps the whole episode, None the env's default"},
     ),
-    DemoConfig: ({}, {"steps": 0, "ppo_steps": 0, "policy_width": -1, "episodes": 0, "check_episodes": 1},
+    DemoConfig: ({}, {"steps": 0, "ppo_steps": 0, "policy_width": -1, "episodes": 0, "check_episodes": 1,
+                      "trajectories": 4},
                  {}),
     ExportVideoConfig: (
         {"file": "d.h5", "traj": "traj_0000"},

@@ -23,7 +23,7 @@ import os
 import shutil
 import socket
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -320,3 +320,22 @@ def _link_or_move(tmp: Path, final: Path) -> None:
         os.rename(tmp, final)
         return
     tmp.unlink()
+
+
+def export_folder(dest: str | os.PathLike[str], write: Callable[[Path], int]) -> int:
+    """An export into the new folder ``dest`` (refused when it holds anything): ``write(tmp)`` fills a
+    temporary sibling, which is then published under its name and never onto a folder made meanwhile;
+    a full disk is one line naming DEST. Returns what ``write`` returns."""
+    out = Path(dest)
+    if out.exists() and any(out.iterdir()):
+        raise TpilError(f"{out}: exists and is not empty; export into a new folder")
+    with Claim(out, "DEST"):
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+        try:
+            n = write(tmp)
+            publish(tmp, out, overwrite=False, flag="DEST")
+        except OSError as e:
+            raise disk_error(e, out, "DEST") from None
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return n

@@ -16,9 +16,7 @@ training, evaluation and figures work on it; imitation needs an env and says so.
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +27,7 @@ from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
 from tpil.data.images import square
 from tpil.data.summary import format_summary
 from tpil.errors import TpilError
-from tpil.outputs import Claim, disk_error, publish
+from tpil.outputs import export_folder
 
 IMPORT_ENV = "import"
 FORMATS = ("ftpv", "videos", "lerobot")
@@ -182,19 +180,7 @@ def import_dataset(cfg: ImportConfig) -> dict[str, Any]:
 
 def export_ftpv(file: str, dest: str) -> int:
     """Write a dataset back into the ftpv folder layout (PNG frames, lossless); returns the frames written."""
-    out = Path(dest)
-    if out.exists() and any(out.iterdir()):
-        raise TpilError(f"{out}: exists and is not empty; export into a new folder")
-    with Claim(out, "DEST"):
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-        try:
-            n = _write_ftpv(file, tmp)
-            publish(tmp, out, overwrite=False, flag="DEST")  # never onto a folder made meanwhile
-        except OSError as e:
-            raise disk_error(e, out, "DEST") from None
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return n
+    return export_folder(dest, lambda tmp: _write_ftpv(file, tmp))
 
 
 def _write_ftpv(file: str, out: Path) -> int:

@@ -12,16 +12,13 @@ reads back. The FPV camera is ``observation.images.fpv``, the rig's TPV cameras
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from tpil.data.dataset import open_dataset
-from tpil.errors import TpilError
-from tpil.outputs import Claim, disk_error, publish
+from tpil.outputs import export_folder
 
 FPV_KEY = "observation.images.fpv"
 CHUNKS_SIZE = 1000
@@ -82,19 +79,7 @@ def _stats(x: np.ndarray, image: bool = False) -> dict[str, Any]:
 
 def export_lerobot(file: str, dest: str) -> int:
     """A tpil dataset as a LeRobot v3.0 dataset in the new folder ``dest``; returns the frames written."""
-    out = Path(dest)
-    if out.exists() and any(out.iterdir()):
-        raise TpilError(f"{out}: exists and is not empty; export into a new folder")
-    with Claim(out, "DEST"):
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-        try:
-            n = _write_v30(file, tmp)
-            publish(tmp, out, overwrite=False, flag="DEST")
-        except OSError as e:
-            raise disk_error(e, out, "DEST") from None
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return n
+    return export_folder(dest, lambda tmp: _write_v30(file, tmp))
 
 
 class _Episodes:

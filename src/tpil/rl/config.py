@@ -66,6 +66,18 @@ def check_quantile(q: object, auto: bool = False) -> float | str:
     return value
 
 
+def _check_gate_fields(window: int, gate: str, xi_r: float | None) -> None:
+    """``--window``, ``--gate`` and ``--xi-r``, shared by imitate and reward-check."""
+    if window < 1:
+        raise TpilError(
+            f"--window must be at least 1 (demonstration frames a step may advance), got {window}"
+        )
+    if gate not in GATES:
+        raise TpilError(f"--gate must be one of {', '.join(GATES)}, got {gate!r}")
+    if xi_r is not None and not (math.isfinite(xi_r) and -1.0 <= xi_r <= 1.0):
+        raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {xi_r}")
+
+
 def _check_gamma(gamma: float | None) -> None:
     if gamma is not None and not (math.isfinite(gamma) and 0 < gamma <= 1):
         raise TpilError(f"--gamma is out of range: {gamma} (a discount in (0, 1])")
@@ -257,13 +269,7 @@ class ImitateConfig:
         if (self.xi_quantile == "auto" or self.stop_on_exploit) and self.check_episodes == 0:
             raise TpilError("--xi-quantile auto and --stop-on-exploit need the reward check's returns: "
                             "--check-episodes at least 2")  # fmt: skip
-        if self.window < 1:
-            raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
-                            f"{self.window}")  # fmt: skip
-        if self.gate not in GATES:
-            raise TpilError(f"--gate must be one of {', '.join(GATES)}, got {self.gate!r}")
-        if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
-            raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
+        _check_gate_fields(self.window, self.gate, self.xi_r)
 
 
 @dataclass(frozen=True)
@@ -324,13 +330,7 @@ class RewardCheckConfig:
         object.__setattr__(self, "demo_view", check_demo_view(self.demo_view))
         if not 0.0 <= self.xi_quantile <= 1.0:
             raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
-        if self.window < 1:
-            raise TpilError(f"--window must be at least 1 (demonstration frames a step may advance), got "
-                            f"{self.window}")  # fmt: skip
-        if self.gate not in GATES:
-            raise TpilError(f"--gate must be one of {', '.join(GATES)}, got {self.gate!r}")
-        if self.xi_r is not None and not (math.isfinite(self.xi_r) and -1.0 <= self.xi_r <= 1.0):
-            raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {self.xi_r}")
+        _check_gate_fields(self.window, self.gate, self.xi_r)
         _check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
