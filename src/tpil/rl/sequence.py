@@ -43,14 +43,18 @@ def band_mask(n: int, m: int, band: float = BAND) -> np.ndarray:
 
 
 def transport_plan(cost: np.ndarray, mask: np.ndarray | None = None, reg: float = REG) -> np.ndarray:
-    """Entropic OT plan with uniform weights (POT's log-domain Sinkhorn, stable at small ``reg``);
+    """Entropic OT plan with uniform weights (POT's Sinkhorn);
     ``mask`` False pairs cost :data:`FORBIDDEN`."""
     import ot
 
     n, m = cost.shape
     c = cost if mask is None else np.where(mask, cost, FORBIDDEN)
     a, b = np.full(n, 1.0 / n), np.full(m, 1.0 / m)
-    return np.asarray(ot.sinkhorn(a, b, c, reg, method="sinkhorn_log", numItermax=2000, stopThr=1e-9))
+    # plain Sinkhorn: costs in [0, 2] at reg 0.05 keep exp(-C / reg) above 1e-18, so the log domain (30-90x
+    # slower: 90-370 ms for a 40 x 28 episode, which made a temporal-ot PPO run crawl) is not needed;
+    # FORBIDDEN pairs underflow to an exact 0, the mask. Stopped at 1e-7: plans within 1e-6 of the log
+    # domain's at 1e-12 (4-12 ms)
+    return np.asarray(ot.sinkhorn(a, b, c, reg, method="sinkhorn", numItermax=2000, stopThr=1e-7))
 
 
 def ot_rewards(h: np.ndarray, demo_h: np.ndarray, kind: str = "ot", reg: float = REG) -> np.ndarray:
