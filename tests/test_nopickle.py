@@ -73,7 +73,9 @@ def test_no_command_loads_a_planted_pickle(planted: tuple[Path, Path, Path], tmp
     assert cli("evaluate", run, "--no-probes").code == 0
     assert cli("figures", run, "--out", tmp_path / "f-run").code == 0
     assert cli("figures", im, "--out", tmp_path / "f-im").code == 0
-    assert load_imitation(im).act(__import__("numpy").zeros((1, 16), "float32")).shape[0] == 1
+    pol = load_imitation(im)
+    dim = pol.reward_config["policy"]["obs_dim"]  # h, and the ordered reward's pointer
+    assert dim == 17 and pol.act(__import__("numpy").zeros((1, dim), "float32")).shape[0] == 1
     assert (tmp_path / "f-im" / "imitation.png").exists() and (tmp_path / "f-run" / "tsne.png").exists()
     assert not sentinel.exists()
 

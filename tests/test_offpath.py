@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tpil.offpath import DISPLACEMENTS_CM, _rollout, displaced_expert, time_indexed_gate
 
@@ -35,6 +36,7 @@ def test_an_undisplaced_replay_is_the_datasets_own_episode(tiny_dataset: Path) -
         env.close()
 
 
+@pytest.mark.slow
 def test_evaluate_off_path_reports_decay_and_false_matches(tmp_path: Path) -> None:
     import json
 

@@ -172,6 +172,7 @@ def test_a_recipe_of_imitate_set_has_its_own_folder_and_shares_the_representatio
     assert not (tmp_path / "demos.json").exists()  # the default recipe's table is untouched
 
 
+@pytest.mark.slow
 def test_a_kept_representation_is_reused_checked_and_its_data_collected_again(tmp_path: Path) -> None:
     """A representation in the results folder is used as it is when its fingerprint matches; a dataset
     it was not made from is refused in one line; a missing dataset is collected as the fingerprint says,

@@ -162,8 +162,7 @@ def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: s
                 out / "reward_config.json", _reward_config(qcfg, demo, xi_r, T, train_env, reward)
             )
             result, policy = train_policy(qcfg, train_env, eval_env, out, progress, stop_above, last_try)
-            attempts.append({"xi_quantile": q, "xi_r": xi_r, "stopped": result["stopped"],
-                             "train_seconds": result["train_seconds"]})  # fmt: skip
+            attempts.append({"xi_quantile": q, "xi_r": xi_r, "stopped": result["stopped"]})
             if policy is not None:
                 break
             s = result["stopped"]
