@@ -12,6 +12,20 @@ from tpil.envs._quiet import pybullet as p
 
 Vec3 = tuple[float, float, float]
 RGBA = tuple[float, float, float, float]
+_CORNER = np.array(list(np.ndindex(2, 2, 2)))  # (8, 3): which of (lo, hi) each corner of a box takes per axis
+_AXIS = np.arange(3)
+
+
+class CachedClient(bullet_client.BulletClient):  # type: ignore[misc]
+    """``BulletClient`` that binds each PyBullet function to its client once, not on every call: the stock
+    ``__getattr__`` runs ``inspect.isbuiltin`` and builds a ``functools.partial`` per call, about 5 us, and an
+    env step makes some 35 calls (measured: 3% of a Panda step)."""
+
+    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        attribute = super().__getattr__(name)
+        if name != "disconnect":
+            object.__setattr__(self, name, attribute)  # found in __dict__ from now on
+        return attribute
 
 
 class Sim:
@@ -23,7 +37,7 @@ class Sim:
 
     def __init__(self, timestep: float = 1.0 / 240.0, substeps: int = 10) -> None:
         with c_stdout_silenced():
-            self.client = bullet_client.BulletClient(connection_mode=p.DIRECT)
+            self.client = CachedClient(connection_mode=p.DIRECT)
         self.timestep = timestep
         self.substeps = substeps
         self.reset()
@@ -84,11 +98,10 @@ class Sim:
         """Hide the cullable links outside this camera's frustum, show the others (only changes are sent)."""
         clip = np.asarray(projection, dtype=np.float64).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
         keys = list(self.cullable)
-        boxes = np.array([self.client.getAABB(body, link) for body, link in keys])  # (K, 2, 3): lo, hi
-        corners = np.ones((len(keys), 8, 4))
-        for i, pick in enumerate(np.ndindex(2, 2, 2)):
-            corners[:, i, :3] = boxes[:, pick, [0, 1, 2]]
-        c = corners @ clip.T  # (K, 8, 4) clip coordinates: inside the frustum iff -w <= x, y, z <= w
+        aabb = self.client.getAABB
+        boxes = np.array([aabb(body, link) for body, link in keys])  # (K, 2, 3): lo, hi
+        corners = boxes[:, _CORNER, _AXIS]  # (K, 8, 3)
+        c = corners @ clip[:, :3].T + clip[:, 3]  # (K, 8, 4) clip coordinates: inside iff -w <= x, y, z <= w
         xyz, w = c[..., :3], c[..., 3:]
         out = ((xyz < -w).all(axis=1) | (xyz > w).all(axis=1)).any(axis=1)  # all 8 beyond one of 6 planes
         hide = {key for key, o in zip(keys, out, strict=True) if o}

@@ -113,6 +113,10 @@ class ImitateConfig:
     :param stop_on_exploit: stop at the first evaluation whose learned return passes the exploit bound (the
         expert's return in the reward check plus half its gap to random's: the agent beats the
         demonstrator at looking like the demonstration), keep what was evaluated, and say so.
+    :param stop_on_plateau: K > 0: stop once K evaluations in a row have not raised the learned return by
+        more than 2% of the reward check's expert-to-random gap; 0 (default, and in ``--preset paper``):
+        never. Off by default because on the ordered sweep no K saved more than 0.4 of one run of ten
+        without stopping a run that later succeeded (BENCHMARKS.md): learning takes off at 40-60k steps.
     :param window: the ``ordered`` reward's window: how many demonstration frames past its pointer one step
         may reach (1 to the demonstration's length; 3 lets the agent go up to 3x the demonstrator's speed).
     :param gate: the ``ordered`` reward's gate: ``global`` (``xi_r`` for every frame) or ``per-frame`` (frame
@@ -125,6 +129,9 @@ class ImitateConfig:
         row). A learned reward then pays the terminal step as if the agent stayed there until the episode's
         end (see EmbeddingReward's absorbing), so finishing early is never worth less than lingering.
     :param n_envs: parallel environments. :param vec: ``subproc`` or ``dummy``.
+    :param encode: where the training env's frames are encoded: ``workers`` (each ``SubprocVecEnv`` worker
+        encodes its own and sends the code), ``main`` (the main process encodes every step's frames in one
+        batch) or ``auto`` (workers on the CPU, main on a GPU).
     :param eval_every: env steps between evaluations of true success (keeps the best model).
     :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.
     :param select: which policy is kept: ``best`` (the best evaluation by true success, the paper's
@@ -165,6 +172,7 @@ class ImitateConfig:
     xi_r: float | None = None
     xi_quantile: float | str = 0.2
     stop_on_exploit: bool = False
+    stop_on_plateau: int = 0
     window: int = ORDERED_WINDOW
     gate: str = "global"
     policy_width: int | None = None
@@ -173,6 +181,7 @@ class ImitateConfig:
     terminate_on_success: bool = True
     n_envs: int = 8
     vec: str = "subproc"
+    encode: str = "auto"
     eval_every: int = 10_000
     eval_episodes: int = 20
     final_episodes: int = 100
@@ -242,11 +251,16 @@ class ImitateConfig:
             raise TpilError(f"--log-std-init must be a number, got {self.log_std_init}")
         if self.vec not in ("subproc", "dummy"):
             raise TpilError(f"--vec must be subproc or dummy, got {self.vec!r}")
+        if self.encode not in ("auto", "workers", "main"):
+            raise TpilError(f"--encode must be auto, workers or main, got {self.encode!r}")
         if not (math.isfinite(self.learning_rate) and 0 < self.learning_rate <= 10):
             raise TpilError(f"--learning-rate is out of range: {self.learning_rate}")
         _check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
+        if self.stop_on_plateau < 0:
+            raise TpilError(f"--stop-on-plateau must be 0 (never) or a number of evaluations, got "
+                            f"{self.stop_on_plateau}")  # fmt: skip
         if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
             raise TpilError(f"--ent-coef must be a number >= 0, got {self.ent_coef}")
 
@@ -285,6 +299,10 @@ class RewardCheckConfig:
         0..29, so the default 10000 gives new object positions and layouts).
     :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
     :param xi_quantile: the calibration's quantile.
+    :param stop_on_plateau: K > 0: stop once K evaluations in a row have not raised the learned return by
+        more than 2% of the reward check's expert-to-random gap; 0 (default, and in ``--preset paper``):
+        never. Off by default because on the ordered sweep no K saved more than 0.4 of one run of ten
+        without stopping a run that later succeeded (BENCHMARKS.md): learning takes off at 40-60k steps.
     :param window: the ``ordered`` reward's window (demonstration frames its pointer may advance a step).
     :param gate: the ``ordered`` reward's gate: ``global`` or ``per-frame``.
     :param episode_length: steps per episode (default: the env's).

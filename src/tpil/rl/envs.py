@@ -4,16 +4,19 @@ rollouts that measure a policy's true success."""
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
 from tpil.envs import adapter_of, default_max_steps, register
 from tpil.errors import TpilError
+from tpil.models import resolve_device
 from tpil.rl.config import EPISODIC, ImitateConfig
 from tpil.rl.demo import Encoders
 from tpil.rl.reward import DemoReward, EmbeddingReward
@@ -28,8 +31,27 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
     return default_max_steps(env_id)
 
 
-def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any]) -> Any:
-    """A worker's env factory (an adapted env's adapter travels with it, registered in the worker)."""
+class EncodedFrames(gym.ObservationWrapper):  # type: ignore[type-arg]
+    """The frozen FPV encoder inside a ``SubprocVecEnv`` worker: the worker sends the frame's state code
+    ``h`` (D floats) instead of the frame, and the encoders of all workers run side by side instead of in
+    the main process between steps (``--encode workers``). One torch thread a worker, inference mode; the
+    codes equal the main process's batched ones to float rounding (tested to 1e-5)."""
+
+    def __init__(self, env: gym.Env, run: str) -> None:  # type: ignore[type-arg]
+        super().__init__(env)
+        torch.set_num_threads(1)
+        self.encoders = Encoders(run)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.encoders.h_dim,), dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return self.encoders.fpv(np.asarray(observation)[None])[0]
+
+
+def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any],
+            encoder_run: str | None = None) -> Any:  # fmt: skip
+    """A worker's env factory (an adapted env's adapter travels with it, registered in the worker);
+    ``encoder_run``: wrap it in :class:`EncodedFrames` with that run's FPV encoder."""
     adapter = adapter_of(env_id)
 
     def make() -> Any:
@@ -40,22 +62,47 @@ def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str,
         if adapter is not None:
             register(adapter)
         env = gym.make(env_id, image_size=size, max_steps=max_steps, **kwargs)
+        if encoder_run is not None:  # imported here: a worker that does not encode skips torch (13 s idle)
+            from tpil.rl.envs import EncodedFrames
+
+            env = EncodedFrames(env, encoder_run)
         env.reset(seed=seed)
         return env
 
     return make
 
 
+# What every worker imports before it builds its env: the fork server imports them once, and each worker
+# forked from it starts with them loaded. "__main__" matters most: a spawned worker runs the main module
+# again (for ``tpil``, its script imports the whole CLI, torch and SB3 included), which made the 12 workers
+# of a run take 30 s to start on 2 cores (measured); the server runs it once per process.
+WORKER_PRELOAD = ["__main__", "stable_baselines3.common.vec_env.subproc_vec_env", "tpil.envs"]
+
+
+def start_method() -> str:
+    """``forkserver`` where the platform has it (workers forked from one clean server process that has the
+    imports of :data:`WORKER_PRELOAD`; forking this process itself is unsafe once torch has threads),
+    else ``spawn``."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return "spawn"
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(WORKER_PRELOAD)  # read when the server starts: once per process
+    return "forkserver"
+
+
 def make_vec_env(
-    env_id: str, size: int, max_steps: int, n: int, seed: int, vec: str, kwargs: dict[str, Any] | None = None
+    env_id: str, size: int, max_steps: int, n: int, seed: int, vec: str, kwargs: dict[str, Any] | None = None,
+    encoder_run: str | None = None,
 ) -> VecEnv:
-    fns = [_env_fn(env_id, size, max_steps, seed + i, kwargs or {}) for i in range(n)]
+    """``n`` envs in ``SubprocVecEnv`` workers (``vec`` subproc) or in this process; ``encoder_run``: the
+    workers send that run's FPV codes instead of frames (:class:`EncodedFrames`)."""
+    fns = [_env_fn(env_id, size, max_steps, seed + i, kwargs or {}, encoder_run) for i in range(n)]
     venv: VecEnv = (
-        SubprocVecEnv(fns, start_method="spawn") if vec == "subproc" and n > 1 else DummyVecEnv(fns)
+        SubprocVecEnv(fns, start_method=start_method()) if vec == "subproc" and n > 1 else DummyVecEnv(fns)
     )
     venv.seed(seed)
     shape = venv.observation_space.shape
-    if (kwargs or {}).get("observation") == "state":
+    if (kwargs or {}).get("observation") == "state" or encoder_run is not None:
         return venv
     if shape is None or tuple(shape[:2]) != (size, size):
         venv.close()
@@ -127,6 +174,26 @@ def env_kwargs(env_id: str, cfg: ImitateConfig | None = None, observation: str =
     return kw
 
 
+def encode_in_workers(cfg: ImitateConfig) -> bool:
+    """``--encode``: whether the training env's workers encode their own frames. ``auto`` does so only on a
+    CPU with a core for every worker: one frame at a time costs a worker about 2x a frame of the main
+    process's batch (measured), which pays only where the workers encode side by side while the main
+    process would encode alone (BENCHMARKS.md, "Imitation speed"); a GPU encoder stays in the main process."""
+    if cfg.obs == "state" or cfg.vec != "subproc" or cfg.n_envs < 2:
+        return False
+    if cfg.encode == "auto":
+        return resolve_device(cfg.device).type == "cpu" and available_cores() >= cfg.n_envs
+    return cfg.encode == "workers"
+
+
+def available_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: DemoReward | None, T: int,
                ) -> tuple[VecEnv, VecEnv]:  # fmt: skip
     """The training and evaluation vec envs: observation (``h``, ``h+proprio`` or ``state``), reward and
@@ -140,8 +207,9 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
     def wrap(venv: VecEnv, training: bool) -> VecEnv:
         if cfg.obs != "state":
             absorbing = (gamma, T) if cfg.terminate_on_success else None
+            encoder = None if training and in_workers else enc.fpv  # None: the workers sent codes
             venv = EmbeddingReward(
-                venv, enc.fpv, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
+                venv, encoder, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
             )
         if cfg.normalize:
             # SAC's Q-targets need a reward whose scale does not drift: only PPO's is normalised
@@ -150,9 +218,13 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
             venv = VecNormalize(venv, training=training, norm_obs=True, norm_reward=norm_reward, gamma=gamma)
         return venv
 
-    train_env = wrap(make_vec_env(env_id, enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw), True)
+    in_workers = encode_in_workers(cfg)
+    train_env = wrap(make_vec_env(env_id, enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw,
+                                  enc.run if in_workers else None), True)  # fmt: skip
+    # the evaluations' episodes (40 steps x 20 every 10k steps, 100 per selection at the end) run in
+    # workers too: in the main process alone they were a third of a sweep's PPO wall time
     eval_env = wrap(
-        make_vec_env(env_id, enc.size, T, min(cfg.n_envs, 4), cfg.seed + 5000, "dummy", kw), False
+        make_vec_env(env_id, enc.size, T, min(cfg.n_envs, 4), cfg.seed + 5000, cfg.vec, kw), False
     )
     return train_env, eval_env
 

@@ -96,6 +96,9 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
             "learned_return": {k: b["learned_return_mean"] for k, b in r["behaviours"].items()}}  # fmt: skip
 
 
+PLATEAU_SHARE = 0.02  # of the expert-to-random gap: the ordered sweep's runs gain 0.1-0.5 an evaluation
+
+
 def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[str, Any] | None:
     """Whether PPO's policy scored far above the expert on its own learned reward (``policy_return``: the
     best evaluation's learned return): past the expert's return by half the expert-to-random gap of the
@@ -108,6 +111,25 @@ def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[s
     expert = check["learned_return"]["expert"]
     return {"policy_return": policy_return, "expert_return": expert, "bound": bound,
             "suspected": bool(policy_return > bound)}  # fmt: skip
+
+
+def stopped_line(s: dict[str, Any], steps: int) -> str:
+    """The one line that says a run stopped early, and why."""
+    if s["reason"] == "plateau":
+        return (f"stopped at step {s['step']} of {steps} (--stop-on-plateau {s['evaluations']}): the learned "
+                f"return has not passed {s['best_learned_return']:.1f} + {s['min_delta']:.2f} in "
+                f"{s['evaluations']} evaluations")  # fmt: skip
+    return (f"stopped at step {s['step']} of {steps} (--stop-on-exploit): the learned return "
+            f"{s['learned_return']:.1f} passed the exploit bound {s['bound']:.1f}")
+
+
+def plateau_delta(check: dict[str, Any] | None) -> float:
+    """The gain in learned return that counts for ``--stop-on-plateau``: :data:`PLATEAU_SHARE` of the
+    reward check's expert-to-random gap (the reward's own scale), or any gain without a check."""
+    if not check:
+        return 0.0
+    lr = check["learned_return"]
+    return PLATEAU_SHARE * max(float(lr["expert"]) - float(lr["random"]), 0.0)
 
 
 def exploit_bound(check: dict[str, Any] | None) -> float | None:
@@ -161,7 +183,8 @@ def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: s
             ckpt.write_json(
                 out / "reward_config.json", _reward_config(qcfg, demo, xi_r, T, train_env, reward)
             )
-            result, policy = train_policy(qcfg, train_env, eval_env, out, progress, stop_above, last_try)
+            result, policy = train_policy(qcfg, train_env, eval_env, out, progress, stop_above, last_try,
+                                          plateau_delta(check))  # fmt: skip
             attempts.append({"xi_quantile": q, "xi_r": xi_r, "stopped": result["stopped"]})
             if policy is not None:
                 break
@@ -171,10 +194,7 @@ def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: s
                   flush=True)  # fmt: skip
         assert policy is not None  # the last attempt always finishes
         if result["stopped"] is not None:
-            s = result["stopped"]
-            print(f"stopped at step {s['step']} of {cfg.steps} (--stop-on-exploit): the learned return "
-                  f"{s['learned_return']:.1f} passed the exploit bound {s['bound']:.1f}",
-                  flush=True)  # fmt: skip
+            print(stopped_line(result["stopped"], cfg.steps), flush=True)
         save_file(policy.tensors(), str(out / "policy.safetensors"))
         config = {k: v for k, v in asdict(cfg).items() if k not in ("overwrite", "quiet")}  # how it ran
         best_return = max(h["return_mean"] for h in result["history"])

@@ -69,15 +69,33 @@ def embedding_wrapper(venv: VecEnv) -> EmbeddingReward:
     return venv
 
 
+class Plateau:
+    """``--stop-on-plateau K``: true once ``K`` evaluations in a row have not raised the learned return by
+    more than ``delta`` above the last one that did (the first evaluation sets it)."""
+
+    def __init__(self, patience: int, delta: float) -> None:
+        self.patience, self.delta = int(patience), float(delta)
+        self.anchor: float | None = None
+        self.since = 0
+
+    def update(self, learned_return: float) -> bool:
+        if self.anchor is None or learned_return > self.anchor + self.delta:
+            self.anchor, self.since = float(learned_return), 0
+        else:
+            self.since += 1
+        return self.since >= self.patience
+
+
 class ImitationCallback(BaseCallback):
     """Logs the training reward's return and true success of finished episodes; evaluates the policy every
     ``eval_every`` steps and keeps, with its normaliser statistics, the best one by true success (ties:
     continuous reward) and the best one by the learned reward's return."""
 
-    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm, stop_above: float | None = None
-                 ) -> None:  # fmt: skip
+    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm, stop_above: float | None = None,
+                 plateau_delta: float = 0.0) -> None:  # fmt: skip
         super().__init__()
         self.stop_above = stop_above  # stop at an evaluation whose learned return passes this (an exploit)
+        self.plateau = Plateau(cfg.stop_on_plateau, plateau_delta) if cfg.stop_on_plateau else None
         self.stopped: dict[str, Any] | None = None
         self.eval_env, self.cfg, self.bar = eval_env, cfg, bar
         self.best: dict[str, tuple[float, ...]] = {"best": (-np.inf,), "learned-return": (-np.inf,)}
@@ -134,13 +152,19 @@ class ImitationCallback(BaseCallback):
         if last:
             self.snapshots["last"] = (self.num_timesteps, snap or Snapshot(self.model, train_env))
         self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best['best'][0]:.2f}")
-        if self.stop_above is not None and not last and r["return_mean"] > self.stop_above:
-            self.stopped = {"step": self.num_timesteps, "learned_return": r["return_mean"],
+        if last:
+            return
+        if self.stop_above is not None and r["return_mean"] > self.stop_above:
+            self.stopped = {"reason": "exploit", "step": self.num_timesteps, "learned_return": r["return_mean"],
                             "bound": self.stop_above}  # fmt: skip
+        elif self.plateau is not None and self.plateau.update(r["return_mean"]):
+            self.stopped = {"reason": "plateau", "step": self.num_timesteps, "learned_return": r["return_mean"],
+                            "best_learned_return": self.plateau.anchor, "evaluations": self.plateau.patience,
+                            "min_delta": self.plateau.delta}  # fmt: skip
 
 
 def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: Path, progress: bool,
-                 stop_above: float | None = None, finish: bool = True,
+                 stop_above: float | None = None, finish: bool = True, plateau_delta: float = 0.0,
                  ) -> tuple[dict[str, Any], Snapshot | None]:  # fmt: skip
     """The learner (PPO or SAC) with the evaluation callback, then ``final_episodes`` of each selection
     (``best``, ``last``, ``learned-return``). Closes both envs. Returns the result (the fields of
@@ -149,10 +173,11 @@ def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: P
 
     ``stop_above``: stop at the first evaluation whose learned return passes it (``result["stopped"]``
     says where). ``finish`` False: a run so stopped is abandoned (``--xi-quantile auto`` starts again),
-    with no final evaluations and no policy."""
+    with no final evaluations and no policy. ``cfg.stop_on_plateau`` K: stop after K evaluations without a
+    gain above ``plateau_delta`` (:class:`Plateau`); such a run is finished, never abandoned."""
     model = make_model(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
-    cb = ImitationCallback(eval_env, cfg, bar, stop_above)
+    cb = ImitationCallback(eval_env, cfg, bar, stop_above, plateau_delta)
     callbacks: list[BaseCallback] = [cb]
     if cfg.reward in EPISODIC:
         callbacks.append(EpisodicRelabel(embedding_wrapper(train_env)))
@@ -161,7 +186,7 @@ def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: P
     try:
         model.learn(total_timesteps=cfg.steps, callback=CallbackList(callbacks), tb_log_name=cfg.algo)
         train_seconds = time.perf_counter() - t0
-        if cb.stopped is not None and not finish:
+        if cb.stopped is not None and cb.stopped["reason"] == "exploit" and not finish:
             return {"stopped": cb.stopped, "history": cb.history, "train_seconds": train_seconds}, None
         cb.evaluate(last=True)
         by_step: dict[int, dict[str, Any]] = {}

@@ -205,6 +205,11 @@ class DemoReward:
         return np.asarray(rewards, dtype=np.float32), np.asarray(pointers, dtype=np.int64)
 
 
+def _codes(obs: np.ndarray) -> np.ndarray:
+    """The identity encoder: observations that are state codes already."""
+    return np.asarray(obs, dtype=np.float32)
+
+
 def absorbing_bonus(reward: float, t: int, horizon: int, gamma: float) -> float:
     """What staying in the final state of an episode that terminated at step ``t`` would earn until
     ``horizon``: ``reward * (gamma + ... + gamma^(horizon - t))`` (0 when ``t >= horizon``)."""
@@ -217,7 +222,8 @@ class EmbeddingReward(VecEnvWrapper):
     env's reward, ``reward=None``: the ceiling on the same observation).
 
     :param venv: vectorized env whose observations are FPV images (N, H, W, 3) uint8.
-    :param encoder: the frozen F_theta, batched.
+    :param encoder: the frozen F_theta, batched; ``None``: the observations are codes already (the
+        workers encoded them, ``--encode workers``).
     :param reward: the learned reward, or ``None`` for the env's own.
     :param demo_h: (T, D) the demonstration's codes (kept for logging the time-indexed cosine).
     :param proprio: append ``info["proprio"]`` (the agent's own hand position and gripper) to ``h``.
@@ -231,13 +237,13 @@ class EmbeddingReward(VecEnvWrapper):
     def __init__(
         self,
         venv: VecEnv,
-        encoder: Encoder,
+        encoder: Encoder | None,
         reward: DemoReward | None,
         demo_h: np.ndarray,
         proprio: bool = False,
         absorbing: tuple[float, int] | None = None,
     ) -> None:
-        self.encoder = encoder
+        self.encoder: Encoder = encoder if encoder is not None else _codes
         self.absorbing = absorbing
         self.reward = reward
         self.cosine = DemoReward("cosine", demo_h)  # the time-indexed cosine, logged for every reward

@@ -188,12 +188,11 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
         self._latched = False
         ee, _ = self.robot.ee_pose()
         self._start_progress(float(np.linalg.norm(ee - np.asarray(pos))))
-        self._continuous = self._progress(self._distance())
         if self.tpv_rig == "per-trajectory":  # drawn last: the object's pose is the fixed rigs' for a seed
             assert self.random_rig is not None
             self.tpv_cameras = self.random_rig.draw(self.np_random)
             self.rig = TPVRig(self.tpv_cameras)
-        state = self.state()
+        state = self.state(progress=True)
         return self._obs(state), self._info(state)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -216,8 +215,7 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
                 self.robot.apply_torques(a)
                 self.sim.client.stepSimulation()
         self._steps += 1
-        self._continuous = self._progress(self._distance())
-        state = self.state()
+        state = self.state(progress=True)
         reward = -10.0 * state.distance + 20.0 * min(state.lift_height, 0.1) + 10.0 * float(state.is_success)
         terminated = bool(self.terminate_on_success and state.is_success)
         truncated = self._steps >= self.max_steps
@@ -242,13 +240,17 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
         obj = self.sim.client.getBasePositionAndOrientation(self.scene.object)[0]
         return float(np.linalg.norm(ee - np.asarray(obj, dtype=np.float64)))
 
-    def state(self) -> PandaState:
+    def state(self, progress: bool = False) -> PandaState:
+        """The privileged state now; ``progress``: first record this step's distance in the continuous
+        reward (what ``reset`` and ``step`` do, once a step)."""
         c = self.sim.client
         ee, _ = self.robot.ee_pose()
         obj_pos, obj_orn = c.getBasePositionAndOrientation(self.scene.object)
         obj = np.asarray(obj_pos, dtype=np.float64)
         q, _ = self.robot.joint_state()
         distance = float(np.linalg.norm(ee - obj))
+        if progress:
+            self._continuous = self._progress(distance)
         lift = float(obj[2] - self._rest_z)
         return PandaState(
             ee_position=ee,

@@ -1,0 +1,105 @@
+"""The imitation loop's speed work keeps its results: codes encoded in the workers equal the main
+process's, workers forked from the fork server build the same envs, the cached PyBullet client calls the
+same functions, and the plateau stop counts evaluations as documented."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tpil.envs.sim import Sim
+from tpil.errors import TpilError
+from tpil.rl.config import ImitateConfig
+from tpil.rl.learn import Plateau
+
+ENV = "tpil/PandaPick-v0"
+
+
+def test_the_cached_client_binds_each_function_once_to_its_own_client() -> None:
+    a, b = Sim(), Sim()
+    try:
+        a.create_box((0.1, 0.1, 0.1), (0, 0, 0), (1, 0, 0, 1))
+        assert a.client.getNumBodies() == 1 and b.client.getNumBodies() == 0  # each its own world
+        assert "getNumBodies" in vars(a.client)  # found in the instance from now on
+        bound = vars(a.client)["getNumBodies"]
+        assert bound.keywords == {"physicsClientId": a.client._client}
+        assert a.client.getNumBodies is bound
+    finally:
+        a.close()
+        b.close()
+    assert "disconnect" not in vars(a.client)  # a later disconnect still marks the client closed
+
+
+def test_plateau_counts_evaluations_without_a_gain_above_delta() -> None:
+    p = Plateau(patience=3, delta=1.0)
+    # -30 sets the anchor; -29.5 and -29.2 gain less than 1; -28.9 gains 1.1 (new anchor); then three flat
+    returns = [-30.0, -29.5, -29.2, -28.9, -28.5, -29.0, -28.0]
+    assert [p.update(r) for r in returns] == [False, False, False, False, False, False, True]
+    assert p.anchor == -28.9
+    assert not Plateau(patience=1, delta=0.0).update(-5.0)  # the first evaluation never stops a run
+    with pytest.raises(TpilError, match="--stop-on-plateau"):
+        ImitateConfig(run="r", stop_on_plateau=-1)
+
+
+def test_plateau_delta_is_a_share_of_the_checks_gap() -> None:
+    from tpil.rl.imitate import PLATEAU_SHARE, plateau_delta
+
+    check = {"learned_return": {"expert": -18.0, "random": -38.0}}
+    assert plateau_delta(check) == pytest.approx(PLATEAU_SHARE * 20.0)
+    assert plateau_delta(None) == 0.0
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path_factory.mktemp("speed") / "rep"
+    train(TrainConfig(data=str(tiny_dataset), out=str(run), steps=2, k=4, xi=2, groups=2, h_groups=2,
+                      h_views=2, width=4), progress=False)  # fmt: skip
+    return run
+
+
+def test_workers_send_the_codes_the_main_process_would_compute(tiny_run: Path) -> None:
+    """Two fork-server workers with the encoder (``--encode workers``) against the same seeded envs in
+    this process, encoded here in one batch: the same codes to float rounding, resets included."""
+    from tpil.rl.demo import Encoders
+    from tpil.rl.envs import env_kwargs, make_vec_env, start_method
+
+    assert start_method() == "forkserver"  # Linux: workers start from the preloaded server
+    enc = Encoders(str(tiny_run))
+    kw = env_kwargs(ENV)
+    coded = make_vec_env(ENV, enc.size, 5, 2, 7, "subproc", kw, encoder_run=str(tiny_run))
+    frames = make_vec_env(ENV, enc.size, 5, 2, 7, "dummy", kw)
+    try:
+        assert coded.observation_space.shape == (enc.h_dim,)
+        np.testing.assert_allclose(coded.reset(), enc.fpv(frames.reset()), atol=1e-5)
+        rng = np.random.default_rng(0)
+        for _ in range(7):  # past one 5-step episode: the auto-reset's first code and the terminal one
+            a = rng.uniform(-1, 1, (2, 4)).astype(np.float32)
+            h, _, done_h, info_h = coded.step(a)
+            f, _, done_f, info_f = frames.step(a)
+            np.testing.assert_array_equal(done_h, done_f)
+            np.testing.assert_allclose(h, enc.fpv(f), atol=1e-5)
+            for i in np.flatnonzero(done_h):
+                np.testing.assert_allclose(info_h[i]["terminal_observation"],
+                                           enc.fpv(info_f[i]["terminal_observation"][None])[0], atol=1e-5)
+    finally:
+        coded.close()
+        frames.close()
+
+
+def test_auto_encodes_in_the_main_process_unless_every_worker_has_a_core(monkeypatch: pytest.MonkeyPatch
+                                                                        ) -> None:  # fmt: skip
+    import tpil.rl.envs as envs
+
+    cfg = ImitateConfig(run="r", n_envs=8, vec="subproc", device="cpu")
+    monkeypatch.setattr(envs, "available_cores", lambda: 2)
+    assert not envs.encode_in_workers(cfg)
+    monkeypatch.setattr(envs, "available_cores", lambda: 16)
+    assert envs.encode_in_workers(cfg)
+    assert not envs.encode_in_workers(ImitateConfig(run="r", n_envs=8, vec="dummy", encode="workers"))
+    assert envs.encode_in_workers(ImitateConfig(run="r", n_envs=8, vec="subproc", encode="workers"))
+    with pytest.raises(TpilError, match="--encode"):
+        ImitateConfig(run="r", encode="gpu")
