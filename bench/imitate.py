@@ -42,6 +42,8 @@ except ImportError:  # an older checkout, for before-and-after runs
 
     def available_cores() -> int:
         return len(os.sched_getaffinity(0))
+
+
 from tpil.rl.imitate import imitate
 
 ENV_ID = "tpil/PandaPick-v0"
@@ -69,8 +71,11 @@ def _panda():  # type: ignore[no-untyped-def]
 
 
 def kernels(steps: int, seed: int = 0) -> dict[str, float]:
-    """Mean ms of one FPV render and of one step's physics, each timed alone, along a random rollout (means:
-    the env step's time is their sum, contacts and all)."""
+    """Mean ms of one FPV frame of TinyRenderer and of one step's physics, each timed alone along a random
+    rollout (means: the env step's time is their sum, contacts and all). The frame is timed without our
+    Python around it (the camera's matrices, the culling of the arm's links), which counts as overhead."""
+    from tpil.envs._quiet import pybullet as p
+
     env = _panda()
     rng = np.random.default_rng(seed)
     render, physics = [], []
@@ -83,11 +88,20 @@ def kernels(steps: int, seed: int = 0) -> dict[str, float]:
         env.robot.apply_ee(ee + env.ee_step * a[:3], close=bool(a[3] > 0))
         t0 = time.perf_counter()
         env.sim.step()
-        t1 = time.perf_counter()
-        env.render_fpv()
-        t2 = time.perf_counter()
-        physics.append(t1 - t0)
-        render.append(t2 - t1)
+        physics.append(time.perf_counter() - t0)
+        view = env.fpv_camera.view_matrix(*env.robot.hand_pose())
+        env.sim._cull(view, env._fpv_projection)
+        t0 = time.perf_counter()
+        env.sim.client.getCameraImage(
+            64,
+            64,
+            viewMatrix=view,
+            projectionMatrix=env._fpv_projection,
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            shadow=0,
+        )
+        render.append(time.perf_counter() - t0)
     env.close()
     return {"render_ms": 1e3 * float(np.mean(render)), "physics_ms": 1e3 * float(np.mean(physics))}
 
@@ -125,9 +139,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", nargs="?", default=None)
     ap.add_argument("--steps", type=int, default=8192, help="env steps of each imitate variant")
-    ap.add_argument("--env-steps", type=int, default=2000, help="env steps of the kernels and the env loops")
+    ap.add_argument("--env-steps", type=int, default=2000, help="steps of the kernels and the env loops")
     ap.add_argument("--out", default="bench/imitate.json")
-    ap.add_argument("--variants", default="subproc x8,subproc x4,dummy x8", help="comma-separated imitate runs")
+    ap.add_argument(
+        "--variants", default="subproc x8,subproc x4,dummy x8", help="comma-separated imitate runs"
+    )
     ap.add_argument("--encode", default="auto", help="imitate's --encode")
     a = ap.parse_args()
     n_cores = available_cores()
@@ -150,8 +166,10 @@ def main() -> None:
             walls[name] = time.perf_counter() - t0
     kernel_ms = k["render_ms"] + k["physics_ms"]
     print(f"kernels: FPV render {k['render_ms']:.2f} ms, physics {k['physics_ms']:.2f} ms a step")
-    print(f"one-process loop: {loop_ms:.2f} ms a step, resets included = {loop_ms / kernel_ms:.2f}x render + "
-          f"physics; x {n_cores} cores = {ideal:.0f} steps/s")
+    print(
+        f"one-process loop: {loop_ms:.2f} ms a step, resets included = {loop_ms / kernel_ms:.2f}x render + "
+        f"physics; x {n_cores} cores = {ideal:.0f} steps/s"
+    )
     print(f"{'variant':<34}{'steps/s':>9}{'share':>8}")
     for name, sps in rows.items():
         print(f"{name:<34}{sps:>9.0f}{sps / ideal:>8.2f}")
@@ -159,11 +177,13 @@ def main() -> None:
         print(f"imitate {name}: {w:.0f} s wall for {a.steps} steps, start and end included")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     machine = f"{platform.processor() or platform.machine()}, {n_cores} cores"
-    Path(a.out).write_text(json.dumps({
+    result = {
         "machine": machine, "steps": a.steps, "env_steps": a.env_steps, "kernels_ms": k,
         "one_process_ms": loop_ms, "step_over_kernels": loop_ms / kernel_ms, "cores": n_cores,
-        "ideal_steps_per_s": ideal, "steps_per_s": rows, "share_of_ideal": {n: s / ideal for n, s in rows.items()}, "imitate_wall_s": walls,
-    }, indent=2))  # fmt: skip
+        "ideal_steps_per_s": ideal, "steps_per_s": rows, "imitate_wall_s": walls,
+        "share_of_ideal": {n: s / ideal for n, s in rows.items()},
+    }  # fmt: skip
+    Path(a.out).write_text(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

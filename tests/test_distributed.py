@@ -35,7 +35,13 @@ def test_two_processes_take_the_steps_of_one(tiny_dataset: Path, tmp_path: Path)
     assert two["loss_history"] == pytest.approx(one["loss_history"], rel=1e-4)
     assert two["alignment_error"] == pytest.approx(one["alignment_error"], abs=1e-6)
     assert not (tmp_path / "two" / "tb" / "rank1").exists()  # rank 0 alone writes
-    # torchrun -m tpil.train, resumed from 10 steps with 2 processes to 20 with 1
+
+
+@pytest.mark.slow
+def test_torchrun_then_resume_with_one_process_takes_the_steps_of_one(tiny_dataset: Path, tmp_path: Path
+                                                                      ) -> None:  # fmt: skip
+    """torchrun -m tpil.train for 10 steps with 2 processes, resumed to 20 with 1: the 1-process losses."""
+    one = train(tiny_dataset, tmp_path / "one")
     half = tmp_path / "half"
     torchrun = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node=2"]
     cmd = [*torchrun, "-m", "tpil.train", "--data", str(tiny_dataset), "--out", str(half), "--steps", "10",

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_harness import cli as in_process
 
 from tpil.errors import TpilError
 from tpil.outputs import MARKER, check_output_dir, prepare_output_dir
@@ -51,18 +52,19 @@ def test_train_never_deletes_its_dataset_or_a_run_on_a_bad_flag(tiny_dataset: Pa
     shutil.copy(tiny_dataset, data)
     base = ["train", "--data", str(data), "--steps", "1", "--k", "4", "--xi", "2", "--groups", "1"]
     base += ["--v-dim", "0", "--width", "4", "--quiet"]
-    r = cli(*base, "--out", str(d), "--overwrite")
+    r = cli(*base, "--out", str(d), "--overwrite")  # the real command line once
     assert r.returncode == 2 and "an input of this command" in r.stderr, r.stderr
+    # the rest in this process (tests/cli_harness.py: the same main, no interpreter start a case)
     assert data.exists()
     run = tmp_path / "run"
-    assert cli(*base, "--out", str(run)).returncode == 0
+    assert in_process(*base, "--out", str(run)).code == 0
     weights = (run / "model.safetensors").read_bytes()
     for bad in (["--threads", "-1"], ["--lr", "nan"], ["--width", "0"], ["--eval-every", "0"]):
-        r = cli(*base, "--out", str(run), "--overwrite", *bad)
-        assert r.returncode == 2 and bad[0] in r.stderr and "Traceback" not in r.stderr, r.stderr
+        q = in_process(*base, "--out", str(run), "--overwrite", *bad)
+        assert q.code == 2 and bad[0] in q.err and "Traceback" not in q.err, q.err
         assert (run / "model.safetensors").read_bytes() == weights
-    r = cli(*base, "--out", str(data))
-    assert r.returncode == 2 and "is a file" in r.stderr
+    q = in_process(*base, "--out", str(data))
+    assert q.code == 2 and "is a file" in q.err
 
 
 def test_imitate_never_deletes_the_run(tiny_dataset: Path, tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from cli_harness import cli
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -430,11 +431,8 @@ def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> N
         (["--data", str(bw)], "comes from tpil/BlockWorldReach-v0"),
         (["--episodes", "1"], "--episodes"),
     ):
-        r = subprocess.run(
-            [sys.executable, "-m", "tpil.cli", "reward-check", str(run), "--out", str(tmp_path / "x"), *bad],
-            capture_output=True, text=True, timeout=300,
-        )  # fmt: skip
-        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr
+        r = cli("reward-check", str(run), "--out", str(tmp_path / "x"), *bad)  # in-process: no start-up
+        assert r.code == 2 and needle in r.err and len(r.err.splitlines()) == 1, r.err
         assert not (tmp_path / "x").exists()
 
 

@@ -83,8 +83,11 @@ def test_workers_send_the_codes_the_main_process_would_compute(tiny_run: Path) -
             np.testing.assert_array_equal(done_h, done_f)
             np.testing.assert_allclose(h, enc.fpv(f), atol=1e-5)
             for i in np.flatnonzero(done_h):
-                np.testing.assert_allclose(info_h[i]["terminal_observation"],
-                                           enc.fpv(info_f[i]["terminal_observation"][None])[0], atol=1e-5)
+                np.testing.assert_allclose(
+                    info_h[i]["terminal_observation"],
+                    enc.fpv(info_f[i]["terminal_observation"][None])[0],
+                    atol=1e-5,
+                )
     finally:
         coded.close()
         frames.close()

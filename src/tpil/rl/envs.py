@@ -91,7 +91,13 @@ def start_method() -> str:
 
 
 def make_vec_env(
-    env_id: str, size: int, max_steps: int, n: int, seed: int, vec: str, kwargs: dict[str, Any] | None = None,
+    env_id: str,
+    size: int,
+    max_steps: int,
+    n: int,
+    seed: int,
+    vec: str,
+    kwargs: dict[str, Any] | None = None,
     encoder_run: str | None = None,
 ) -> VecEnv:
     """``n`` envs in ``SubprocVecEnv`` workers (``vec`` subproc) or in this process; ``encoder_run``: the

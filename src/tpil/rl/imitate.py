@@ -119,8 +119,10 @@ def stopped_line(s: dict[str, Any], steps: int) -> str:
         return (f"stopped at step {s['step']} of {steps} (--stop-on-plateau {s['evaluations']}): the learned "
                 f"return has not passed {s['best_learned_return']:.1f} + {s['min_delta']:.2f} in "
                 f"{s['evaluations']} evaluations")  # fmt: skip
-    return (f"stopped at step {s['step']} of {steps} (--stop-on-exploit): the learned return "
-            f"{s['learned_return']:.1f} passed the exploit bound {s['bound']:.1f}")
+    return (
+        f"stopped at step {s['step']} of {steps} (--stop-on-exploit): the learned return "
+        f"{s['learned_return']:.1f} passed the exploit bound {s['bound']:.1f}"
+    )
 
 
 def plateau_delta(check: dict[str, Any] | None) -> float:

@@ -154,13 +154,13 @@ class ImitationCallback(BaseCallback):
         self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best['best'][0]:.2f}")
         if last:
             return
+        at = {"step": self.num_timesteps, "learned_return": r["return_mean"]}
         if self.stop_above is not None and r["return_mean"] > self.stop_above:
-            self.stopped = {"reason": "exploit", "step": self.num_timesteps, "learned_return": r["return_mean"],
-                            "bound": self.stop_above}  # fmt: skip
+            self.stopped = {"reason": "exploit", **at, "bound": self.stop_above}
         elif self.plateau is not None and self.plateau.update(r["return_mean"]):
-            self.stopped = {"reason": "plateau", "step": self.num_timesteps, "learned_return": r["return_mean"],
-                            "best_learned_return": self.plateau.anchor, "evaluations": self.plateau.patience,
-                            "min_delta": self.plateau.delta}  # fmt: skip
+            pl = self.plateau
+            self.stopped = {"reason": "plateau", **at, "best_learned_return": pl.anchor,
+                            "evaluations": pl.patience, "min_delta": pl.delta}  # fmt: skip
 
 
 def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: Path, progress: bool,
