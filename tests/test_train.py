@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from cli_harness import cli as in_process
 from safetensors.torch import load_file
 
 from tpil import train as train_mod
@@ -299,8 +300,8 @@ def test_cli_train_evaluate_and_bad_runs(tiny_dataset: Path, tmp_path: Path) -> 
     )
     assert r.returncode == 0, r.stderr
     assert "alignment" in r.stdout
-    r = _cli("evaluate", str(out))
-    assert r.returncode == 0 and "runs" not in r.stderr
+    q = in_process("evaluate", str(out))
+    assert q.code == 0 and "runs" not in q.err
     # image size mismatch between data and checkpoint
     from tpil.data.collect import CollectConfig, collect
 
@@ -317,10 +318,10 @@ def test_cli_train_evaluate_and_bad_runs(tiny_dataset: Path, tmp_path: Path) -> 
         (("evaluate", str(tmp_path / "nope")), "not a run directory"),
         (("train", "--data", str(tiny_dataset), "--out", str(tmp_path / "q"), "--v-dim", "3"), "--v-dim"),
     ]:
-        r = _cli(*args)
-        assert r.returncode == 2, (args, r.stderr)
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and needle in lines[0], r.stderr
+        q = in_process(*args)  # the command line ran above; its refusals in this process (no start-up)
+        assert q.code == 2, (args, q.err)
+        lines = q.err.strip().splitlines()
+        assert len(lines) == 1 and needle in lines[0], q.err
 
 
 def test_lazy_frames_read_what_numpy_indexing_gives(tiny_dataset: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from typing import Any
 
 import numpy as np
 
@@ -16,12 +17,12 @@ _CORNER = np.array(list(np.ndindex(2, 2, 2)))  # (8, 3): which of (lo, hi) each 
 _AXIS = np.arange(3)
 
 
-class CachedClient(bullet_client.BulletClient):  # type: ignore[misc]
+class CachedClient(bullet_client.BulletClient):
     """``BulletClient`` that binds each PyBullet function to its client once, not on every call: the stock
     ``__getattr__`` runs ``inspect.isbuiltin`` and builds a ``functools.partial`` per call, about 5 us, and an
     env step makes some 35 calls (measured: 3% of a Panda step)."""
 
-    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+    def __getattr__(self, name: str) -> Any:
         attribute = super().__getattr__(name)
         if name != "disconnect":
             object.__setattr__(self, name, attribute)  # found in __dict__ from now on

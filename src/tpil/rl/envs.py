@@ -31,13 +31,13 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
     return default_max_steps(env_id)
 
 
-class EncodedFrames(gym.ObservationWrapper):  # type: ignore[type-arg]
+class EncodedFrames(gym.ObservationWrapper):
     """The frozen FPV encoder inside a ``SubprocVecEnv`` worker: the worker sends the frame's state code
     ``h`` (D floats) instead of the frame, and the encoders of all workers run side by side instead of in
     the main process between steps (``--encode workers``). One torch thread a worker, inference mode; the
     codes equal the main process's batched ones to float rounding (tested to 1e-5)."""
 
-    def __init__(self, env: gym.Env, run: str) -> None:  # type: ignore[type-arg]
+    def __init__(self, env: gym.Env, run: str) -> None:
         super().__init__(env)
         torch.set_num_threads(1)
         self.encoders = Encoders(run)
