@@ -159,11 +159,12 @@ def main() -> None:
             extra = {"encode": a.encode} if "encode" in ImitateConfig.__dataclass_fields__ else {}
             cfg = ImitateConfig(
                 check_episodes=0, run=run, steps=a.steps, n_envs=int(n_envs), vec=vec, **extra,
-                eval_every=10**9, eval_episodes=1, final_episodes=1, out=f"{tmp}/imit-{vec}-{n_envs}",
+                eval_every=10**9, eval_episodes=1, final_episodes=1, out=f"{tmp}/imit-{len(walls)}",
             )  # fmt: skip
             t0 = time.perf_counter()
-            rows[f"{name} (imitate)"] = imitate(cfg, progress=False)["env_steps_per_s"]
-            walls[name] = time.perf_counter() - t0
+            key = name if name not in walls else f"{name} #{sum(k.startswith(name) for k in walls) + 1}"
+            rows[f"{key} (imitate)"] = imitate(cfg, progress=False)["env_steps_per_s"]
+            walls[key] = time.perf_counter() - t0
     kernel_ms = k["render_ms"] + k["physics_ms"]
     print(f"kernels: FPV render {k['render_ms']:.2f} ms, physics {k['physics_ms']:.2f} ms a step")
     print(

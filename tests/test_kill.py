@@ -142,7 +142,7 @@ def imitation_run(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) 
 
 
 def _imitate(run: Path, out: Path) -> list[str | Path]:
-    return ["imitate", run, "--out", out, "--steps", "400", "--n-envs", "2", "--vec", "subproc",
+    return ["imitate", run, "--out", out, "--steps", "400", "--n-envs", "2", "--vec", "grouped",
             "--eval-every", "100", "--eval-episodes", "2", "--final-episodes", "2", "--n-steps", "50",
             "--batch-size", "50", "--episode-length", "10", "--quiet"]  # fmt: skip
 

@@ -106,3 +106,61 @@ def test_auto_encodes_in_the_main_process_unless_every_worker_has_a_core(monkeyp
     assert envs.encode_in_workers(ImitateConfig(run="r", n_envs=8, vec="subproc", encode="workers"))
     with pytest.raises(TpilError, match="--encode"):
         ImitateConfig(run="r", encode="gpu")
+
+
+def test_grouped_workers_give_what_one_process_gives(tiny_run: Path) -> None:
+    """5 envs in 2 grouped workers (2 + 3) against SB3's DummyVecEnv of the same seeded envs: the same
+    frames, rewards, dones, infos and reset infos bit for bit; with the encoder, the codes of those frames
+    (terminal ones included) to float rounding."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from tpil.rl.demo import Encoders
+    from tpil.rl.envs import _env_fn, env_kwargs, start_method
+    from tpil.rl.grouped import GroupedVecEnv
+
+    enc = Encoders(str(tiny_run))
+    fns = [_env_fn(ENV, enc.size, 4, 3 + i, env_kwargs(ENV)) for i in range(5)]
+    one = DummyVecEnv(fns)
+    frames = GroupedVecEnv(fns, 2, None, start_method())
+    coded = GroupedVecEnv(fns, 2, str(tiny_run), start_method())
+    try:
+        assert [s.stop - s.start for s in frames.slices] == [2, 3] and coded.observation_space.shape == (16,)
+        for v in (one, frames, coded):
+            v.seed(11)
+        o, f, h = one.reset(), frames.reset(), coded.reset()
+        np.testing.assert_array_equal(f, o)
+        np.testing.assert_allclose(h, enc.fpv(o), atol=1e-5)
+        assert same_infos(frames.reset_infos, one.reset_infos)
+        rng = np.random.default_rng(1)
+        for _ in range(6):  # past one 4-step episode
+            a = rng.uniform(-1, 1, (5, 4)).astype(np.float32)
+            o, r, d, i = one.step(a)
+            f, rf, df, i_f = frames.step(a)
+            h, _, _, ih = coded.step(a)
+            np.testing.assert_array_equal(f, o)
+            np.testing.assert_array_equal(rf, r)
+            np.testing.assert_array_equal(df, d)
+            np.testing.assert_allclose(h, enc.fpv(o), atol=1e-5)
+            for k in np.flatnonzero(d):
+                np.testing.assert_array_equal(i_f[k]["terminal_observation"], i[k]["terminal_observation"])
+                np.testing.assert_allclose(
+                    ih[k]["terminal_observation"], enc.fpv(i[k]["terminal_observation"][None])[0], atol=1e-5
+                )
+            assert same_infos(i_f, i) and same_infos(frames.reset_infos, one.reset_infos)
+        assert frames.get_attr("max_steps", [4]) == [4] and len(frames.env_is_wrapped(gym_wrapper())) == 5
+    finally:
+        for v in (one, frames, coded):
+            v.close()
+
+
+def gym_wrapper() -> type:
+    import gymnasium as gym
+
+    return gym.Wrapper
+
+
+def same_infos(a: list[dict], b: list[dict]) -> bool:  # type: ignore[type-arg]
+    """Equal info dicts, arrays compared by value."""
+    return len(a) == len(b) and all(
+        x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x) for x, y in zip(a, b, strict=True)
+    )

@@ -10,6 +10,7 @@ from typing import Any
 
 from tpil.cliconfig import parse_override
 from tpil.errors import TpilError
+from tpil.rl.config import VEC_ENVS
 from tpil.reproduce.ledger import parse_shard
 from tpil.reproduce.rows import (
     BUDGETS,
@@ -21,7 +22,7 @@ from tpil.reproduce.rows import (
 )
 from tpil.train import TrainConfig
 
-VECS = ("subproc", "dummy")
+VECS = VEC_ENVS
 # ImitateConfig fields the demos table sets itself: --imitate-set refuses them (value: the flag to use)
 OWN_IMITATE_FIELDS = {"run": "", "demo": "", "demo_traj": "", "out": "", "seed": "", "overwrite": "",
                       "quiet": "", "steps": "ppo-steps", "n_envs": "n-envs", "vec": "vec",
@@ -75,8 +76,8 @@ class ReproduceConfig:
     :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
         during PPO. :param final_episodes: episodes of each row's final evaluation.
     :param eval_every: Table 3, ladder, fig5, demos: PPO env steps between evaluations.
-    :param vec: Table 3, ladder, fig5, demos: PPO's vector envs, subproc (one process each) or dummy (in
-        this process)."""
+    :param vec: Table 3, ladder, fig5, demos: PPO's vector envs, grouped (a process a core, several envs
+        each, encoded there; the default), subproc (one process each) or dummy (in this process)."""
 
     table: str = ""
     env: str = "panda"
@@ -107,7 +108,7 @@ class ReproduceConfig:
     eval_episodes: int = 40
     final_episodes: int = 100
     eval_every: int = 10_000
-    vec: str = "subproc"
+    vec: str = "grouped"
 
     def __post_init__(self) -> None:
         if self.all:
@@ -148,7 +149,7 @@ class ReproduceConfig:
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.vec not in VECS:
-            raise TpilError(f"--vec must be subproc or dummy, got {self.vec!r}")
+            raise TpilError(f"--vec must be one of {', '.join(VECS)}, got {self.vec!r}")
         parse_shard(self.shard)
         if self.jobs < 1:
             raise TpilError(f"--jobs must be at least 1, got {self.jobs}")

@@ -13,6 +13,7 @@ from tpil.models.registry import resolve_device
 REWARDS = ("paper", "cosine", "progress", "ordered", "ot", "temporal-ot", "goal", "env")
 LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "ot", "temporal-ot", "goal")
 EPISODIC = ("ot", "temporal-ot")  # rewards known when the episode ends (tpil.rl.sequence)
+VEC_ENVS = ("subproc", "grouped", "dummy")
 THRESHOLDED = ("paper", "progress", "ordered")  # the rewards that use the calibrated xi_r
 AUTO_GATE = (0.2, 0.5, 0.8)  # --xi-quantile auto: the gates tried in turn (docs/imitation.md, "The gate")
 GATES = ("global", "per-frame")  # --gate of the ordered reward (docs/imitation.md, "The gate")
@@ -128,7 +129,9 @@ class ImitateConfig:
     :param terminate_on_success: end an episode when the task is solved (privileged, the same for every
         row). A learned reward then pays the terminal step as if the agent stayed there until the episode's
         end (see EmbeddingReward's absorbing), so finishing early is never worth less than lingering.
-    :param n_envs: parallel environments. :param vec: ``subproc`` or ``dummy``.
+    :param n_envs: parallel environments. :param vec: ``subproc`` (a process for each env, SB3's
+        ``SubprocVecEnv``), ``grouped`` (a process for each core, several envs each, their frames encoded
+        there in one batch) or ``dummy`` (all in this process).
     :param encode: where the training env's frames are encoded: ``workers`` (each ``SubprocVecEnv`` worker
         encodes its own and sends the code), ``main`` (the main process encodes every step's frames in one
         batch) or ``auto`` (workers on the CPU, main on a GPU).
@@ -180,7 +183,7 @@ class ImitateConfig:
     log_std_init: float = -1.0
     terminate_on_success: bool = True
     n_envs: int = 8
-    vec: str = "subproc"
+    vec: str = "grouped"
     encode: str = "auto"
     eval_every: int = 10_000
     eval_episodes: int = 20
@@ -249,8 +252,8 @@ class ImitateConfig:
             raise TpilError(f"--policy-width must be 0 (the input's width) or more, got {self.policy_width}")
         if not math.isfinite(self.log_std_init):
             raise TpilError(f"--log-std-init must be a number, got {self.log_std_init}")
-        if self.vec not in ("subproc", "dummy"):
-            raise TpilError(f"--vec must be subproc or dummy, got {self.vec!r}")
+        if self.vec not in VEC_ENVS:
+            raise TpilError(f"--vec must be one of {', '.join(VEC_ENVS)}, got {self.vec!r}")
         if self.encode not in ("auto", "workers", "main"):
             raise TpilError(f"--encode must be auto, workers or main, got {self.encode!r}")
         if not (math.isfinite(self.learning_rate) and 0 < self.learning_rate <= 10):

@@ -19,6 +19,7 @@ from tpil.errors import TpilError
 from tpil.models import resolve_device
 from tpil.rl.config import EPISODIC, ImitateConfig
 from tpil.rl.demo import Encoders
+from tpil.rl.grouped import GroupedVecEnv
 from tpil.rl.reward import DemoReward, EmbeddingReward
 
 
@@ -100,12 +101,19 @@ def make_vec_env(
     kwargs: dict[str, Any] | None = None,
     encoder_run: str | None = None,
 ) -> VecEnv:
-    """``n`` envs in ``SubprocVecEnv`` workers (``vec`` subproc) or in this process; ``encoder_run``: the
-    workers send that run's FPV codes instead of frames (:class:`EncodedFrames`)."""
-    fns = [_env_fn(env_id, size, max_steps, seed + i, kwargs or {}, encoder_run) for i in range(n)]
-    venv: VecEnv = (
-        SubprocVecEnv(fns, start_method=start_method()) if vec == "subproc" and n > 1 else DummyVecEnv(fns)
-    )
+    """``n`` envs in ``SubprocVecEnv`` workers (``vec`` subproc), in one worker per core, several envs each
+    (``grouped``, :class:`~tpil.rl.grouped.GroupedVecEnv`), or in this process (``dummy``); ``encoder_run``:
+    the workers send that run's FPV codes instead of frames (one at a time with :class:`EncodedFrames`, or
+    as one batch per grouped worker)."""
+    per_env = encoder_run if vec == "subproc" else None  # grouped workers encode their envs in one batch
+    fns = [_env_fn(env_id, size, max_steps, seed + i, kwargs or {}, per_env) for i in range(n)]
+    venv: VecEnv
+    if vec == "grouped" and n > 1:
+        venv = GroupedVecEnv(fns, available_cores(), encoder_run, start_method())
+    elif vec == "subproc" and n > 1:
+        venv = SubprocVecEnv(fns, start_method=start_method())
+    else:
+        venv = DummyVecEnv(fns)
     venv.seed(seed)
     shape = venv.observation_space.shape
     if (kwargs or {}).get("observation") == "state" or encoder_run is not None:
@@ -181,14 +189,17 @@ def env_kwargs(env_id: str, cfg: ImitateConfig | None = None, observation: str =
 
 
 def encode_in_workers(cfg: ImitateConfig) -> bool:
-    """``--encode``: whether the training env's workers encode their own frames. ``auto`` does so only on a
-    CPU with a core for every worker: one frame at a time costs a worker about 2x a frame of the main
+    """``--encode``: whether the training env's workers encode their own frames. ``auto`` does so on the CPU
+    for ``grouped`` workers (each encodes its envs' frames as one batch), and for ``subproc`` ones only
+    with a core for every worker: one frame at a time costs a worker about 2x a frame of the main
     process's batch (measured), which pays only where the workers encode side by side while the main
-    process would encode alone (BENCHMARKS.md, "Imitation speed"); a GPU encoder stays in the main process."""
-    if cfg.obs == "state" or cfg.vec != "subproc" or cfg.n_envs < 2:
+    process would encode alone (BENCHMARKS.md, "A sweep in an hour"); a GPU encoder stays in the main
+    process."""
+    if cfg.obs == "state" or cfg.vec == "dummy" or cfg.n_envs < 2:
         return False
     if cfg.encode == "auto":
-        return resolve_device(cfg.device).type == "cpu" and available_cores() >= cfg.n_envs
+        cpu = resolve_device(cfg.device).type == "cpu"
+        return cpu and (cfg.vec == "grouped" or available_cores() >= cfg.n_envs)
     return cfg.encode == "workers"
 
 

@@ -1,0 +1,184 @@
+"""``--vec grouped``: a Stable-Baselines3 ``VecEnv`` whose envs live in a few worker processes, several to a
+worker, and whose workers encode their envs' frames as one batch.
+
+SB3's ``SubprocVecEnv`` gives every env its own process and sends its frames to the main process, which
+encodes all of them in one batch while the workers wait: on 2 cores that serial encoding cost a third of
+an imitation run's wall time (BENCHMARKS.md, "A sweep in an hour"). Here each of ``workers`` processes
+steps its share of the envs in turn (SB3's own ``DummyVecEnv``, so resets, ``terminal_observation`` and
+``reset_infos`` follow SB3's rules exactly) and, given a run, encodes the share's frames, terminal ones
+included, as one batch before sending the codes. Nothing of SB3's is re-implemented but the pipes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, VecEnvIndices, VecEnvStepReturn
+
+
+class _Codes:
+    """In a worker: a run's FPV encoder, one torch thread; frames (N, H, W, 3) -> codes (N, D)."""
+
+    def __init__(self, run: str) -> None:
+        import torch
+
+        from tpil.rl.demo import Encoders
+
+        torch.set_num_threads(1)
+        self.encoders = Encoders(run)
+        self.space = spaces.Box(-np.inf, np.inf, (self.encoders.h_dim,), dtype=np.float32)
+
+    def __call__(self, frames: np.ndarray) -> np.ndarray:
+        import torch
+
+        with torch.inference_mode():
+            return self.encoders.fpv(np.asarray(frames))
+
+
+def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper, encoder_run: str | None) -> None:
+    """One worker's loop: a ``DummyVecEnv`` of its envs, commands from the pipe, codes or frames back."""
+    if multiprocessing.parent_process() is not None:  # the parent handles Ctrl-C
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent.close()
+    venv = DummyVecEnv(fns.var)
+    codes = _Codes(encoder_run) if encoder_run is not None else None
+
+    def encode(obs: np.ndarray, infos: list[dict[str, Any]] | None = None) -> np.ndarray:
+        if codes is None:
+            return obs
+        done = [i for i, info in enumerate(infos or []) if "terminal_observation" in info]
+        frames = [obs, *[infos[i]["terminal_observation"][None] for i in done]] if infos else [obs]
+        h = codes(np.concatenate(frames))  # one batch: this step's frames and the finished episodes' last
+        for k, i in enumerate(done):
+            infos[i]["terminal_observation"] = h[len(obs) + k]  # type: ignore[index]
+        return h[: len(obs)]
+
+    try:
+        while True:
+            cmd, data = remote.recv()
+            if cmd == "step":
+                obs, rewards, dones, infos = venv.step(data)
+                remote.send((encode(obs, infos), rewards, dones, infos, list(venv.reset_infos)))
+            elif cmd == "reset":
+                seeds, options = data
+                venv._seeds, venv._options = list(seeds), list(options)
+                obs = venv.reset()
+                remote.send((encode(obs), list(venv.reset_infos)))
+            elif cmd == "get_spaces":
+                remote.send((codes.space if codes is not None else venv.observation_space, venv.action_space))
+            elif cmd == "call":
+                name, args, kwargs, indices = data
+                remote.send(getattr(venv, name)(*args, indices=indices, **kwargs))
+            elif cmd == "set_attr":
+                name, value, indices = data
+                remote.send(venv.set_attr(name, value, indices))
+            elif cmd == "close":
+                venv.close()
+                remote.close()
+                break
+    except (EOFError, KeyboardInterrupt):  # the main process went away
+        venv.close()
+
+
+class GroupedVecEnv(VecEnv):
+    """``len(env_fns)`` envs in ``workers`` processes (the envs split as evenly as they go, in order), the
+    frames encoded in the workers by ``encoder_run``'s FPV encoder when one is given (the observations are
+    then its codes). Every observation, reward, done, info and reset info is what SB3's ``DummyVecEnv`` of
+    the same envs gives, but for the encoding's float rounding (tested)."""
+
+    def __init__(self, env_fns: list[Callable[[], gym.Env]], workers: int, encoder_run: str | None = None,
+                 start_method: str = "spawn") -> None:  # fmt: skip
+        n = len(env_fns)
+        workers = max(1, min(int(workers), n))
+        bounds = np.linspace(0, n, workers + 1).round().astype(int)
+        self.slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        ctx = multiprocessing.get_context(start_method)
+        pipes = [ctx.Pipe() for _ in self.slices]
+        self.remotes = [a for a, _ in pipes]
+        self.processes = []
+        for (remote, work), sl in zip(pipes, self.slices, strict=True):
+            args = (work, remote, CloudpickleWrapper(env_fns[sl]), encoder_run)
+            proc = ctx.Process(target=_worker, args=args, daemon=True)
+            proc.start()
+            self.processes.append(proc)
+            work.close()
+        self.remotes[0].send(("get_spaces", None))
+        observation_space, action_space = self.remotes[0].recv()
+        self.waiting, self.closed = False, False
+        super().__init__(n, observation_space, action_space)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        for remote, sl in zip(self.remotes, self.slices, strict=True):
+            remote.send(("step", actions[sl]))
+        self.waiting = True
+
+    def step_wait(self) -> VecEnvStepReturn:
+        results = [remote.recv() for remote in self.remotes]
+        self.waiting = False
+        self.reset_infos = [info for r in results for info in r[4]]
+        infos = [info for r in results for info in r[3]]
+        return (np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results]),
+                np.concatenate([r[2] for r in results]), infos)  # fmt: skip
+
+    def reset(self) -> np.ndarray:
+        for remote, sl in zip(self.remotes, self.slices, strict=True):
+            remote.send(("reset", (self._seeds[sl], self._options[sl])))
+        results = [remote.recv() for remote in self.remotes]
+        self.reset_infos = [info for r in results for info in r[1]]
+        self._reset_seeds()
+        self._reset_options()
+        return np.concatenate([r[0] for r in results])
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        if self.waiting:
+            for remote in self.remotes:
+                remote.recv()
+        for remote in self.remotes:
+            remote.send(("close", None))
+        for proc in self.processes:
+            proc.join()
+        self.closed = True
+
+    def _by_worker(self, indices: VecEnvIndices) -> list[tuple[Any, list[int]]]:
+        """Each worker's remote with the local indices of the wanted envs it holds."""
+        wanted = set(self._get_indices(indices))
+        out = []
+        for remote, sl in zip(self.remotes, self.slices, strict=True):
+            local = [i - sl.start for i in range(sl.start, sl.stop) if i in wanted]
+            if local:
+                out.append((remote, local))
+        return out
+
+    def _call(
+        self, name: str, args: Sequence[Any], kwargs: dict[str, Any], indices: VecEnvIndices
+    ) -> list[Any]:
+        targets = self._by_worker(indices)
+        for remote, local in targets:
+            remote.send(("call", (name, args, kwargs, local)))
+        return [x for remote, _ in targets for x in remote.recv()]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return self._call("get_attr", (attr_name,), {}, indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        targets = self._by_worker(indices)
+        for remote, local in targets:
+            remote.send(("set_attr", (attr_name, value, local)))
+        for remote, _ in targets:
+            remote.recv()
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:  # fmt: skip
+        return self._call("env_method", (method_name, *method_args), method_kwargs, indices)
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return self._call("env_is_wrapped", (wrapper_class,), {}, indices)
