@@ -10,7 +10,6 @@ from typing import Any
 
 from tpil.cliconfig import parse_override
 from tpil.errors import TpilError
-from tpil.rl.config import VEC_ENVS
 from tpil.reproduce.ledger import parse_shard
 from tpil.reproduce.rows import (
     BUDGETS,
@@ -20,6 +19,7 @@ from tpil.reproduce.rows import (
     TABLE2_ROWS,
     TABLES,
 )
+from tpil.rl.config import VEC_ENVS
 from tpil.train import TrainConfig
 
 VECS = VEC_ENVS

@@ -50,7 +50,8 @@ def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper, encoder_run: str 
     venv = DummyVecEnv(fns.var)
     codes = _Codes(encoder_run) if encoder_run is not None else None
 
-    def encode(obs: np.ndarray, infos: list[dict[str, Any]] | None = None) -> np.ndarray:
+    def encode(obs: Any, infos: list[dict[str, Any]] | None = None) -> np.ndarray:
+        obs = np.asarray(obs)  # a Box observation: one array for the worker's envs
         if codes is None:
             return obs
         done = [i for i, info in enumerate(infos or []) if "terminal_observation" in info]
@@ -78,7 +79,8 @@ def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper, encoder_run: str 
                 remote.send(getattr(venv, name)(*args, indices=indices, **kwargs))
             elif cmd == "set_attr":
                 name, value, indices = data
-                remote.send(venv.set_attr(name, value, indices))
+                venv.set_attr(name, value, indices)
+                remote.send(None)
             elif cmd == "close":
                 venv.close()
                 remote.close()
@@ -105,7 +107,7 @@ class GroupedVecEnv(VecEnv):
         self.processes = []
         for (remote, work), sl in zip(pipes, self.slices, strict=True):
             args = (work, remote, CloudpickleWrapper(env_fns[sl]), encoder_run)
-            proc = ctx.Process(target=_worker, args=args, daemon=True)
+            proc = ctx.Process(target=_worker, args=args, daemon=True)  # type: ignore[attr-defined]
             proc.start()
             self.processes.append(proc)
             work.close()
