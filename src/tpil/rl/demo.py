@@ -123,8 +123,11 @@ def reward_of(
     return reward, xi_r
 
 
-def frame_gates(cfg: Any, enc: Encoders, demo: dict[str, Any]) -> np.ndarray | None:
-    """``--gate per-frame`` of the ordered reward: each demonstration frame's gate (None otherwise)."""
-    if cfg.reward != "ordered" or cfg.gate != "per-frame":
+def frame_gates(
+    cfg: Any, enc: Encoders, demo: dict[str, Any], reward: str | None = None
+) -> np.ndarray | None:
+    """``--gate per-frame`` of the ordered reward: each demonstration frame's gate (None otherwise).
+    ``reward``: the reward the gates are for (default ``cfg.reward``; the reward check scores several)."""
+    if (reward or cfg.reward) != "ordered" or cfg.gate != "per-frame":
         return None
     return calibrate_frame_gates(enc, demo["h"], demo["held_out_fpv"], float(cfg.xi_quantile))

@@ -112,7 +112,7 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     xi_r = cfg.xi_r
     if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
-    gates = frame_gates(replace(cfg, reward="ordered"), enc, demo)
+    gates = frame_gates(cfg, enc, demo, reward="ordered")
     rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None, cfg.window,
                              gates if k == "ordered" else None) for k in cfg.kinds}  # fmt: skip
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
