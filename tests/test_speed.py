@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -147,16 +148,10 @@ def test_grouped_workers_give_what_one_process_gives(tiny_run: Path) -> None:
                     ih[k]["terminal_observation"], enc.fpv(i[k]["terminal_observation"][None])[0], atol=1e-5
                 )
             assert same_infos(i_f, i) and same_infos(frames.reset_infos, one.reset_infos)
-        assert frames.get_attr("max_steps", [4]) == [4] and len(frames.env_is_wrapped(gym_wrapper())) == 5
+        assert frames.get_attr("max_steps", [4]) == [4] and len(frames.env_is_wrapped(gym.Wrapper)) == 5
     finally:
         for v in (one, frames, coded):
             v.close()
-
-
-def gym_wrapper() -> type:
-    import gymnasium as gym
-
-    return gym.Wrapper
 
 
 def same_infos(a: list[dict], b: list[dict]) -> bool:  # type: ignore[type-arg]

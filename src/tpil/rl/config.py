@@ -132,9 +132,11 @@ class ImitateConfig:
     :param n_envs: parallel environments. :param vec: ``subproc`` (a process for each env, SB3's
         ``SubprocVecEnv``), ``grouped`` (a process for each core, several envs each, their frames encoded
         there in one batch) or ``dummy`` (all in this process).
-    :param encode: where the training env's frames are encoded: ``workers`` (each ``SubprocVecEnv`` worker
-        encodes its own and sends the code), ``main`` (the main process encodes every step's frames in one
-        batch) or ``auto`` (workers on the CPU, main on a GPU).
+    :param encode: where the training env's frames are encoded: ``workers`` (a ``grouped`` worker encodes
+        its envs' frames as one batch, a ``subproc`` one its own frame, and sends codes), ``main`` (the main
+        process encodes every step's frames in one batch) or ``auto`` (see
+        :func:`tpil.rl.envs.encode_in_workers`: workers on the CPU with ``grouped``, or with ``subproc`` and
+        a core for each worker; main otherwise).
     :param eval_every: env steps between evaluations of true success (keeps the best model).
     :param eval_episodes: episodes per such evaluation. :param final_episodes: episodes of the final one.
     :param select: which policy is kept: ``best`` (the best evaluation by true success, the paper's
@@ -302,10 +304,6 @@ class RewardCheckConfig:
         0..29, so the default 10000 gives new object positions and layouts).
     :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
     :param xi_quantile: the calibration's quantile.
-    :param stop_on_plateau: K > 0: stop once K evaluations in a row have not raised the learned return by
-        more than 2% of the reward check's expert-to-random gap; 0 (default, and in ``--preset paper``):
-        never. Off by default because on the ordered sweep no K saved more than 0.4 of one run of ten
-        without stopping a run that later succeeded (BENCHMARKS.md): learning takes off at 40-60k steps.
     :param window: the ``ordered`` reward's window (demonstration frames its pointer may advance a step).
     :param gate: the ``ordered`` reward's gate: ``global`` or ``per-frame``.
     :param episode_length: steps per episode (default: the env's).

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
@@ -32,6 +33,20 @@ class Encoders:
 
     def tpv(self, frames: np.ndarray) -> np.ndarray:
         return embed_frames(self.model, frames, "tpv", channels_last=True).astype(np.float32)
+
+
+class WorkerEncoder:
+    """A run's frozen FPV encoder inside an env worker process (``--encode workers``): one torch thread,
+    inference mode; frames (N, H, W, 3) uint8 -> codes (N, D), and ``space``, the Box of one code."""
+
+    def __init__(self, run: str) -> None:
+        torch.set_num_threads(1)  # the workers share the cores
+        self.encoders = Encoders(run)
+        self.space = spaces.Box(-np.inf, np.inf, (self.encoders.h_dim,), dtype=np.float32)
+
+    def __call__(self, frames: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return self.encoders.fpv(np.asarray(frames))
 
 
 def load_demo(

@@ -10,7 +10,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
@@ -18,7 +17,7 @@ from tpil.envs import adapter_of, default_max_steps, register
 from tpil.errors import TpilError
 from tpil.models import resolve_device
 from tpil.rl.config import EPISODIC, ImitateConfig
-from tpil.rl.demo import Encoders
+from tpil.rl.demo import Encoders, WorkerEncoder
 from tpil.rl.grouped import GroupedVecEnv
 from tpil.rl.reward import DemoReward, EmbeddingReward
 
@@ -34,19 +33,16 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
 
 class EncodedFrames(gym.ObservationWrapper):
     """The frozen FPV encoder inside a ``SubprocVecEnv`` worker: the worker sends the frame's state code
-    ``h`` (D floats) instead of the frame, and the encoders of all workers run side by side instead of in
-    the main process between steps (``--encode workers``). One torch thread a worker, inference mode; the
-    codes equal the main process's batched ones to float rounding (tested to 1e-5)."""
+    ``h`` (D floats) instead of the frame (``--vec subproc --encode workers``); the codes equal the main
+    process's batched ones to float rounding (tested to 1e-5)."""
 
     def __init__(self, env: gym.Env, run: str) -> None:
         super().__init__(env)
-        torch.set_num_threads(1)
-        self.encoders = Encoders(run)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.encoders.h_dim,), dtype=np.float32)
+        self.encode = WorkerEncoder(run)
+        self.observation_space = self.encode.space
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        with torch.inference_mode():
-            return self.encoders.fpv(np.asarray(observation)[None])[0]
+        return self.encode(np.asarray(observation)[None])[0]
 
 
 def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str, Any],
@@ -63,7 +59,10 @@ def _env_fn(env_id: str, size: int, max_steps: int, seed: int, kwargs: dict[str,
         if adapter is not None:
             register(adapter)
         env = gym.make(env_id, image_size=size, max_steps=max_steps, **kwargs)
-        if encoder_run is not None:  # imported here: a worker that does not encode skips torch (13 s idle)
+        if (
+            encoder_run is not None
+        ):  # imported here: a worker that does not encode skips torch (15 s to import
+            # tpil.rl.envs beside a PPO lane, 1.6 s for tpil.envs)
             from tpil.rl.envs import EncodedFrames
 
             env = EncodedFrames(env, encoder_run)
@@ -238,8 +237,8 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
     in_workers = encode_in_workers(cfg)
     train_env = wrap(make_vec_env(env_id, enc.size, T, cfg.n_envs, cfg.seed, cfg.vec, kw,
                                   enc.run if in_workers else None), True)  # fmt: skip
-    # the evaluations' episodes (40 steps x 20 every 10k steps, 100 per selection at the end) run in
-    # workers too: in the main process alone they were a third of a sweep's PPO wall time
+    # the evaluations' episodes (every 10k steps, and 100 per selection at the end) run in workers too:
+    # 4 envs stepped 279-298 env steps/s in workers against 182-231 in the main process (measured)
     eval_env = wrap(
         make_vec_env(env_id, enc.size, T, min(cfg.n_envs, 4), cfg.seed + 5000, cfg.vec, kw), False
     )

@@ -2,8 +2,8 @@
 worker, and whose workers encode their envs' frames as one batch.
 
 SB3's ``SubprocVecEnv`` gives every env its own process and sends its frames to the main process, which
-encodes all of them in one batch while the workers wait: on 2 cores that serial encoding cost a third of
-an imitation run's wall time (BENCHMARKS.md, "A sweep in an hour"). Here each of ``workers`` processes
+encodes all of them in one batch while the workers wait: on 2 cores that serial encoding cost about 1.1 ms
+of every env step (cProfile; BENCHMARKS.md, "A sweep in an hour"). Here each of ``workers`` processes
 steps its share of the envs in turn (SB3's own ``DummyVecEnv``, so resets, ``terminal_observation`` and
 ``reset_infos`` follow SB3's rules exactly) and, given a run, encodes the share's frames, terminal ones
 included, as one batch before sending the codes. Nothing of SB3's is re-implemented but the pipes.
@@ -18,28 +18,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, VecEnvIndices, VecEnvStepReturn
-
-
-class _Codes:
-    """In a worker: a run's FPV encoder, one torch thread; frames (N, H, W, 3) -> codes (N, D)."""
-
-    def __init__(self, run: str) -> None:
-        import torch
-
-        from tpil.rl.demo import Encoders
-
-        torch.set_num_threads(1)
-        self.encoders = Encoders(run)
-        self.space = spaces.Box(-np.inf, np.inf, (self.encoders.h_dim,), dtype=np.float32)
-
-    def __call__(self, frames: np.ndarray) -> np.ndarray:
-        import torch
-
-        with torch.inference_mode():
-            return self.encoders.fpv(np.asarray(frames))
 
 
 def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper, encoder_run: str | None) -> None:
@@ -48,7 +28,11 @@ def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper, encoder_run: str 
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent.close()
     venv = DummyVecEnv(fns.var)
-    codes = _Codes(encoder_run) if encoder_run is not None else None
+    codes = None
+    if encoder_run is not None:
+        from tpil.rl.demo import WorkerEncoder  # torch and the model: only in a worker that encodes
+
+        codes = WorkerEncoder(encoder_run)
 
     def encode(obs: Any, infos: list[dict[str, Any]] | None = None) -> np.ndarray:
         obs = np.asarray(obs)  # a Box observation: one array for the worker's envs
