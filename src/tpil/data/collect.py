@@ -19,6 +19,7 @@ from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
 from tpil.data.summary import format_summary
 from tpil.envs import adapter_of, env_class, register, resolve
 from tpil.envs import make as make_registered
+from tpil.envs import make_displaced
 from tpil.envs import make_expert as expert_of
 from tpil.envs.cameras import rig_to_json
 from tpil.errors import TpilError
@@ -54,6 +55,14 @@ class CollectConfig:
     :param expert_noise: share of the expert's actions replaced by random ones (seeded by the trajectory's
         seed; the executed action is recorded): frames off the expert's paths for a representation to
         train on. 0 for demonstrations.
+    :param off_path: off-path siblings recorded for every train-split trajectory: the same episode seed
+        (the same scene) with the expert's hand off its path, every camera synchronised as usual. Odd
+        siblings keep the hand ``2-10 cm`` off the path for the whole episode (the task is never done);
+        even ones wander ``4-10 cm`` off for the first ``5-15`` steps of the approach and then recover
+        and do the task. Offsets are drawn per sibling from the trajectory's seed. The test split stays
+        the expert's. Named ``traj_0003_off1``, ...; attributes ``variant`` (displaced or wander),
+        ``sibling`` (the expert trajectory) and ``offset`` (metres); the training's hard negatives
+        (``tpil train --hard-negatives``) pair a frame with its sibling's at the same timestep.
     """
 
     env: str = "panda"
@@ -74,6 +83,7 @@ class CollectConfig:
     compression: str = "lzf"
     chunk_frames: int = 16
     expert_noise: float = 0.0
+    off_path: int = 0
 
     def __post_init__(self) -> None:
         """The checks that need no env (the env name and the number of views are checked by
@@ -97,6 +107,8 @@ class CollectConfig:
             raise TpilError(f"--chunk-frames must be at least 1, got {self.chunk_frames}")
         if not 0.0 <= self.expert_noise <= 1.0:  # False for NaN too
             raise TpilError(f"--expert-noise must be a share in [0, 1], got {self.expert_noise}")
+        if not 0 <= self.off_path <= 16:
+            raise TpilError(f"--off-path must be 0 (none) to 16 siblings per trajectory, got {self.off_path}")
 
     def shard_of(self) -> tuple[int, int]:
         """``(i, n)`` of ``--shard i/n``; ``(0, 1)`` for a whole run."""
@@ -264,12 +276,50 @@ def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any], adapter: An
     _WORKER["expert"] = make_expert(env)
 
 
-def _worker_rollout(args: tuple[int, int, int | None, float]) -> dict[str, Any]:
-    return rollout(_WORKER["env"], _WORKER["expert"], *args)
+Job = tuple[int, int, int | None, float, dict[str, Any] | None]
 
 
-def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Generator[dict[str, Any], None, None]:
-    jobs = [(cfg.seed + i, cfg.views, after, cfg.expert_noise) for i in cfg.indices()]
+def off_path_variant(seed: int, k: int) -> dict[str, Any]:
+    """Sibling ``k`` (1, 2, ...) of the trajectory seeded ``seed``: odd ``k`` displaced 2-10 cm for the
+    whole episode, even ``k`` wandering 4-10 cm off for 5-15 steps, then recovering. The direction is
+    uniform in the table's plane, with 0-3 cm upwards (never into the table)."""
+    rng = np.random.default_rng([seed, k])
+    wander = k % 2 == 0
+    size = rng.uniform(0.04, 0.10) if wander else rng.uniform(0.02, 0.10)
+    angle = rng.uniform(0.0, 2.0 * np.pi)
+    offset = [size * np.cos(angle), size * np.sin(angle), rng.uniform(0.0, 0.03)]
+    return {"variant": "wander" if wander else "displaced", "offset": [float(x) for x in offset],
+            "recover_after": int(rng.integers(5, 16)) if wander else None}  # fmt: skip
+
+
+def _expert_for(env: Any, expert: Any, variant: dict[str, Any] | None) -> Any:
+    if variant is None:
+        return expert
+    off = make_displaced(env, variant["offset"], variant["recover_after"])
+    if off is None:
+        raise TpilError("--off-path: this env cannot place its hand off the expert's path")
+    return off
+
+
+def _worker_rollout(args: Job) -> dict[str, Any]:
+    env = _WORKER["env"]
+    return rollout(env, _expert_for(env, _WORKER["expert"], args[4]), *args[:4])
+
+
+def _jobs(cfg: CollectConfig, after: int | None, split: dict[str, str]) -> list[tuple[str, int, Job]]:
+    """(name, trajectory index, job) of every trajectory this run records, off-path siblings after
+    their expert trajectory."""
+    out = []
+    for i in cfg.indices():
+        name, seed = f"traj_{i:04d}", cfg.seed + i
+        out.append((name, i, (seed, cfg.views, after, cfg.expert_noise, None)))
+        if split[name] == "train":
+            for k in range(1, cfg.off_path + 1):
+                out.append((f"{name}_off{k}", i, (seed, cfg.views, after, 0.0, off_path_variant(seed, k))))
+    return out
+
+
+def _rollouts(cfg: CollectConfig, env_id: str, jobs: list[Job]) -> Generator[dict[str, Any], None, None]:
     workers = cfg.workers or mp.cpu_count() or 1
     workers = max(1, min(workers, len(jobs)))
     if workers == 1:
@@ -277,7 +327,7 @@ def _rollouts(cfg: CollectConfig, env_id: str, after: int | None) -> Generator[d
         expert = make_expert(env)
         try:
             for job in jobs:
-                yield rollout(env, expert, *job)
+                yield rollout(env, _expert_for(env, expert, job[4]), *job[:4])
         finally:
             env.close()
         return
@@ -338,6 +388,9 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     names = [f"traj_{i:04d}" for i in range(cfg.trajectories)]
     split = assign_split(names, cfg.test_fraction, cfg.seed)
     probe = make_env(env_id, cfg.size, env_kwargs_of(cfg))
+    if cfg.off_path and make_displaced(probe, (0.0, 0.0, 0.0)) is None:
+        probe.close()
+        raise TpilError(f"--off-path: {env_id} cannot place its hand off the expert's path; leave it at 0")
     rig = rig_to_json(probe.tpv_cameras[: cfg.views])
     fps = float(probe.metadata.get("render_fps", 0))
     rig_kind = getattr(probe, "tpv_rig", "fixed")
@@ -353,13 +406,17 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
         attrs["shard"] = cfg.shard
     with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs, cfg.compression,
                        cfg.chunk_frames) as writer:  # fmt: skip
-        bar = tqdm(total=len(cfg.indices()), desc=f"collect {cfg.env}", unit="traj", disable=not progress)
+        jobs = _jobs(cfg, after, split)
+        bar = tqdm(total=len(jobs), desc=f"collect {cfg.env}", unit="traj", disable=not progress)
         n_frames = 0
-        rollouts = _rollouts(cfg, env_id, after)
+        rollouts = _rollouts(cfg, env_id, [job for _, _, job in jobs])
         try:
-            for i, r in zip(cfg.indices(), rollouts, strict=True):
+            for (name, i, job), r in zip(jobs, rollouts, strict=True):
+                variant = job[4]
+                extra = {} if variant is None else {"variant": variant["variant"], "sibling": names[i],
+                                                    "offset": variant["offset"]}  # fmt: skip
                 writer.write_trajectory(
-                    names[i],
+                    name,
                     r["fpv"],
                     r["tpv"],
                     r["actions"],
@@ -367,6 +424,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
                     {
                         "seed": cfg.seed + i,
                         "split": split[names[i]],
+                        **extra,
                         "success": r["success"],
                         "final_continuous_reward": r["final_continuous_reward"],
                         "tpv_view_matrices": r["tpv_view_matrices"],

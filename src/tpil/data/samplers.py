@@ -9,6 +9,10 @@ A step draws
   of a group share one view at different timesteps: the batch of the viewpoint permutation ``L_v``.
 * ``h_groups`` *view groups*: one trajectory, one timestep, ``h_views`` different TPVs: the batch of the
   state permutation ``L_h``.
+* with ``hard``, *hard negatives*: for a group whose trajectory has off-path siblings (the same episode
+  seed, the hand off the expert's path: ``tpil collect --off-path``), one sibling's FPV and TPV frames (the
+  group's view) at the group's timesteps. Same time, different state: each is a negative of the item at
+  its timestep where the two hands (or objects) are at least ``hard_min`` metres apart (``hard_mask``).
 """
 
 from __future__ import annotations
@@ -63,13 +67,16 @@ class FrameStore:
     names: list[str]
     fpv: list[Any]
     tpv: list[Any]
+    siblings: list[list[int]] | None = None  # per trajectory, the others of its episode (off-path ones)
+    positions: list[np.ndarray] | None = None  # per trajectory, (T, P): hand and object positions
 
     @classmethod
     def stream(cls, ds: Dataset, split: str) -> FrameStore:
         names = list(ds.names) if split == "all" else ds.split_names(split)
         if not names:
             raise DatasetError(f"{ds.path}: the {split!r} split is empty; collect more trajectories")
-        return cls(names, [LazyFrames(ds[n].fpv) for n in names], [LazyFrames(ds[n].tpv) for n in names])
+        return cls(names, [LazyFrames(ds[n].fpv) for n in names], [LazyFrames(ds[n].tpv) for n in names],
+                   *_episodes(ds, names))  # fmt: skip
 
     def nbytes(self) -> int:
         return int(sum(np.prod(f.shape) + np.prod(t.shape) for f, t in zip(self.fpv, self.tpv, strict=True)))
@@ -81,7 +88,11 @@ class FrameStore:
             raise DatasetError(f"{ds.path}: the {split!r} split is empty; collect more trajectories")
         fpv = [np.asarray(ds[n].fpv) for n in names]
         tpv = [np.asarray(ds[n].tpv) for n in names]
-        return cls(names, fpv, tpv)
+        return cls(names, fpv, tpv, *_episodes(ds, names))
+
+    @property
+    def has_siblings(self) -> bool:
+        return self.siblings is not None and any(self.siblings)
 
     @property
     def num_views(self) -> int:
@@ -90,6 +101,26 @@ class FrameStore:
     @property
     def min_length(self) -> int:
         return int(min(f.shape[0] for f in self.fpv))
+
+
+POSITION_KEYS = ("ee_position", "object_position")
+
+
+def _episodes(ds: Dataset, names: list[str]) -> tuple[list[list[int]] | None, list[np.ndarray] | None]:
+    """The siblings of every trajectory among ``names`` (trajectories recorded from one episode seed: an
+    expert one and its off-path ones, by their ``sibling`` attribute) and their hand and object
+    positions; (None, None) when no trajectory has a sibling."""
+    episode = {n: str(ds[n].attrs.get("sibling", n)) for n in names}
+    if all(e == n for n, e in episode.items()):
+        return None, None
+    index = {n: i for i, n in enumerate(names)}
+    siblings = [[index[m] for m in names if m != n and episode[m] == episode[n]] for n in names]
+    keys = [k for k in POSITION_KEYS if all(k in ds[n].group["state"] for n in names)]
+    if not keys:
+        raise DatasetError(f"{ds.path}: off-path siblings need the state fields {' and '.join(POSITION_KEYS)}")
+    positions = [np.concatenate([ds[n].state(k).reshape(ds[n].length, -1) for k in keys], axis=1)
+                 for n in names]  # fmt: skip
+    return siblings, positions
 
 
 @dataclass
@@ -101,6 +132,8 @@ class Batch:
     pair partner, ``1..pos_window`` steps away; on trajectories too short for K/2 disjoint pairs the last
     items are paired as drawn);
     h_tpv: (G2, M, H, W, 3) one timestep, M views; h_view: (G2, M).
+    hard_fpv, hard_tpv: (G, K, H, W, 3) a sibling's frames at the group's timesteps (the group's view);
+    hard_mask: (G, K), True where that frame is a negative of the item (None: no hard negatives).
     rows, h_rows: which groups of the global batch these are (a rank of a distributed run holds a slice;
     None: all of them), of ``groups_total`` and ``h_groups_total``: the objectives draw their permutations
     for the whole global batch and keep their rows, so any number of ranks trains on the same numbers.
@@ -119,6 +152,9 @@ class Batch:
     groups_total: int = 0
     h_rows: np.ndarray | None = None
     h_groups_total: int = 0
+    hard_fpv: np.ndarray | None = None
+    hard_tpv: np.ndarray | None = None
+    hard_mask: np.ndarray | None = None
 
     def shard(self, rank: int, world: int) -> Batch:
         """This rank's groups (``rank, rank + world, ...``) of the global batch."""
@@ -126,8 +162,9 @@ class Batch:
         if g % world or g2 % world:
             raise ValueError(f"groups {g} and h_groups {g2} must divide among {world} ranks")
         r, r2 = np.arange(rank, g, world), np.arange(rank, g2, world)
+        hard = [None if a is None else a[r] for a in (self.hard_fpv, self.hard_tpv, self.hard_mask)]
         return Batch(self.fpv[r], self.tpv[r], self.t[r], self.view[r], self.traj[r], self.neg_mask[r],
-                     self.positive[r], self.h_tpv[r2], self.h_view[r2], r, g, r2, g2)  # fmt: skip
+                     self.positive[r], self.h_tpv[r2], self.h_view[r2], r, g, r2, g2, *hard)  # fmt: skip
 
 
 def shift_image(frames: np.ndarray, dy: int, dx: int) -> np.ndarray:
@@ -167,6 +204,9 @@ class MultiViewSampler:
         frames (and each view of a view group on its own) get one brightness, contrast and saturation
         factor, each uniform in [1 - color, 1 + color], as if filmed by another camera. Drawn after the
         shift.
+    :param hard: draw hard negatives from off-path siblings (the store must have them); a group's sibling
+        frames move and recolour with the group. :param hard_min: metres between the two trajectories'
+        hand (or object) positions at a timestep for the sibling's frame to be a negative there.
     """
 
     def __init__(
@@ -181,6 +221,8 @@ class MultiViewSampler:
         seed: int = 0,
         shift: int = 0,
         color: float = 0.0,
+        hard: bool = False,
+        hard_min: float = 0.03,
     ) -> None:
         if shift < 0:
             raise ValueError("shift must be >= 0")
@@ -195,6 +237,11 @@ class MultiViewSampler:
                 f"the state permutation needs {h_views} TPV views per timestep; "
                 f"the data has {store.num_views}"
             )
+        if hard and not store.has_siblings:
+            raise DatasetError(
+                "hard negatives need off-path siblings in the train split; collect with --off-path N"
+            )
+        self.hard, self.hard_min = bool(hard), float(hard_min)
         self.store, self.groups, self.k, self.xi = store, groups, k, xi
         self.pos_window, self.h_groups, self.h_views = pos_window, h_groups, h_views
         self.shift = int(shift)
@@ -239,13 +286,39 @@ class MultiViewSampler:
             vs = self.rng.choice(s.tpv[i].shape[0], size=m, replace=False)
             h_tpv[j] = s.tpv[i][vs, tt]
             h_view[j] = vs
+        k = self.k
+        if self.hard:  # the sibling frames travel with their group through the augmentations
+            hard_fpv, hard_tpv, hard_mask = self._hard(traj, view, t, fpv)
+            fpv, tpv = np.concatenate([fpv, hard_fpv], axis=1), np.concatenate([tpv, hard_tpv], axis=1)
         if self.shift:
             fpv, tpv = self._jitter(fpv), self._jitter(tpv)  # one offset per group
             h_tpv = self._jitter(h_tpv.reshape(g2 * m, 1, *h_tpv.shape[2:])).reshape(h_tpv.shape)  # per view
         if self.color:
             fpv, tpv = self._recolor(fpv), self._recolor(tpv)
             h_tpv = self._recolor(h_tpv.reshape(g2 * m, 1, *h_tpv.shape[2:])).reshape(h_tpv.shape)
-        return Batch(fpv, tpv, t, view, traj, neg_mask, positive, h_tpv, h_view)
+        if not self.hard:
+            return Batch(fpv, tpv, t, view, traj, neg_mask, positive, h_tpv, h_view)
+        return Batch(fpv[:, :k], tpv[:, :k], t, view, traj, neg_mask, positive, h_tpv, h_view,
+                     hard_fpv=fpv[:, k:], hard_tpv=tpv[:, k:], hard_mask=hard_mask)  # fmt: skip
+
+    def _hard(self, traj: np.ndarray, view: np.ndarray, t: np.ndarray, fpv: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """Every group's sibling frames at its timesteps and where they count (groups without a sibling:
+        blank frames that count nowhere)."""
+        s = self.store
+        assert s.siblings is not None and s.positions is not None
+        hard_fpv, hard_tpv = np.zeros_like(fpv), np.zeros_like(fpv)
+        mask = np.zeros(t.shape, dtype=bool)
+        for j, i in enumerate(traj):
+            if not s.siblings[i]:
+                continue
+            o = s.siblings[i][int(self.rng.integers(0, len(s.siblings[i])))]
+            tt = np.minimum(t[j], len(s.positions[o]) - 1)
+            apart = np.linalg.norm(s.positions[i][t[j]] - s.positions[o][tt], axis=1)
+            mask[j] = (t[j] < len(s.positions[o])) & (apart >= self.hard_min)
+            hard_fpv[j] = s.fpv[o][tt]
+            hard_tpv[j] = s.tpv[o][int(view[j]), tt]
+        return hard_fpv, hard_tpv, mask
 
     def _jitter(self, frames: np.ndarray) -> np.ndarray:
         """(N, K, H, W, 3): the K frames of row n all moved by row n's random offset."""

@@ -23,13 +23,15 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class EnvEntry:
-    """One environment: its Gymnasium id, its class, its oracle expert and the off-path behaviours of the
-    reward check (``module:Name`` entry points, imported only when used; "" for none)."""
+    """One environment: its Gymnasium id, its class, its oracle expert, the off-path behaviours of the
+    reward check and its displaced expert (``module:Name`` entry points, imported only when used; "" for
+    none)."""
 
     env_id: str
     entry_point: str
     expert: str
     off_path: str = ""
+    displaced: str = ""
 
 
 ENVS: dict[str, EnvEntry] = {
@@ -38,6 +40,7 @@ ENVS: dict[str, EnvEntry] = {
         "tpil.envs.panda:PandaPickEnv",
         "tpil.envs.panda:PandaPickExpert",
         "tpil.envs.panda.expert:off_path_experts",
+        "tpil.envs.panda.expert:displaced_expert",
     ),  # fmt: skip
     "blockworld": EnvEntry(
         "tpil/BlockWorldReach-v0",
@@ -132,6 +135,19 @@ def make_off_path(env: Any, demo_length: int) -> dict[str, Any]:
         if entry.off_path and isinstance(env, _load(entry.entry_point)):
             return dict(_load(entry.off_path)(env, demo_length))
     return {}
+
+
+def make_displaced(env: Any, offset: Any, recover_after: int | None = None) -> Any | None:
+    """The expert of an (unwrapped) env with its hand ``offset`` (x, y, z metres) off its path, or, with
+    ``recover_after``, off it for that many steps of its approach and then back to the task; None where
+    the env cannot place its hand (an adapted env provides ``make_displaced_expert``)."""
+    offset = tuple(float(x) for x in offset)
+    if hasattr(env, "make_displaced_expert"):
+        return env.make_displaced_expert(offset, recover_after)
+    for entry in ENVS.values():
+        if entry.displaced and isinstance(env, _load(entry.entry_point)):
+            return _load(entry.displaced)(env, offset, recover_after)
+    return None
 
 
 def default_max_steps(env_id: str) -> int:

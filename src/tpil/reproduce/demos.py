@@ -88,7 +88,7 @@ def run_dir(cfg: ReproduceConfig, row: Row, data: str, traj: str) -> Path:
 # what a representation's fingerprint keeps of its dataset's collect config, and leaves out of its train
 # config (paths and run-time settings that do not change the weights)
 DATA_FINGERPRINT = ("env", "trajectories", "views", "size", "seed", "test_fraction", "rig", "rig_param",
-                    "expert_noise", "after_success", "env_kwargs")  # fmt: skip
+                    "expert_noise", "off_path", "after_success", "env_kwargs")  # fmt: skip
 TRAIN_RUNTIME = ("data", "out", "device", "threads", "eval_every", "ckpt_every", "stream", "val_data")
 FINGERPRINT = "fingerprint.json"
 

@@ -43,6 +43,12 @@ class TrainConfig:
     :param camera_adv: weight of the reversed gradient of an adversarial camera classifier on the TPV
         state codes (:mod:`tpil.train.adversary`); 0: off (the paper has none). Not for ``tcn-single``,
         which has no TPV codes.
+    :param hard_negatives: add hard negatives to ``L_tc`` (dual-ae): the frame of an off-path sibling
+        (``tpil collect --off-path``: the same episode with the hand off the expert's path) at the anchor's
+        own timestep, where the two states are ``hard_min`` metres or more apart. Same time, different
+        state: the codes must tell them apart (the paper has none).
+    :param hard_min: metres between the hand and object positions (together) of the two trajectories at a
+        timestep for the sibling's frame to count as a negative.
     :param recon: include ``L_recon`` (Table II: off in "L_tc + L_permute").
     :param permute: ``permute`` (the paper's), ``vmatch`` (Table II ablation) or ``none``.
     :param pixel_scale: ``pixel`` (default): L_recon and L_permute per pixel value (MSE and RMSE);
@@ -91,6 +97,8 @@ class TrainConfig:
     beta: float = 1.0
     view_match: float = 0.0
     camera_adv: float = 0.0
+    hard_negatives: bool = False
+    hard_min: float = 0.03
     recon: bool = True
     permute: str = "permute"
     pixel_scale: str = "pixel"
@@ -152,6 +160,10 @@ class TrainConfig:
             raise TpilError(f"--camera-adv must be 0 (off) or a positive weight, got {self.camera_adv}")
         if self.camera_adv and self.model == "tcn-single":
             raise TpilError("--camera-adv needs TPV codes; --model tcn-single has none (use tcn-multi)")
+        if self.hard_negatives and self.model != "dual-ae":
+            raise TpilError(f"--hard-negatives applies to --model dual-ae only (got {self.model})")
+        if not (math.isfinite(self.hard_min) and self.hard_min > 0):
+            raise TpilError(f"--hard-min must be a positive distance in metres, got {self.hard_min}")
         if not 0.0 <= self.color < 1.0:  # False for NaN too
             raise TpilError(f"--color must be in [0, 1) (0: off), got {self.color}")
         if self.shift < 0:

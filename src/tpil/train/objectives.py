@@ -48,11 +48,25 @@ def dual_ae_objective(
     h_f, v_f = model.encode(x_f, "fpv")
     h_t, v_t = model.encode(x_t, "tpv")
     mask = torch.from_numpy(b.neg_mask.reshape(g * k, k)).to(dev)
-    l_tc_f = losses.time_contrastive(h_f, h_t, _group_negatives(h_t, g, k), cfg.tau, mask)
-    l_tc_t = losses.time_contrastive(h_t, h_f, _group_negatives(h_f, g, k), cfg.tau, mask)
+    neg_t, neg_f = _group_negatives(h_t, g, k), _group_negatives(h_f, g, k)
+    m: dict[str, float] = {}
+    if b.hard_mask is not None and b.hard_fpv is not None and b.hard_tpv is not None:
+        # one more negative per item: its off-path sibling's frame of the other modality, same timestep
+        with torch.no_grad():  # negatives are under stop-gradient: no graph to keep
+            hard_f, _ = model.encode(to_images(b.hard_fpv, cl, dev), "fpv")
+            hard_t, _ = model.encode(to_images(b.hard_tpv, cl, dev), "tpv")
+        neg_t, neg_f = torch.cat([neg_t, hard_t[:, None]], 1), torch.cat([neg_f, hard_f[:, None]], 1)
+        hard_mask = torch.from_numpy(b.hard_mask.reshape(g * k, 1)).to(dev)
+        mask = torch.cat([mask, hard_mask], 1)
+        m["hard/share"] = float(b.hard_mask.mean())
+        if b.hard_mask.any():
+            sel = hard_mask[:, 0]
+            m["hard/cos_fpv"] = float(torch.cosine_similarity(h_f[sel], hard_t[sel]).mean())
+    l_tc_f = losses.time_contrastive(h_f, h_t, neg_t, cfg.tau, mask)
+    l_tc_t = losses.time_contrastive(h_t, h_f, neg_f, cfg.tau, mask)
     l_match = losses.match(h_t, h_f)
     l_tc = l_tc_f + l_tc_t + l_match
-    m = {"loss/tc_fpv": l_tc_f.item(), "loss/tc_tpv": l_tc_t.item(), "loss/match": l_match.item()}
+    m |= {"loss/tc_fpv": l_tc_f.item(), "loss/tc_tpv": l_tc_t.item(), "loss/match": l_match.item()}
 
     recons: list[torch.Tensor] = []
     targets: list[torch.Tensor] = []

@@ -210,6 +210,8 @@ def _sampler(cfg: TrainConfig, store: FrameStore) -> MultiViewSampler:
         seed=cfg.seed,
         shift=cfg.shift,
         color=cfg.color,
+        hard=cfg.hard_negatives,
+        hard_min=cfg.hard_min,
     )
 
 

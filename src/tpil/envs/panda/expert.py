@@ -110,11 +110,40 @@ class _ShiftedHand:
 class DisplacedExpert(PandaPickExpert):
     """The expert's path with the hand ``offset`` metres off it (end-effector control): it approaches,
     descends, closes and lifts beside the cube, never within the 2 cm auto-grasp reach of it, so frames
-    like the expert's without the task done."""
+    like the expert's without the task done.
 
-    def __init__(self, env: PandaPickEnv, offset: tuple[float, float, float] = (0.04, 0.0, 0.0)) -> None:
+    :param recover_after: wander and recover instead: the hand is off the path for at most this many
+        steps of the approach, then the expert takes over from where the hand is and does the task.
+    """
+
+    def __init__(self, env: PandaPickEnv, offset: tuple[float, float, float] = (0.04, 0.0, 0.0),
+                 recover_after: int | None = None) -> None:  # fmt: skip
         super().__init__(env)
-        self.env = _ShiftedHand(env, np.asarray(offset, dtype=np.float64))  # type: ignore[assignment]
+        self._real = env
+        self._shifted = _ShiftedHand(env, np.asarray(offset, dtype=np.float64))
+        self.recover_after = recover_after
+        self.env = self._shifted  # type: ignore[assignment]
+
+    def reset(self) -> None:
+        super().reset()
+        self._t = 0
+        if hasattr(self, "_shifted"):
+            self.env = self._shifted  # type: ignore[assignment]
+
+    def act(self) -> np.ndarray:
+        if self.recover_after is not None and (self._t >= self.recover_after or self.phase != "approach"):
+            self.env = self._real
+        self._t += 1
+        return super().act()
+
+
+def displaced_expert(env: PandaPickEnv, offset: tuple[float, float, float],
+                     recover_after: int | None = None) -> DisplacedExpert | None:  # fmt: skip
+    """The expert with its hand ``offset`` metres off its path (wandering off and back with
+    ``recover_after``), or None in joint mode, where the hand cannot be placed."""
+    if env.control != "ee":
+        return None
+    return DisplacedExpert(env, offset, recover_after)
 
 
 class StallingExpert(PandaPickExpert):
