@@ -17,9 +17,8 @@ from tqdm import tqdm
 
 from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
 from tpil.data.summary import format_summary
-from tpil.envs import adapter_of, env_class, register, resolve
+from tpil.envs import adapter_of, env_class, make_displaced, register, resolve
 from tpil.envs import make as make_registered
-from tpil.envs import make_displaced
 from tpil.envs import make_expert as expert_of
 from tpil.envs.cameras import rig_to_json
 from tpil.errors import TpilError
@@ -309,7 +308,7 @@ def _worker_rollout(args: Job) -> dict[str, Any]:
 def _jobs(cfg: CollectConfig, after: int | None, split: dict[str, str]) -> list[tuple[str, int, Job]]:
     """(name, trajectory index, job) of every trajectory this run records, off-path siblings after
     their expert trajectory."""
-    out = []
+    out: list[tuple[str, int, Job]] = []
     for i in cfg.indices():
         name, seed = f"traj_{i:04d}", cfg.seed + i
         out.append((name, i, (seed, cfg.views, after, cfg.expert_noise, None)))

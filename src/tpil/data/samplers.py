@@ -117,7 +117,8 @@ def _episodes(ds: Dataset, names: list[str]) -> tuple[list[list[int]] | None, li
     siblings = [[index[m] for m in names if m != n and episode[m] == episode[n]] for n in names]
     keys = [k for k in POSITION_KEYS if all(k in ds[n].group["state"] for n in names)]
     if not keys:
-        raise DatasetError(f"{ds.path}: off-path siblings need the state fields {' and '.join(POSITION_KEYS)}")
+        need = " and ".join(POSITION_KEYS)
+        raise DatasetError(f"{ds.path}: off-path siblings need the state fields {need}")
     positions = [np.concatenate([ds[n].state(k).reshape(ds[n].length, -1) for k in keys], axis=1)
                  for n in names]  # fmt: skip
     return siblings, positions

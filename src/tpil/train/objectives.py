@@ -61,7 +61,7 @@ def dual_ae_objective(
         m["hard/share"] = float(b.hard_mask.mean())
         if b.hard_mask.any():
             sel = hard_mask[:, 0]
-            m["hard/cos_fpv"] = float(torch.cosine_similarity(h_f[sel], hard_t[sel]).mean())
+            m["hard/cos_fpv"] = float(torch.cosine_similarity(h_f[sel].detach(), hard_t[sel]).mean())
     l_tc_f = losses.time_contrastive(h_f, h_t, neg_t, cfg.tau, mask)
     l_tc_t = losses.time_contrastive(h_t, h_f, neg_f, cfg.tau, mask)
     l_match = losses.match(h_t, h_f)
