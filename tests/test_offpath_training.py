@@ -60,7 +60,8 @@ def test_siblings_replay_the_train_episodes_off_the_path(off_path_data: Path) ->
 def test_off_path_is_refused_for_an_env_that_cannot_place_its_hand(tmp_path: Path) -> None:
     from cli_harness import cli
 
-    r = cli("collect", "blockworld", "--trajectories", "2", "--off-path", "1", "--out", str(tmp_path / "b.h5"))
+    out = str(tmp_path / "b.h5")
+    r = cli("collect", "blockworld", "--trajectories", "2", "--off-path", "1", "--out", out)
     assert r.code == 2 and "--off-path" in r.err and len(r.err.strip().splitlines()) == 1
     assert not list(tmp_path.iterdir())
 
