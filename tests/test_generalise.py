@@ -52,6 +52,20 @@ def test_collect_unseen_rig_stores_its_poses(tmp_path: Path) -> None:
     assert not (tmp_path / "b.h5").exists()
 
 
+def test_the_cameras_share_of_h_by_hand() -> None:
+    from tpil.probes import camera_share
+
+    # two instants seen by two cameras: the first apart (1, 0) and (0, 1), the second both (2, 0) -> (1, 0)
+    h = np.array([[1.0, 0.0], [0.0, 1.0], [2.0, 0.0], [2.0, 0.0]])
+    time, groups = np.array([0.0, 0.0, 0.5, 0.5]), np.zeros(4)
+    # within the instants: 0.5 + 0.5 + 0 + 0; around the mean (0.75, 0.25): 0.125 + 1.125 + 0.125 + 0.125
+    assert camera_share(h, time, groups) == pytest.approx(1.0 / 1.5)
+    assert camera_share(h, time, np.array([0, 0, 1, 1])) == pytest.approx(1.0 / 1.5)  # other trajectory
+    # one instant of three cameras (1, 0), (0, 1), (1, 0) and one of a single camera: 4/3 of the 1.5
+    assert camera_share(h, np.zeros(4), np.array([0, 0, 0, 1])) == pytest.approx(8.0 / 9.0)
+    assert camera_share(np.ones((4, 1)) * [[1.0], [1.0], [-1.0], [-1.0]], time, groups) == 0.0
+
+
 def test_probes_find_a_planted_viewpoint_signal() -> None:
     rng = np.random.default_rng(0)
     n_traj, n_cam, n_t = 4, 5, 20

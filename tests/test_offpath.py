@@ -26,12 +26,17 @@ def test_an_undisplaced_replay_is_the_datasets_own_episode(tiny_dataset: Path) -
     with open_dataset(tiny_dataset) as ds:
         t = ds[ds.split_names("test")[0]]
         fpv, seed, kwargs = np.asarray(t.fpv), int(t.attrs["seed"]), ds.config["env_kwargs"]
+        t_ee = t.state("ee_position")
     env = make("tpil/PandaPick-v0", image_size=32, **kwargs).unwrapped
     try:
-        frames = _rollout(env, displaced_expert(env, np.zeros(2)), seed, len(fpv) - 1)
+        frames, path = _rollout(env, displaced_expert(env, np.zeros(2)), seed, len(fpv) - 1)
         np.testing.assert_array_equal(frames, fpv)  # same seed, same expert: the same frames
-        moved = _rollout(env, displaced_expert(env, np.array([0.04, 0.0])), seed, len(fpv) - 1)
+        np.testing.assert_allclose(path[:, :3], t_ee)  # and the same hand positions as recorded
+        moved, where = _rollout(env, displaced_expert(env, np.array([0.04, 0.0])), seed, len(fpv) - 1)
         assert moved.shape == fpv.shape and not np.array_equal(moved[5:], fpv[5:])
+        # the hand starts on the path and ends its lift 4 cm beside it
+        assert np.linalg.norm(where[0] - path[0]) < 1e-9
+        np.testing.assert_allclose(where[-1, :2] - path[-1, :2], [0.04, 0.0], atol=0.01)
     finally:
         env.close()
 
@@ -58,3 +63,4 @@ def test_evaluate_off_path_reports_decay_and_false_matches(tmp_path: Path) -> No
     assert p["frames"] == len(DISPLACEMENTS_CM) * sum(lengths)  # every displaced frame, the reset one too
     assert list(p["best_cosine_by_displacement"]) == ["1", "2", "4", "8"]
     assert f"{p['decay_spearman']:.3f}" in r.out and f"{p['false_match_rate']:.3f}" in r.out
+    assert -1.0 <= p["decay_ceiling"] < 0.0 and f"{p['decay_ceiling']:.3f}" in r.out

@@ -454,3 +454,27 @@ def test_imitation_representations_train_in_fp32_even_where_bf16_is_the_default(
                            set=(*TINY, "precision=bf16"))  # fmt: skip
     saved = json.loads((Path(representation(wide, "ours")) / "config.json").read_text())["train"]
     assert saved["precision"] == "bf16"  # an explicit --set still wins
+
+
+def test_table1_adds_the_off_path_probe(tmp_path: Path) -> None:
+    """Each seed's record holds the off-path probe of its run (Panda), the row its mean, the markdown both."""
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.evaluate import embed_frames
+    from tpil.models import load
+    from tpil.offpath import off_path_probe
+
+    data = tmp_path / "d.h5"
+    collect(CollectConfig(trajectories=5, views=2, size=16, out=str(data), workers=1, test_fraction=0.4,
+                          env_kwargs={"max_steps": 10}), progress=False)  # fmt: skip
+    cfg = ReproduceConfig(table="1", data=str(data), out=str(tmp_path / "res"), steps=2, seeds=(0,), jobs=1,
+                          set=TINY, rows=("ours_8d_v",))  # fmt: skip
+    (row,) = reproduce(cfg)["rows"]
+    model, _ = load(tmp_path / "res" / "table1" / "ours_8d_v-s0")
+    want = off_path_probe(model, str(data), embed_frames)
+    assert want is not None
+    for key in ("decay_spearman", "decay_ceiling", "false_match_rate"):
+        assert row["off_path"][key]["mean"] == pytest.approx(want[key], abs=1e-9)
+        assert row["seed_results"]["0"]["off_path"][key] == pytest.approx(want[key], abs=1e-9)
+    head, _, line = format_markdown(reproduce(cfg)).splitlines()  # read back, not measured again
+    assert "false matches" in head and f"{want['false_match_rate']:.3f}" in line
+    assert f"{want['decay_spearman']:.3f} ({want['decay_ceiling']:.2f})" in line

@@ -86,7 +86,8 @@ class EvaluateConfig:
         dataset recorded only for evaluation, such as one with unseen cameras).
     :param probes: also fit the linear probes and the permutation reconstructions (tpil.probes).
     :param off_path: also replay the test experts with the hand displaced 1-8 cm and report how the codes
-        decay off the path and how often such frames pass the imitation gate (tpil.offpath; Panda).
+        decay off the path and how often such frames pass the imitation gate (tpil.offpath; Panda and
+        adapted envs that can place their hand, Meta-World among them).
     :param device: auto (CUDA when torch sees a GPU), cpu or cuda.
     :param out: folder for the results (default: each run's own folder): run ``R``'s result goes to
         ``OUT/NAME-OF-R/eval*.json``; for runs in a folder that is read-only to you."""
@@ -228,15 +229,19 @@ def format_probes(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 
 def format_off_path(rows: list[tuple[str, dict[str, Any]]]) -> str:
-    """The off-path probe of each run: decay (ideal -1) and false matches (ideal 0)."""
-    lines = [f"{'run':<34}{'decay':>8}{'false matches':>15}   best cosine at 1 / 2 / 4 / 8 cm"]
+    """The off-path probe of each run: decay (ideal -1, with the ceiling a code ranking frames by their
+    state distance to the path would reach) and false matches (ideal 0)."""
+    lines = [f"{'run':<34}{'decay':>8}{'ceiling':>9}{'false matches':>15}   best cosine at 1 / 2 / 4 / 8 cm"]
     for name, r in rows:
         p = r.get("off_path")
         if p is None:
             lines.append(f"{name:<34}  (no off-path probe for this env)")
             continue
         cos = " / ".join(f"{v:.2f}" for v in p["best_cosine_by_displacement"].values())
-        lines.append(f"{name:<34}{p['decay_spearman']:>8.3f}{p['false_match_rate']:>15.3f}   {cos}")
+        ceiling = "" if p.get("decay_ceiling") is None else f"{p['decay_ceiling']:.3f}"
+        lines.append(
+            f"{name:<34}{p['decay_spearman']:>8.3f}{ceiling:>9}{p['false_match_rate']:>15.3f}   {cos}"
+        )
     return "\n".join(lines)
 
 

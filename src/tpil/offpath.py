@@ -13,8 +13,14 @@ reports:
   passes the imitation gate ``xi_r`` (the 20th percentile of held-out experts' cosines to the demonstration
   at the same timestep, as ``tpil imitate`` calibrates it). Those are the frames an exploit of a
   frame-level reward lives on (ideal 0).
+- **decay ceiling**: the same Spearman correlation with the cosine replaced by minus the state distance
+  (hand and object positions) of each displaced frame to the nearest of the expert's own states: what a
+  code that ranked frames exactly by how far off the path they are would score. The first frames of a
+  displaced run are still on the path (the hand starts where the expert's does), so the ceiling is
+  above -1 (-0.83 on Panda's test trajectories).
 
-Panda only for now: an env needs a way to place its hand off the expert's path (:func:`displaced_expert`).
+An env needs a way to place its hand off the expert's path (:func:`tpil.envs.make_displaced`: Panda in
+end-effector control, adapted envs whose adapter gives ``displace``, Meta-World among them).
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import numpy as np
 from torch import nn
 
 from tpil.data.dataset import open_dataset
-from tpil.envs import make
+from tpil.envs import make, make_displaced
 
 DISPLACEMENTS_CM = (1, 2, 4, 8)
 DIRECTIONS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
@@ -49,25 +55,29 @@ def time_indexed_gate(demo_h: np.ndarray, others: list[np.ndarray], quantile: fl
 
 
 def displaced_expert(env: Any, offset: np.ndarray) -> Any | None:
-    """The env's expert with its hand ``offset`` metres off its path, or None where the env has none."""
-    from tpil.envs.panda import PandaPickEnv
-    from tpil.envs.panda.expert import DisplacedExpert
-
-    if isinstance(env, PandaPickEnv) and env.control == "ee":
-        return DisplacedExpert(env, (float(offset[0]), float(offset[1]), 0.0))
-    return None
+    """The env's expert with its hand ``offset`` (x, y metres, in the table's plane) off its path, or
+    None where the env cannot place its hand."""
+    return make_displaced(env, (float(offset[0]), float(offset[1]), 0.0))
 
 
-def _rollout(env: Any, expert: Any, seed: int, steps: int) -> np.ndarray:
+def _positions(env: Any) -> np.ndarray | None:
+    get = getattr(env, "positions", None)
+    return None if get is None else get()
+
+
+def _rollout(env: Any, expert: Any, seed: int, steps: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """The frames of ``steps`` steps of ``expert`` from the episode ``seed`` (the reset frame first) and
+    the hand's and object's positions at each (None where the env gives none)."""
     obs, _ = env.reset(seed=seed)
     expert.reset()
-    frames = [obs]
+    frames, where = [obs], [_positions(env)]
     for _ in range(steps):
         obs, _, terminated, truncated, _ = env.step(expert.act())
         frames.append(obs)
+        where.append(_positions(env))
         if terminated or truncated:
             break
-    return np.stack(frames)
+    return np.stack(frames), None if where[0] is None else np.stack([w for w in where if w is not None])
 
 
 def off_path_probe(model: nn.Module, data: str, embed: Any) -> dict[str, Any] | None:
@@ -87,18 +97,20 @@ def off_path_probe(model: nn.Module, data: str, embed: Any) -> dict[str, Any] | 
         if displaced_expert(env, np.zeros(2)) is None:
             return None
         own = {n: unit(embed(model, fpv, "fpv")) for n, _, fpv, _ in runs}
-        dist, best, far_pass = [], [], []
+        dist, best, gaps, far_pass = [], [], [], []
         for k, (name, seed, fpv, tpv) in enumerate(runs):
             demo = embed(model, tpv, "tpv")
             gate = time_indexed_gate(demo, [embed(model, f, "fpv") for n, _, f, _ in runs if n != name])
             end = unit(demo[int(len(demo) * (1 - DEMO_END)) :])
+            _, path = _rollout(env, displaced_expert(env, np.zeros(2)), seed, len(fpv) - 1)
             for d in DISPLACEMENTS_CM:
                 offset = np.asarray(DIRECTIONS[k % len(DIRECTIONS)]) * d / 100.0
-                h = unit(
-                    embed(model, _rollout(env, displaced_expert(env, offset), seed, len(fpv) - 1), "fpv")
-                )
+                frames, where = _rollout(env, displaced_expert(env, offset), seed, len(fpv) - 1)
+                h = unit(embed(model, frames, "fpv"))
                 best += (h @ own[name].T).max(axis=1).tolist()
                 dist += [d] * len(h)
+                if where is not None and path is not None:
+                    gaps += np.linalg.norm(where[:, None] - path[None], axis=2).min(axis=1).tolist()
                 if d >= FAR_CM:
                     late = h[len(h) // 2 :]
                     far_pass += ((late @ end.T).max(axis=1) >= gate).tolist()
@@ -111,6 +123,7 @@ def off_path_probe(model: nn.Module, data: str, embed: Any) -> dict[str, Any] | 
     return {
         "displacements_cm": list(DISPLACEMENTS_CM),
         "decay_spearman": float(spearmanr(dist, best).statistic),
+        "decay_ceiling": float(spearmanr(dist, -np.asarray(gaps)).statistic) if gaps else None,
         "false_match_rate": float(np.mean(far_pass)),
         "best_cosine_by_displacement": by_d,
         "frames": len(best),

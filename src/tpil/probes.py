@@ -4,6 +4,10 @@
   to the time, which a disentangled model makes easy, and the reverse (``h`` to the camera, ``v`` to the
   time), which it makes hard. Camera accuracy is given with its chance level, time as R^2 of the
   normalised timestep t / (T - 1).
+- The camera's share of the variance of ``h``: the variance between the (unit) state codes of one instant
+  seen by the different cameras, over the codes' total variance. The camera probe saturates (a linear
+  classifier separates a few fixed poses on whatever pose information is left in ``h``); the share says
+  how much is left (0: every camera gives one code per instant).
 - Permutation reconstruction (dual AE with a viewpoint code): decode the state code of one TPV with the
   viewpoint code of another view at the same timestep, and of the same view at another timestep; a model
   whose ``h`` and ``v`` really split state from viewpoint reconstructs both as well as its own images.
@@ -58,12 +62,29 @@ def time_r2(codes: np.ndarray, time: np.ndarray, groups: np.ndarray) -> float:
     return float(1.0 - np.sum((time - pred) ** 2) / max(np.sum((time - time.mean()) ** 2), 1e-12))
 
 
+def camera_share(codes: np.ndarray, time: np.ndarray, groups: np.ndarray) -> float:
+    """The share of the variance of the unit ``codes`` (N, D) that lies between the cameras of one
+    instant (the same ``groups`` trajectory and ``time``): sum of squared distances to the instant's mean
+    code, over the sum of squared distances to the mean of all codes."""
+    if codes.shape[1] == 0:
+        return float("nan")
+    u = codes / np.maximum(np.linalg.norm(codes, axis=1, keepdims=True), 1e-12)
+    _, instant = np.unique(np.stack([groups, time]), axis=1, return_inverse=True)
+    instant = instant.reshape(-1)
+    means = np.zeros((int(instant.max()) + 1, u.shape[1]))
+    np.add.at(means, instant, u)
+    means /= np.bincount(instant)[:, None]
+    within = float(((u - means[instant]) ** 2).sum())
+    return within / max(float(((u - u.mean(axis=0)) ** 2).sum()), 1e-12)
+
+
 def probe_codes(h: np.ndarray, v: np.ndarray, camera: np.ndarray, time: np.ndarray, groups: np.ndarray
                 ) -> dict[str, float]:  # fmt: skip
     """The four probes on TPV codes ``h`` (N, Dh) and ``v`` (N, Dv), with labels camera, time, trajectory."""
     return {
         "v_to_camera_accuracy": camera_accuracy(v, camera, groups),
         "h_to_camera_accuracy": camera_accuracy(h, camera, groups),
+        "h_camera_share": camera_share(h, time, groups),
         "camera_chance": float(1.0 / len(np.unique(camera))),
         "h_to_time_r2": time_r2(h, time, groups),
         "v_to_time_r2": time_r2(v, time, groups),

@@ -15,7 +15,11 @@ You give an adapter:
   paper's Table III is the share of the starting distance closed at best, in percent (normalised per
   episode);
 * optionally ``proprio(env) -> array``: the agent's own body state (a hand's position, a gripper's
-  opening), what ``tpil imitate --obs h+proprio`` appends to the state code.
+  opening), what ``tpil imitate --obs h+proprio`` appends to the state code;
+* optionally ``displace(obs, offset) -> obs``: the outside observation as the expert should read it for
+  its hand to end up ``offset`` (x, y, z metres) off its path (a hand position shifted by ``-offset``),
+  and ``positions(env) -> array``: the hand's and the object's positions. With them, ``tpil evaluate
+  --off-path`` probes the env's codes off the expert's path.
 
 ``register(adapter)`` makes ``tpil/<name>`` a Gymnasium id and ``<name>`` a name that ``tpil collect``
 takes. Processes that tpil starts (collection workers, PPO's vectorised envs) receive the adapter with
@@ -85,6 +89,10 @@ class EnvAdapter:
         the names of ``rigs``.
     :param proprio: ``env -> array``, the agent's own body state (``--obs h+proprio``); None: the env
         reports none.
+    :param displace: ``(obs, offset) -> obs``, the expert's observation with its hand ``offset`` off
+        its path; None: the env cannot place its hand (no off-path probe).
+    :param positions: ``env -> array``, the hand's and the object's positions (metres), for the probe's
+        state distances.
     """
 
     name: str
@@ -102,6 +110,8 @@ class EnvAdapter:
     make_kwargs: Mapping[str, Any] = field(default_factory=dict)
     rig_problem: Callable[[str], str | None] | None = None
     proprio: Callable[[gym.Env[Any, Any]], np.ndarray] | None = None
+    displace: Callable[[Any, np.ndarray], Any] | None = None
+    positions: Callable[[gym.Env[Any, Any]], np.ndarray] | None = None
 
     @property
     def env_id(self) -> str:
@@ -246,6 +256,20 @@ class AdaptedEnv(MultiViewEnv[Any]):
     def make_expert(self) -> AdaptedExpert:
         return AdaptedExpert(self)
 
+    def make_displaced_expert(self, offset: tuple[float, ...], recover_after: int | None = None
+                              ) -> DisplacedAdaptedExpert | None:  # fmt: skip
+        """The expert with its hand ``offset`` off its path (for ``recover_after`` steps only, when
+        given); None where the adapter has no ``displace``."""
+        if self.adapter.displace is None:
+            return None
+        return DisplacedAdaptedExpert(self, np.asarray(offset, dtype=np.float64), recover_after)
+
+    def positions(self) -> np.ndarray | None:
+        """The hand's and the object's positions now (None where the adapter gives none)."""
+        if self.adapter.positions is None:
+            return None
+        return np.asarray(self.adapter.positions(self.inner), dtype=np.float64).reshape(-1)
+
     def close(self) -> None:
         self.cams.close()
         self.inner.close()
@@ -270,3 +294,26 @@ class AdaptedExpert:
 
     def act(self) -> Any:
         return self.policy.act(self.env.inner_observation)
+
+
+class DisplacedAdaptedExpert(AdaptedExpert):
+    """The adapter's expert reading an observation whose hand is ``offset`` from where it is (the
+    adapter's ``displace``): it drives the real hand along its path moved by ``offset``; with
+    ``recover_after``, for that many steps, then on the true observation (it recovers)."""
+
+    def __init__(self, env: AdaptedEnv, offset: np.ndarray, recover_after: int | None = None) -> None:
+        super().__init__(env)
+        self.offset, self.recover_after, self._t = offset, recover_after, 0
+
+    def reset(self) -> None:
+        super().reset()
+        self._t = 0
+
+    def act(self) -> Any:
+        obs = self.env.inner_observation
+        displace = self.env.adapter.displace
+        assert displace is not None
+        if self.recover_after is None or self._t < self.recover_after:
+            obs = displace(np.array(obs, copy=True), self.offset)
+        self._t += 1
+        return self.policy.act(obs)

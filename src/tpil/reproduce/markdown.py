@@ -14,9 +14,14 @@ def format_markdown(summary: dict[str, Any]) -> str:
     rule = "|---|---|---|---|"
     if unseen:
         head += (
-            " unseen cameras | unseen / rig | v -> camera | h -> camera | h -> time R^2 | v-swap / recon |"
+            " unseen cameras | unseen / rig | v -> camera | h -> camera | h -> time R^2 | v-swap / recon "
+            "| camera's share of h, unseen |"
         )
-        rule += "---|---|---|---|---|---|"
+        rule += "---|---|---|---|---|---|---|"
+    off_path = any("off_path" in r for r in summary["rows"])
+    if off_path:
+        head += " off-path decay (ceiling) | false matches |"
+        rule += "---|---|"
     lines = [head, rule]
     for r in summary["rows"]:
         seeds = ", ".join(f"{e:.4f}" for e in r["per_seed"])
@@ -27,12 +32,26 @@ def format_markdown(summary: dict[str, Any]) -> str:
                 k: float("nan") if v["mean"] is None else v["mean"] for k, v in r["probes"].items()
             }  # JSON null
             ratio = p["view_swap_mse"] / p["recon_mse"] if p["recon_mse"] == p["recon_mse"] else float("nan")
+            u = r.get("unseen_probes", {}).get("h_camera_share", {}).get("mean")
+            share = float("nan") if u is None else u
             line += (f" {r['unseen_alignment_error_mean']:.4f} +- {r['unseen_alignment_error_std']:.4f} "
                      f"| {r['unseen_over_rig']:.2f}x | {_cell(p['v_to_camera_accuracy'])} "
                      f"| {_cell(p['h_to_camera_accuracy'])} | {_cell(p['h_to_time_r2'])} "
-                     f"| {_cell(ratio, 2)} |")  # fmt: skip
+                     f"| {_cell(ratio, 2)} | {_cell(share)} |")  # fmt: skip
+        elif unseen:
+            line += " - |" * 7
+        if off_path:
+            line += _off_path_cells(r.get("off_path"))
         lines.append(line)
     return "\n".join(lines)
+
+
+def _off_path_cells(p: dict[str, Any] | None) -> str:
+    """Decay (its ceiling) and false matches, means over the seeds; - where the env has no probe."""
+    if not p:
+        return " - | - |"
+    ceiling = f" ({p['decay_ceiling']['mean']:.2f})" if "decay_ceiling" in p else ""
+    return f" {p['decay_spearman']['mean']:.3f}{ceiling} | {p['false_match_rate']['mean']:.3f} |"
 
 
 def _cell(x: float, digits: int = 3) -> str:

@@ -33,11 +33,13 @@ from tpil.train import TrainConfig, train
 RESULT_KEYS = ("alignment_error", "cycle_error", "kendall_tau", "train_seconds")
 
 
-PROBE_COLUMNS = ("v_to_camera_accuracy", "h_to_camera_accuracy", "h_to_time_r2", "v_to_time_r2",
-                 "recon_mse", "view_swap_mse", "time_swap_mse")  # fmt: skip
+PROBE_COLUMNS = ("v_to_camera_accuracy", "h_to_camera_accuracy", "h_camera_share", "h_to_time_r2",
+                 "v_to_time_r2", "recon_mse", "view_swap_mse", "time_swap_mse")  # fmt: skip
 
 
 UNSEEN_KEYS = ("unseen_alignment_error", "probes", "unseen_probes")
+OFF_PATH_KEYS = ("decay_spearman", "decay_ceiling", "false_match_rate")
+KEPT = (*RESULT_KEYS, *UNSEEN_KEYS, "off_path")  # what a (row, seed) record keeps
 
 
 NOT_THE_RESULT = (
@@ -109,6 +111,18 @@ def unseen_columns(run: Path, unseen: str) -> dict[str, Any]:
             "unseen_probes": _probe_columns(other["probes"])}  # fmt: skip
 
 
+def off_path_columns(run: Path) -> dict[str, Any] | None:
+    """Table I beyond the paper: the off-path probe of the run on its dataset's test trajectories (decay,
+    its ceiling, false matches; :mod:`tpil.offpath`), or None where the env cannot place its hand."""
+    from tpil.evaluate import embed_frames, run_dataset
+    from tpil.models import load
+    from tpil.offpath import off_path_probe
+
+    model, config = load(run, "cpu")
+    probe = off_path_probe(model, run_dataset(run, config), embed_frames)
+    return None if probe is None else {k: probe[k] for k in OFF_PATH_KEYS}
+
+
 Job = tuple[str, int, dict[str, Any]]  # (row, seed, TrainConfig fields)
 
 
@@ -116,7 +130,7 @@ def _run_one(job: Job, unseen: str = "") -> tuple[str, int, dict[str, Any]]:
     """Train one (row, seed) (in a worker process) and, with ``unseen``, evaluate it there too."""
     row, seed, kw = job
     res = train(TrainConfig(**kw), overwrite=True, progress=False)
-    out = {k: res[k] for k in RESULT_KEYS}
+    out = {k: res[k] for k in RESULT_KEYS} | {"off_path": off_path_columns(Path(kw["out"]))}
     if unseen:
         out |= unseen_columns(Path(kw["out"]), unseen)
     return row, seed, out
@@ -219,6 +233,7 @@ def _reuse(cfg: ReproduceConfig, book: Ledger, job: Job) -> tuple[dict[str, Any]
     assert old is not None
     if cfg.unseen:
         old |= {k: rec[k] for k in UNSEEN_KEYS} if rec else unseen_columns(Path(job[2]["out"]), cfg.unseen)
+    old["off_path"] = rec["off_path"] if rec and "off_path" in rec else off_path_columns(Path(job[2]["out"]))
     return old, how
 
 
@@ -304,9 +319,12 @@ def _table(cfg: ReproduceConfig, results: Results, jobs: list[Job], wall: float)
                 "probes": {k: _spread([r["probes"][k] for r in per]) for k in PROBE_COLUMNS},
                 "unseen_probes": {k: _spread([r["unseen_probes"][k] for r in per]) for k in PROBE_COLUMNS},
             }
+        if all(r.get("off_path") for r in per):
+            entry["off_path"] = {k: _spread([r["off_path"][k] for r in per]) for k in OFF_PATH_KEYS
+                                 if all(r["off_path"][k] is not None for r in per)}  # fmt: skip
         extra = {"unseen_data": cfg.unseen} if cfg.unseen else {}
         entry["seed_results"] = {
-            str(s): {**{k: v for k, v in results[row][s].items() if k in (*RESULT_KEYS, *UNSEEN_KEYS)},
+            str(s): {**{k: results[row][s][k] for k in KEPT if k in results[row][s]},
                      **extra, "config": configs[(row, s)]}
             for s in seeds
         }  # fmt: skip
@@ -355,7 +373,7 @@ def reproduce(cfg: ReproduceConfig, on_row: Callable[[bool], None] | None = None
 
     def keep(row: str, seed: int, res: dict[str, Any]) -> None:
         extra = {"unseen_data": cfg.unseen} if cfg.unseen else {}
-        kept = {k: v for k, v in res.items() if k in (*RESULT_KEYS, *UNSEEN_KEYS)} | extra
+        kept = {k: res[k] for k in KEPT if k in res} | extra  # one order, however it was made
         results.setdefault(row, {})[seed] = book.put(row, seed, configs[(row, seed)], kept)
         _merge_shards(cfg, book, jobs, results)
         ckpt.write_json(path, _table(cfg, results, jobs, time.perf_counter() - t0))  # atomic: temp, rename

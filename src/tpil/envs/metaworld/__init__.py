@@ -133,6 +133,16 @@ class _Parts:
         Meta-World's own observation."""
         return np.asarray(env._get_curr_obs_combined_no_goal()[:4], dtype=np.float32)
 
+    def displace(self, obs: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """The scripted policies read the hand's position from the observation's first three entries:
+        shifted by ``-offset``, they drive the hand along their path moved by ``offset``."""
+        obs[:3] -= offset
+        return obs
+
+    def positions(self, env: Any) -> np.ndarray:
+        """The gripper's centre and the task's first object."""
+        return np.concatenate([np.asarray(env.tcp_center), np.asarray(env._get_pos_objects()[:3])])
+
     def cameras(self, env: Any, rig: str) -> MetaWorldCameras:
         return MetaWorldCameras(env, rig)
 
@@ -183,4 +193,6 @@ def adapter(task: str) -> EnvAdapter:
         demo_after_success=5,
         rig_problem=parts.rig_problem,
         proprio=parts.proprio,
+        displace=parts.displace,
+        positions=parts.positions,
     )

@@ -240,6 +240,11 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
         obj = self.sim.client.getBasePositionAndOrientation(self.scene.object)[0]
         return float(np.linalg.norm(ee - np.asarray(obj, dtype=np.float64)))
 
+    def positions(self) -> np.ndarray:
+        """The hand's and the cube's positions now (metres), one vector."""
+        s = self.state()
+        return np.concatenate([s.ee_position, s.object_position])
+
     def state(self, progress: bool = False) -> PandaState:
         """The privileged state now; ``progress``: first record this step's distance in the continuous
         reward (what ``reset`` and ``step`` do, once a step)."""
