@@ -209,15 +209,17 @@ def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 
 def format_probes(rows: list[tuple[str, dict[str, Any]]]) -> str:
-    """The probes of :func:`evaluate_run` (``probes=True``): camera accuracy of ``v`` and ``h``, time R^2
+    """The probes of :func:`evaluate_run` (``probes=True``): camera accuracy of ``v`` and ``h``, the camera's
+    share of the variance of ``h``, time R^2
     of ``h`` and ``v``, and the permutation-reconstruction errors (pixel MSE)."""
-    head = f"{'run':<34}{'v->cam':>8}{'h->cam':>8}{'h->time':>9}{'v->time':>9}"
+    head = f"{'run':<34}{'v->cam':>8}{'h->cam':>8}{'h-share':>8}{'h->time':>9}{'v->time':>9}"
     head += f"{'recon':>9}{'v-swap':>9}{'t-swap':>9}"
     lines = [head, "-" * len(head)]
     for name, r in rows:
         p = r["probes"]
-        cells = [p["v_to_camera_accuracy"], p["h_to_camera_accuracy"], p["h_to_time_r2"], p["v_to_time_r2"]]
-        text = "".join(f"{c:>8.3f}" if i < 2 else f"{c:>9.3f}" for i, c in enumerate(cells))
+        cells = [p["v_to_camera_accuracy"], p["h_to_camera_accuracy"], p.get("h_camera_share", float("nan")),
+                 p["h_to_time_r2"], p["v_to_time_r2"]]  # fmt: skip
+        text = "".join(f"{c:>8.3f}" if i < 3 else f"{c:>9.3f}" for i, c in enumerate(cells))
         errs = "".join(
             f"{p[k]:>9.5f}" if k in p else f"{'-':>9}"
             for k in ("recon_mse", "view_swap_mse", "time_swap_mse")
