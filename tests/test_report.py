@@ -18,8 +18,12 @@ from tpil.report import ReportConfig, build_report
 def results(tmp: Path, tiny_dataset: Path) -> Path:
     res = tmp / "results"
     (res / "figures").mkdir(parents=True)
+    probe = {"decay_spearman": {"mean": -0.6125}, "decay_ceiling": {"mean": -0.8321},
+             "false_match_rate": {"mean": 0.1343}}  # fmt: skip
     rows = [{"row": "ours 8-d v", "alignment_error_mean": 0.1, "alignment_error_std": 0.01,
-             "per_seed": [0.09, 0.11], "paper": 0.155}]  # fmt: skip
+             "per_seed": [0.09, 0.11], "paper": 0.155, "off_path": probe},
+            {"row": "ours 0-d v", "alignment_error_mean": 0.2, "alignment_error_std": 0.01,
+             "per_seed": [0.19, 0.21], "paper": 0.2}]  # fmt: skip
     (res / "table1.json").write_text(json.dumps({"table": "1", "env": "panda", "data": str(tiny_dataset),
                                                  "steps": 10, "seeds": [0, 1], "rows": rows}))  # fmt: skip
     points = [{"train_trajectories": 8, "success_mean": 0.5, "success_per_seed": [0.5]}]
@@ -41,6 +45,7 @@ def test_report_holds_the_tables_figures_and_dataset(tiny_dataset: Path, tmp_pat
     assert r["images"] == 2 == page.count("data:image/png;base64,")  # the view strip and the figure
     assert "0.1000 ± 0.0100" in page and "0.1550" in page and "0.0900, 0.1100" in page  # ours, paper, seeds
     assert "tpil reproduce --table 1 --env panda --steps 10 --seeds 0,1" in page
+    assert "false matches" in page and "-0.613" in page and "-0.832" in page and "0.134" in page  # off path
     assert "http://" not in page and "https://" not in page  # self-contained
 
 

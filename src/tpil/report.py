@@ -64,16 +64,22 @@ def _seeds(xs: list[float], digits: int) -> str:
 def alignment_section(t: dict[str, Any]) -> str:
     n = t["table"]
     rows = []
+    off_path = any("off_path" in r for r in t["rows"])
     for r in t["rows"]:
         mean = f"{r['alignment_error_mean']:.4f} ± {r['alignment_error_std']:.4f}"
         rows.append([r["row"], mean, _seeds(r["per_seed"], 4), f"{r['paper']:.4f}"])
+        if off_path:
+            p = r.get("off_path") or {}
+            rows[-1] += [f"{p[k]['mean']:.3f}" if k in p else "-"
+                         for k in ("decay_spearman", "decay_ceiling", "false_match_rate")]  # fmt: skip
     seeds = ",".join(str(s) for s in t["seeds"])
     cmd = f"tpil reproduce --table {n} --env {t.get('env', 'panda')} --steps {t['steps']} --seeds {seeds}"
     what = "alignment error against v_dim and TCN" if n == "1" else "loss ablations (8-d v)"
     note = (f"{t['steps']} training steps, dataset {html.escape(str(t['data']))}, "
             f"{t.get('wall_seconds', 0):.0f} s wall.")  # fmt: skip
     return (f"<h2>Table {'I' if n == '1' else 'II'}: {what}</h2>"
-            + _table(["row", "ours (mean ± std)", "per seed", "paper"], rows)
+            + _table(["row", "ours (mean ± std)", "per seed", "paper"]
+                     + (["off-path decay", "its ceiling", "false matches"] if off_path else []), rows)
             + f"<p class=note>{note} Command: <code>{html.escape(cmd)}</code></p>")  # fmt: skip
 
 
