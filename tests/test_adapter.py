@@ -207,3 +207,34 @@ def test_expert_noise_replaces_that_share_of_the_actions_by_seeded_random_ones()
     np.testing.assert_array_equal(half, rollout(env, expert, 7, 1, noise=0.5)["actions"])  # seeded
     assert len(noisy) == 12 and not np.allclose(half[: len(clean)], clean[: len(half)])
     env.close()
+
+
+def _shift_point(obs: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    obs[:2] -= offset[:2]
+    return obs
+
+
+def test_an_adapter_that_can_displace_the_hand_gives_an_off_path_expert() -> None:
+    from tpil.envs import make_displaced
+
+    plain = gym.make(register(TOY), image_size=16).unwrapped
+    assert make_displaced(plain, (0.1, 0.0, 0.0)) is None and plain.positions() is None  # no displace
+    plain.close()
+    shifting = replace(TOY, name="toy-point-shifted-v0", displace=_shift_point,
+                       positions=lambda env: np.concatenate([env.pos, env.target]))  # fmt: skip
+    env = gym.make(register(shifting), image_size=16, max_steps=30).unwrapped
+
+    def end(expert: Any) -> np.ndarray:
+        env.reset(seed=2)
+        expert.reset()
+        for _ in range(25):
+            env.step(expert.act())
+        return np.asarray(env.positions())
+
+    offset = np.array([-0.2, 0.1, 0.0])
+    where = end(make_displaced(env, offset))
+    target = where[2:]
+    np.testing.assert_allclose(where[:2], target + offset[:2], atol=0.02)  # the point's path moved by offset
+    back = end(make_displaced(env, offset, recover_after=3))  # off for 3 steps, then to the target
+    np.testing.assert_allclose(back[:2], target, atol=0.08)
+    env.close()
