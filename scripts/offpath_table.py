@@ -38,7 +38,7 @@ def row(run: Path, unseen: str | None) -> str:
     cos = " / ".join(f"{v:.2f}" for v in p["best_cosine_by_displacement"].values())
     ceiling = "-" if p.get("decay_ceiling") is None else f"{p['decay_ceiling']:.3f}"
     cells = [run.name, data, how, f"{res['alignment_error']:.4f}", f"{p['decay_spearman']:.3f}", ceiling,
-             f"{p['false_match_rate']:.3f}", cos]  # fmt: skip
+             "-" if p["false_match_rate"] is None else f"{p['false_match_rate']:.3f}", cos]  # fmt: skip
     if unseen:
         q = _eval(run, unseen, "all", off_path=False)["probes"]
         cells += [f"{q['h_to_camera_accuracy']:.3f}", f"{q['h_camera_share']:.3f}"]

@@ -29,10 +29,11 @@ def test_an_undisplaced_replay_is_the_datasets_own_episode(tiny_dataset: Path) -
         t_ee = t.state("ee_position")
     env = make("tpil/PandaPick-v0", image_size=32, **kwargs).unwrapped
     try:
-        frames, path = _rollout(env, displaced_expert(env, np.zeros(2)), seed, len(fpv) - 1)
+        frames, path, _ = _rollout(env, displaced_expert(env, np.zeros(2)), seed, len(fpv) - 1)
         np.testing.assert_array_equal(frames, fpv)  # same seed, same expert: the same frames
         np.testing.assert_allclose(path[:, :3], t_ee)  # and the same hand positions as recorded
-        moved, where = _rollout(env, displaced_expert(env, np.array([0.04, 0.0])), seed, len(fpv) - 1)
+        moved, where, done = _rollout(env, displaced_expert(env, np.array([0.04, 0.0])), seed, len(fpv) - 1)
+        assert not done  # 4 cm beside the cube: never grasped
         assert moved.shape == fpv.shape and not np.array_equal(moved[5:], fpv[5:])
         # the hand starts on the path and ends its lift 4 cm beside it
         assert np.linalg.norm(where[0] - path[0]) < 1e-9

@@ -240,10 +240,12 @@ def format_off_path(rows: list[tuple[str, dict[str, Any]]]) -> str:
             lines.append(f"{name:<34}  (no off-path probe for this env)")
             continue
         cos = " / ".join(f"{v:.2f}" for v in p["best_cosine_by_displacement"].values())
-        ceiling = "" if p.get("decay_ceiling") is None else f"{p['decay_ceiling']:.3f}"
-        lines.append(
-            f"{name:<34}{p['decay_spearman']:>8.3f}{ceiling:>9}{p['false_match_rate']:>15.3f}   {cos}"
-        )
+        ceiling = "-" if p.get("decay_ceiling") is None else f"{p['decay_ceiling']:.3f}"
+        false = "-" if p.get("false_match_rate") is None else f"{p['false_match_rate']:.3f}"
+        lines.append(f"{name:<34}{p['decay_spearman']:>8.3f}{ceiling:>9}{false:>15}   {cos}")
+        if p.get("far_runs_that_did_the_task"):
+            lines.append(f"{'':<34}  ({p['far_runs_that_did_the_task']} displaced runs did the task: "
+                         "left out of the false matches)")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -12,7 +12,9 @@ reports:
   whose best cosine to the last 20% of the third-person demonstration (camera 0 of the same trajectory)
   passes the imitation gate ``xi_r`` (the 20th percentile of held-out experts' cosines to the demonstration
   at the same timestep, as ``tpil imitate`` calibrates it). Those are the frames an exploit of a
-  frame-level reward lives on (ideal 0).
+  frame-level reward lives on (ideal 0). A displaced run that does the task all the same (a wide handle
+  grasped off-centre) is left out: its end may rightly match the demonstration's (reported as
+  ``far_runs_that_did_the_task``).
 - **decay ceiling**: the same Spearman correlation with the cosine replaced by minus the state distance
   (hand and object positions) of each displaced frame to the nearest of the expert's own states: what a
   code that ranked frames exactly by how far off the path they are would score. The first frames of a
@@ -25,7 +27,7 @@ end-effector control, adapted envs whose adapter gives ``displace``, Meta-World 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from torch import nn
@@ -65,19 +67,26 @@ def _positions(env: Any) -> np.ndarray | None:
     return None if get is None else get()
 
 
-def _rollout(env: Any, expert: Any, seed: int, steps: int) -> tuple[np.ndarray, np.ndarray | None]:
-    """The frames of ``steps`` steps of ``expert`` from the episode ``seed`` (the reset frame first) and
-    the hand's and object's positions at each (None where the env gives none)."""
-    obs, _ = env.reset(seed=seed)
+class Replay(NamedTuple):
+    frames: np.ndarray  # the reset frame first
+    positions: np.ndarray | None  # the hand's and object's positions at each frame (None: not given)
+    success: bool  # the task was done at some step
+
+
+def _rollout(env: Any, expert: Any, seed: int, steps: int) -> Replay:
+    """``steps`` steps of ``expert`` from the episode ``seed``."""
+    obs, info = env.reset(seed=seed)
     expert.reset()
-    frames, where = [obs], [_positions(env)]
+    frames, where, success = [obs], [_positions(env)], bool(info.get("is_success", False))
     for _ in range(steps):
-        obs, _, terminated, truncated, _ = env.step(expert.act())
+        obs, _, terminated, truncated, info = env.step(expert.act())
         frames.append(obs)
         where.append(_positions(env))
+        success = success or bool(info.get("is_success", False))
         if terminated or truncated:
             break
-    return np.stack(frames), None if where[0] is None else np.stack([w for w in where if w is not None])
+    positions = None if where[0] is None else np.stack([w for w in where if w is not None])
+    return Replay(np.stack(frames), positions, success)
 
 
 def off_path_probe(model: nn.Module, data: str, embed: Any) -> dict[str, Any] | None:
@@ -97,21 +106,23 @@ def off_path_probe(model: nn.Module, data: str, embed: Any) -> dict[str, Any] | 
         if displaced_expert(env, np.zeros(2)) is None:
             return None
         own = {n: unit(embed(model, fpv, "fpv")) for n, _, fpv, _ in runs}
-        dist, best, gaps, far_pass = [], [], [], []
+        dist, best, gaps, far_pass, did_task = [], [], [], [], 0
         for k, (name, seed, fpv, tpv) in enumerate(runs):
             demo = embed(model, tpv, "tpv")
             gate = time_indexed_gate(demo, [embed(model, f, "fpv") for n, _, f, _ in runs if n != name])
             end = unit(demo[int(len(demo) * (1 - DEMO_END)) :])
-            _, path = _rollout(env, displaced_expert(env, np.zeros(2)), seed, len(fpv) - 1)
+            path = _rollout(env, displaced_expert(env, np.zeros(2)), seed, len(fpv) - 1).positions
             for d in DISPLACEMENTS_CM:
                 offset = np.asarray(DIRECTIONS[k % len(DIRECTIONS)]) * d / 100.0
-                frames, where = _rollout(env, displaced_expert(env, offset), seed, len(fpv) - 1)
+                frames, where, success = _rollout(env, displaced_expert(env, offset), seed, len(fpv) - 1)
                 h = unit(embed(model, frames, "fpv"))
                 best += (h @ own[name].T).max(axis=1).tolist()
                 dist += [d] * len(h)
                 if where is not None and path is not None:
                     gaps += np.linalg.norm(where[:, None] - path[None], axis=2).min(axis=1).tolist()
-                if d >= FAR_CM:
+                if d >= FAR_CM and success:  # the task done off the path: its end may match rightly
+                    did_task += 1
+                elif d >= FAR_CM:
                     late = h[len(h) // 2 :]
                     far_pass += ((late @ end.T).max(axis=1) >= gate).tolist()
     finally:
@@ -124,7 +135,8 @@ def off_path_probe(model: nn.Module, data: str, embed: Any) -> dict[str, Any] | 
         "displacements_cm": list(DISPLACEMENTS_CM),
         "decay_spearman": float(spearmanr(dist, best).statistic),
         "decay_ceiling": float(spearmanr(dist, -np.asarray(gaps)).statistic) if gaps else None,
-        "false_match_rate": float(np.mean(far_pass)),
+        "false_match_rate": float(np.mean(far_pass)) if far_pass else None,
+        "far_runs_that_did_the_task": did_task,
         "best_cosine_by_displacement": by_d,
         "frames": len(best),
         "trajectories": len(runs),

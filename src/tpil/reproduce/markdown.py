@@ -51,7 +51,8 @@ def _off_path_cells(p: dict[str, Any] | None) -> str:
     if not p:
         return " - | - |"
     ceiling = f" ({p['decay_ceiling']['mean']:.2f})" if "decay_ceiling" in p else ""
-    return f" {p['decay_spearman']['mean']:.3f}{ceiling} | {p['false_match_rate']['mean']:.3f} |"
+    false = f"{p['false_match_rate']['mean']:.3f}" if "false_match_rate" in p else "-"
+    return f" {p['decay_spearman']['mean']:.3f}{ceiling} | {false} |"
 
 
 def _cell(x: float, digits: int = 3) -> str:
