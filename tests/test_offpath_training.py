@@ -139,3 +139,14 @@ def test_a_hard_negative_enters_l_tc_only_where_it_counts(off_path_data: Path) -
     without = replace(b, hard_fpv=None, hard_tpv=None, hard_mask=None)
     np.testing.assert_allclose(tc(none), tc(without), rtol=1e-6)  # masked out: no change at all
     assert all(a > c for a, c in zip(tc(b), tc(without), strict=True))  # counted: one more term in the sum
+
+
+def test_hard_negatives_on_data_without_siblings_are_refused_before_anything_is_written(
+    tiny_dataset: Path, tmp_path: Path
+) -> None:
+    from cli_harness import cli
+
+    out = tmp_path / "run"
+    r = cli("train", "--data", str(tiny_dataset), "--out", str(out), "--steps", "2", "--hard-negatives")
+    assert r.code == 2 and str(tiny_dataset) in r.err and "--off-path" in r.err
+    assert len(r.err.strip().splitlines()) == 1 and not out.exists()

@@ -199,6 +199,9 @@ class _State:
 
 
 def _sampler(cfg: TrainConfig, store: FrameStore) -> MultiViewSampler:
+    if cfg.hard_negatives and not store.has_siblings:
+        raise DatasetError(f"--hard-negatives: the train split of {cfg.data} has no off-path siblings; "
+                           "collect it with `tpil collect ... --off-path N`")  # fmt: skip
     return MultiViewSampler(
         store,
         groups=cfg.groups,
@@ -237,6 +240,7 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
         if cfg.groups % world.size or h_groups % world.size:
             raise TpilError(f"--groups {cfg.groups} and --h-groups {h_groups} must be multiples of "
                             f"the {world.size} processes (equal slices of the global batch)")  # fmt: skip
+    sampler = _sampler(cfg, data.train)  # refuses data it cannot sample before the run directory exists
     run = prepare_run(cfg, resume, overwrite) if world.main else Path(cfg.out)
     world.barrier()  # the run directory exists before any rank reads it
     cores = len(os.sched_getaffinity(0))  # the cores this job may use (a SLURM allocation, taskset)
@@ -248,7 +252,6 @@ def _train(cfg: TrainConfig, data: _Data, resume: bool, overwrite: bool, progres
     adversary = CameraAdversary(cfg.h_dim, data.train.num_views, cfg.camera_adv) if cfg.camera_adv else None
     trained = _with_adversary(model, adversary.to(device) if adversary is not None else None)
     optimizer = torch.optim.Adam(trained.parameters(), lr=cfg.lr)
-    sampler = _sampler(cfg, data.train)
     state = _State()
     if resume:
         ckpt.load_weights(run, model)
