@@ -109,16 +109,16 @@ POSITION_KEYS = ("ee_position", "object_position")
 def _episodes(ds: Dataset, names: list[str]) -> tuple[list[list[int]] | None, list[np.ndarray] | None]:
     """The siblings of every trajectory among ``names`` (trajectories recorded from one episode seed: an
     expert one and its off-path ones, by their ``sibling`` attribute) and their hand and object
-    positions; (None, None) when no trajectory has a sibling."""
+    positions (None where the trajectories do not record them); (None, None) when no trajectory has a
+    sibling."""
     episode = {n: str(ds[n].attrs.get("sibling", n)) for n in names}
     if all(e == n for n, e in episode.items()):
         return None, None
     index = {n: i for i, n in enumerate(names)}
     siblings = [[index[m] for m in names if m != n and episode[m] == episode[n]] for n in names]
     keys = [k for k in POSITION_KEYS if all(k in ds[n].group["state"] for n in names)]
-    if not keys:
-        need = " and ".join(POSITION_KEYS)
-        raise DatasetError(f"{ds.path}: off-path siblings need the state fields {need}")
+    if not keys:  # an adapted env records its own observation: no positions to tell states apart
+        return siblings, None
     positions = [np.concatenate([ds[n].state(k).reshape(ds[n].length, -1) for k in keys], axis=1)
                  for n in names]  # fmt: skip
     return siblings, positions
@@ -242,6 +242,8 @@ class MultiViewSampler:
             raise DatasetError(
                 "hard negatives need off-path siblings in the train split; collect with --off-path N"
             )
+        if hard and store.positions is None:
+            raise DatasetError(f"hard negatives need the state fields {' and '.join(POSITION_KEYS)}")
         self.hard, self.hard_min = bool(hard), float(hard_min)
         self.store, self.groups, self.k, self.xi = store, groups, k, xi
         self.pos_window, self.h_groups, self.h_views = pos_window, h_groups, h_views

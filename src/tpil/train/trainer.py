@@ -202,6 +202,9 @@ def _sampler(cfg: TrainConfig, store: FrameStore) -> MultiViewSampler:
     if cfg.hard_negatives and not store.has_siblings:
         raise DatasetError(f"--hard-negatives: the train split of {cfg.data} has no off-path siblings; "
                            "collect it with `tpil collect ... --off-path N`")  # fmt: skip
+    if cfg.hard_negatives and store.positions is None:
+        raise DatasetError(f"--hard-negatives: {cfg.data} records no hand and object positions to tell "
+                           "a sibling's states from its expert's (ee_position, object_position)")  # fmt: skip
     return MultiViewSampler(
         store,
         groups=cfg.groups,
