@@ -140,3 +140,22 @@ def test_per_pixel_scaling() -> None:
     assert float(losses.permutation(r, x, per_pixel=True)) == pytest.approx(
         float(losses.permutation(r, x)) / math.sqrt(n), rel=1e-6
     )
+
+
+def test_a_negative_of_weight_w_counts_as_w_copies_of_it() -> None:
+    from tpil.losses import time_contrastive
+
+    g = torch.Generator().manual_seed(0)
+    a, p, n = (
+        torch.randn(5, 4, generator=g),
+        torch.randn(5, 4, generator=g),
+        torch.randn(5, 3, 4, generator=g),
+    )
+    mask = torch.ones(5, 3, dtype=torch.bool)
+    twice = torch.cat([n, n[:, 2:]], dim=1)  # the last negative twice
+    want = time_contrastive(a, p, twice, 10.0, torch.ones(5, 4, dtype=torch.bool))
+    got = time_contrastive(a, p, n, 10.0, mask, torch.tensor([1.0, 1.0, 2.0]))
+    assert torch.allclose(got, want, atol=1e-6)
+    assert torch.allclose(
+        time_contrastive(a, p, n, 10.0, mask, torch.ones(3)), time_contrastive(a, p, n, 10.0, mask)
+    )

@@ -49,20 +49,25 @@ def time_contrastive(
     negatives: torch.Tensor,
     tau: float,
     mask: torch.Tensor | None = None,
+    weights: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """InfoNCE time-contrastive loss, positive and negatives under stop-gradient:
 
-    ``-log d(a, sg(p)) / (d(a, sg(p)) + sum_i d(a, sg(n_i)))`` averaged over the batch.
+    ``-log d(a, sg(p)) / (d(a, sg(p)) + sum_i w_i d(a, sg(n_i)))`` averaged over the batch (``w_i = 1``
+    unless ``weights``: a negative of weight ``w`` counts as ``w`` copies of it).
 
     :param anchor: (B, D).
     :param positive: (B, D), the other modality at the anchor's timestep.
     :param negatives: (B, N, D), frames at least ``xi`` steps away.
     :param tau: scale of the cosine inside the exponential.
     :param mask: optional (B, N) bool, True where a negative counts (for in-batch negatives).
+    :param weights: optional (N,) or (B, N) positive weights of the negatives.
     :return: scalar.
     """
     pos = critic(anchor, positive.detach(), tau)  # (B,)
     neg = critic(anchor[:, None, :], negatives.detach(), tau)  # (B, N)
+    if weights is not None:
+        neg = neg + torch.log(weights)
     if mask is not None:
         neg = neg.masked_fill(~mask, float("-inf"))
     logits = torch.cat([pos[:, None], neg], dim=1)  # (B, 1 + N)

@@ -49,6 +49,8 @@ class TrainConfig:
         state: the codes must tell them apart (the paper has none).
     :param hard_min: metres between the hand and object positions (together) of the two trajectories at a
         timestep for the sibling's frame to count as a negative.
+    :param hard_weight: how many negatives a hard negative counts as in ``L_tc`` (its term of the sum
+        weighted; 1: one like any other).
     :param recon: include ``L_recon`` (Table II: off in "L_tc + L_permute").
     :param permute: ``permute`` (the paper's), ``vmatch`` (Table II ablation) or ``none``.
     :param pixel_scale: ``pixel`` (default): L_recon and L_permute per pixel value (MSE and RMSE);
@@ -99,6 +101,7 @@ class TrainConfig:
     camera_adv: float = 0.0
     hard_negatives: bool = False
     hard_min: float = 0.03
+    hard_weight: float = 1.0
     recon: bool = True
     permute: str = "permute"
     pixel_scale: str = "pixel"
@@ -162,6 +165,8 @@ class TrainConfig:
             raise TpilError("--camera-adv needs TPV codes; --model tcn-single has none (use tcn-multi)")
         if self.hard_negatives and self.model != "dual-ae":
             raise TpilError(f"--hard-negatives applies to --model dual-ae only (got {self.model})")
+        if not (math.isfinite(self.hard_weight) and self.hard_weight > 0):
+            raise TpilError(f"--hard-weight must be a positive number, got {self.hard_weight}")
         if not (math.isfinite(self.hard_min) and self.hard_min > 0):
             raise TpilError(f"--hard-min must be a positive distance in metres, got {self.hard_min}")
         if not 0.0 <= self.color < 1.0:  # False for NaN too

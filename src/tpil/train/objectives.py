@@ -62,8 +62,12 @@ def dual_ae_objective(
         if b.hard_mask.any():
             sel = hard_mask[:, 0]
             m["hard/cos_fpv"] = float(torch.cosine_similarity(h_f[sel].detach(), hard_t[sel]).mean())
-    l_tc_f = losses.time_contrastive(h_f, h_t, neg_t, cfg.tau, mask)
-    l_tc_t = losses.time_contrastive(h_t, h_f, neg_f, cfg.tau, mask)
+    weights = None
+    if mask.shape[1] > k and cfg.hard_weight != 1.0:  # the hard negative counts as hard_weight of them
+        weights = torch.ones(k + 1, device=dev)
+        weights[k] = cfg.hard_weight
+    l_tc_f = losses.time_contrastive(h_f, h_t, neg_t, cfg.tau, mask, weights)
+    l_tc_t = losses.time_contrastive(h_t, h_f, neg_f, cfg.tau, mask, weights)
     l_match = losses.match(h_t, h_f)
     l_tc = l_tc_f + l_tc_t + l_match
     m |= {"loss/tc_fpv": l_tc_f.item(), "loss/tc_tpv": l_tc_t.item(), "loss/match": l_match.item()}
