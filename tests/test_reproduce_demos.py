@@ -225,3 +225,20 @@ def test_the_demo_takes_a_kept_representation_only_for_the_data_it_was_made_from
     assert kept_representation(str(kept), str(a)) == str(kept)
     assert kept_representation(str(kept), str(b)) is None  # collected with another seed
     assert kept_representation("", str(a)) is None
+
+
+def test_a_fingerprint_names_off_path_siblings_only_where_a_dataset_has_them(tmp_path: Path) -> None:
+    """Datasets made before ``--off-path`` existed and datasets made without siblings fingerprint alike, so a
+    kept representation stays usable on a freshly collected dataset; one with siblings differs."""
+    from tpil.data.collect import CollectConfig, collect
+    from tpil.reproduce.demos import fingerprint
+    from tpil.train import TrainConfig
+
+    how = dict(trajectories=3, views=2, size=16, workers=1, env_kwargs={"max_steps": 8})
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    collect(CollectConfig(out=str(a), **how), progress=False)  # type: ignore[arg-type]
+    collect(CollectConfig(out=str(b), off_path=1, **how), progress=False)  # type: ignore[arg-type]
+    fa = fingerprint(str(a), TrainConfig(data=str(a), out="x"))["data"]
+    fb = fingerprint(str(b), TrainConfig(data=str(b), out="x"))["data"]
+    assert "off_path" not in fa and fb["off_path"] == 1
+    assert {k: v for k, v in fb.items() if k != "off_path"} == fa  # the same episodes, the same test split

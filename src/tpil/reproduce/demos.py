@@ -101,6 +101,8 @@ def fingerprint(data: str, tc: TrainConfig) -> dict[str, Any]:
     with open_dataset(data) as ds:
         made = ds.config
         data_fp = {k: made.get(k) for k in DATA_FINGERPRINT}
+        if not data_fp.get("off_path"):  # none: as datasets made before --off-path existed say it
+            data_fp.pop("off_path")
         data_fp |= {"env_id": ds.env_id, "image_size": ds.image_size, "test": ds.split_names("test")}
     train_fp = {k: v for k, v in asdict(tc).items() if k not in TRAIN_RUNTIME}
     return json.loads(json.dumps({"data": data_fp, "train": train_fp}))
