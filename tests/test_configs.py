@@ -33,7 +33,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
         {"v_dim": 5, "h_dim": 0, "width": 0, "steps": 0, "lr": NAN, "groups": 0, "k": 1, "xi": 0,
          "pos_window": 0, "h_groups": 0, "h_views": 0, "tau": 0.0, "margin": -1.0, "alpha": -1.0,
          "beta": NAN, "shift": -1, "color": 1.0, "view_match": NAN, "camera_adv": NAN, "seed": -1,
-         "eval_every": 0, "ckpt_every": 0, "threads": -1},
+         "hard_min": 0.0, "hard_weight": NAN, "eval_every": 0, "ckpt_every": 0, "threads": -1},
         {},
     ),
     ImitateConfig: (
@@ -66,7 +66,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
     CollectConfig: (
         {},
         {"trajectories": 0, "views": -1, "size": 8, "test_fraction": 1.0, "seed": -1, "workers": -1,
-         "chunk_frames": 0, "expert_noise": 1.5},
+         "chunk_frames": 0, "expert_noise": 1.5, "off_path": -1},
         {"after_success": "any value: negative keeps the whole episode, None the env's default"},
     ),
     DemoConfig: ({}, {"steps": 0, "ppo_steps": 0, "policy_width": -1, "episodes": 0, "check_episodes": 1,

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from tpil.data.collect import CollectConfig, collect, off_path_variant
+from tpil.data.collect import CollectConfig, collect
 from tpil.data.dataset import open_dataset
 from tpil.data.samplers import FrameStore, MultiViewSampler
+from tpil.data.siblings import off_path_variant
 from tpil.errors import DatasetError
 
 

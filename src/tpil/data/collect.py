@@ -16,8 +16,9 @@ import numpy as np
 from tqdm import tqdm
 
 from tpil.data.dataset import DatasetWriter, assign_split, open_dataset
+from tpil.data.siblings import Job, check_displaced, expert_for, plan, sibling_attrs
 from tpil.data.summary import format_summary
-from tpil.envs import adapter_of, env_class, make_displaced, register, resolve
+from tpil.envs import adapter_of, env_class, register, resolve
 from tpil.envs import make as make_registered
 from tpil.envs import make_expert as expert_of
 from tpil.envs.cameras import rig_to_json
@@ -54,14 +55,9 @@ class CollectConfig:
     :param expert_noise: share of the expert's actions replaced by random ones (seeded by the trajectory's
         seed; the executed action is recorded): frames off the expert's paths for a representation to
         train on. 0 for demonstrations.
-    :param off_path: off-path siblings recorded for every train-split trajectory: the same episode seed
-        (the same scene) with the expert's hand off its path, every camera synchronised as usual. Odd
-        siblings keep the hand ``2-10 cm`` off the path for the whole episode (the task is never done);
-        even ones wander ``4-10 cm`` off for the first ``5-15`` steps of the approach and then recover
-        and do the task. Offsets are drawn per sibling from the trajectory's seed. The test split stays
-        the expert's. Named ``traj_0003_off1``, ...; attributes ``variant`` (displaced or wander),
-        ``sibling`` (the expert trajectory) and ``offset`` (metres); the training's hard negatives
-        (``tpil train --hard-negatives``) pair a frame with its sibling's at the same timestep.
+    :param off_path: off-path siblings of every train-split trajectory: its episode with the expert's
+        hand 2-10 cm off the path, or 4-10 cm off and back (docs/dataset.md), for ``tpil train
+        --hard-negatives``. The test split stays the expert's.
     """
 
     env: str = "panda"
@@ -275,47 +271,9 @@ def _worker_init(env_id: str, size: int, env_kwargs: dict[str, Any], adapter: An
     _WORKER["expert"] = make_expert(env)
 
 
-Job = tuple[int, int, int | None, float, dict[str, Any] | None]
-
-
-def off_path_variant(seed: int, k: int) -> dict[str, Any]:
-    """Sibling ``k`` (1, 2, ...) of the trajectory seeded ``seed``: odd ``k`` displaced 2-10 cm for the
-    whole episode, even ``k`` wandering 4-10 cm off for 5-15 steps, then recovering. The direction is
-    uniform in the table's plane, with 0-3 cm upwards (never into the table)."""
-    rng = np.random.default_rng([seed, k])
-    wander = k % 2 == 0
-    size = rng.uniform(0.04, 0.10) if wander else rng.uniform(0.02, 0.10)
-    angle = rng.uniform(0.0, 2.0 * np.pi)
-    offset = [size * np.cos(angle), size * np.sin(angle), rng.uniform(0.0, 0.03)]
-    return {"variant": "wander" if wander else "displaced", "offset": [float(x) for x in offset],
-            "recover_after": int(rng.integers(5, 16)) if wander else None}  # fmt: skip
-
-
-def _expert_for(env: Any, expert: Any, variant: dict[str, Any] | None) -> Any:
-    if variant is None:
-        return expert
-    off = make_displaced(env, variant["offset"], variant["recover_after"])
-    if off is None:
-        raise TpilError("--off-path: this env cannot place its hand off the expert's path")
-    return off
-
-
 def _worker_rollout(args: Job) -> dict[str, Any]:
     env = _WORKER["env"]
-    return rollout(env, _expert_for(env, _WORKER["expert"], args[4]), *args[:4])
-
-
-def _jobs(cfg: CollectConfig, after: int | None, split: dict[str, str]) -> list[tuple[str, int, Job]]:
-    """(name, trajectory index, job) of every trajectory this run records, off-path siblings after
-    their expert trajectory."""
-    out: list[tuple[str, int, Job]] = []
-    for i in cfg.indices():
-        name, seed = f"traj_{i:04d}", cfg.seed + i
-        out.append((name, i, (seed, cfg.views, after, cfg.expert_noise, None)))
-        if split[name] == "train":
-            for k in range(1, cfg.off_path + 1):
-                out.append((f"{name}_off{k}", i, (seed, cfg.views, after, 0.0, off_path_variant(seed, k))))
-    return out
+    return rollout(env, expert_for(env, _WORKER["expert"], args[4]), *args[:4])
 
 
 def _rollouts(cfg: CollectConfig, env_id: str, jobs: list[Job]) -> Generator[dict[str, Any], None, None]:
@@ -326,7 +284,7 @@ def _rollouts(cfg: CollectConfig, env_id: str, jobs: list[Job]) -> Generator[dic
         expert = make_expert(env)
         try:
             for job in jobs:
-                yield rollout(env, _expert_for(env, expert, job[4]), *job[:4])
+                yield rollout(env, expert_for(env, expert, job[4]), *job[:4])
         finally:
             env.close()
         return
@@ -380,6 +338,10 @@ def validate(cfg: CollectConfig) -> tuple[str, int]:
     return env_id, n
 
 
+ROLLOUT_ATTRS = ("success", "final_continuous_reward", "tpv_view_matrices", "tpv_projection_matrices",
+                 "tpv_cameras")  # fmt: skip
+
+
 def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     """Record ``cfg.trajectories`` expert trajectories into ``cfg.out``. Returns the file's summary."""
     env_id, n = validate(cfg)
@@ -387,9 +349,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
     names = [f"traj_{i:04d}" for i in range(cfg.trajectories)]
     split = assign_split(names, cfg.test_fraction, cfg.seed)
     probe = make_env(env_id, cfg.size, env_kwargs_of(cfg))
-    if cfg.off_path and make_displaced(probe, (0.0, 0.0, 0.0)) is None:
-        probe.close()
-        raise TpilError(f"--off-path: {env_id} cannot place its hand off the expert's path; leave it at 0")
+    check_displaced(probe, env_id, cfg.off_path)
     rig = rig_to_json(probe.tpv_cameras[: cfg.views])
     fps = float(probe.metadata.get("render_fps", 0))
     rig_kind = getattr(probe, "tpv_rig", "fixed")
@@ -405,32 +365,15 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict[str, Any]:
         attrs["shard"] = cfg.shard
     with DatasetWriter(cfg.out, env_id, cfg.size, fps, config, cfg.overwrite, attrs, cfg.compression,
                        cfg.chunk_frames) as writer:  # fmt: skip
-        jobs = _jobs(cfg, after, split)
+        jobs = plan(cfg.indices(), cfg.seed, cfg.views, after, cfg.expert_noise, cfg.off_path, split)
         bar = tqdm(total=len(jobs), desc=f"collect {cfg.env}", unit="traj", disable=not progress)
         n_frames = 0
         rollouts = _rollouts(cfg, env_id, [job for _, _, job in jobs])
         try:
             for (name, i, job), r in zip(jobs, rollouts, strict=True):
-                variant = job[4]
-                extra = {} if variant is None else {"variant": variant["variant"], "sibling": names[i],
-                                                    "offset": variant["offset"]}  # fmt: skip
-                writer.write_trajectory(
-                    name,
-                    r["fpv"],
-                    r["tpv"],
-                    r["actions"],
-                    r["states"],
-                    {
-                        "seed": cfg.seed + i,
-                        "split": split[names[i]],
-                        **extra,
-                        "success": r["success"],
-                        "final_continuous_reward": r["final_continuous_reward"],
-                        "tpv_view_matrices": r["tpv_view_matrices"],
-                        "tpv_projection_matrices": r["tpv_projection_matrices"],
-                        "tpv_cameras": r["tpv_cameras"],
-                    },
-                )
+                attrs = {"seed": cfg.seed + i, "split": split[names[i]], **sibling_attrs(job[4], names[i]),
+                         **{k: r[k] for k in ROLLOUT_ATTRS}}  # fmt: skip
+                writer.write_trajectory(name, r["fpv"], r["tpv"], r["actions"], r["states"], attrs)
                 n_frames += r["fpv"].shape[0] * (1 + r["tpv"].shape[0])
                 bar.update(1)
                 bar.set_postfix(frames=n_frames)

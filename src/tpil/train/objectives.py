@@ -50,22 +50,9 @@ def dual_ae_objective(
     mask = torch.from_numpy(b.neg_mask.reshape(g * k, k)).to(dev)
     neg_t, neg_f = _group_negatives(h_t, g, k), _group_negatives(h_f, g, k)
     m: dict[str, float] = {}
-    if b.hard_mask is not None and b.hard_fpv is not None and b.hard_tpv is not None:
-        # one more negative per item: its off-path sibling's frame of the other modality, same timestep
-        with torch.no_grad():  # negatives are under stop-gradient: no graph to keep
-            hard_f, _ = model.encode(to_images(b.hard_fpv, cl, dev), "fpv")
-            hard_t, _ = model.encode(to_images(b.hard_tpv, cl, dev), "tpv")
-        neg_t, neg_f = torch.cat([neg_t, hard_t[:, None]], 1), torch.cat([neg_f, hard_f[:, None]], 1)
-        hard_mask = torch.from_numpy(b.hard_mask.reshape(g * k, 1)).to(dev)
-        mask = torch.cat([mask, hard_mask], 1)
-        m["hard/share"] = float(b.hard_mask.mean())
-        if b.hard_mask.any():
-            sel = hard_mask[:, 0]
-            m["hard/cos_fpv"] = float(torch.cosine_similarity(h_f[sel].detach(), hard_t[sel]).mean())
     weights = None
-    if mask.shape[1] > k and cfg.hard_weight != 1.0:  # the hard negative counts as hard_weight of them
-        weights = torch.ones(k + 1, device=dev)
-        weights[k] = cfg.hard_weight
+    if b.hard_mask is not None:
+        neg_t, neg_f, mask, weights = _hard_negatives(model, b, cfg, (h_f, neg_t, neg_f, mask), m)
     l_tc_f = losses.time_contrastive(h_f, h_t, neg_t, cfg.tau, mask, weights)
     l_tc_t = losses.time_contrastive(h_t, h_f, neg_f, cfg.tau, mask, weights)
     l_match = losses.match(h_t, h_f)
@@ -100,6 +87,32 @@ def dual_ae_objective(
     m |= {"loss/tc": l_tc.item(), "loss/permute": l_perm.item(), "loss/recon": l_recon.item()}
     m["loss/total"] = total.item()
     return total, m
+
+
+def _hard_negatives(model: DualAutoEncoder, b: Batch, cfg: TrainConfig,
+                    codes: tuple[torch.Tensor, ...], m: dict[str, float]
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:  # fmt: skip
+    """One more negative per item: its off-path sibling's frame of the other modality at the same
+    timestep, where ``b.hard_mask`` counts it, weighted ``cfg.hard_weight``. ``codes``: the FPV codes and
+    the group negatives and mask so far; returns the negatives of each modality, the mask and weights."""
+    assert b.hard_fpv is not None and b.hard_tpv is not None and b.hard_mask is not None
+    h_f, neg_t, neg_f, mask = codes
+    g, k = b.fpv.shape[:2]
+    cl, dev = cfg.nhwc, model_device(model)
+    with torch.no_grad():  # negatives are under stop-gradient: no graph to keep
+        hard_f, _ = model.encode(to_images(b.hard_fpv, cl, dev), "fpv")
+        hard_t, _ = model.encode(to_images(b.hard_tpv, cl, dev), "tpv")
+    hard_mask = torch.from_numpy(b.hard_mask.reshape(g * k, 1)).to(dev)
+    m["hard/share"] = float(b.hard_mask.mean())
+    if b.hard_mask.any():
+        sel = hard_mask[:, 0]
+        m["hard/cos_fpv"] = float(torch.cosine_similarity(h_f[sel].detach(), hard_t[sel]).mean())
+    weights = None
+    if cfg.hard_weight != 1.0:
+        weights = torch.ones(k + 1, device=dev)
+        weights[k] = cfg.hard_weight
+    return (torch.cat([neg_t, hard_t[:, None]], 1), torch.cat([neg_f, hard_f[:, None]], 1),
+            torch.cat([mask, hard_mask], 1), weights)  # fmt: skip
 
 
 def _permute(
