@@ -27,7 +27,7 @@ end-effector control, adapted envs whose adapter gives ``displace``, Meta-World 
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from torch import nn
@@ -85,7 +85,7 @@ def _rollout(env: Any, expert: Any, seed: int, steps: int) -> Replay:
         success = success or bool(info.get("is_success", False))
         if terminated or truncated:
             break
-    positions = None if where[0] is None else np.stack([w for w in where if w is not None])
+    positions = None if where[0] is None else np.stack(cast(list[np.ndarray], where))
     return Replay(np.stack(frames), positions, success)
 
 

@@ -229,6 +229,13 @@ class MultiViewSampler:
             raise ValueError("shift must be >= 0")
         if not 0.0 <= color < 1.0:
             raise ValueError("color must be in [0, 1)")
+        if hard and not store.has_siblings:
+            raise DatasetError("--hard-negatives: the train split has no off-path siblings; collect it with "
+                               "`tpil collect ... --off-path N`")  # fmt: skip
+        if hard and store.positions is None:
+            fields = ", ".join(POSITION_KEYS)
+            raise DatasetError("--hard-negatives: no hand and object positions recorded to tell a sibling's "
+                               f"states from its expert's (state fields {fields})")  # fmt: skip
         if k < 2 or k % 2:
             raise ValueError("k must be even and at least 2")
         if store.min_length < k:
@@ -238,12 +245,6 @@ class MultiViewSampler:
                 f"the state permutation needs {h_views} TPV views per timestep; "
                 f"the data has {store.num_views}"
             )
-        if hard and not store.has_siblings:
-            raise DatasetError(
-                "hard negatives need off-path siblings in the train split; collect with --off-path N"
-            )
-        if hard and store.positions is None:
-            raise DatasetError(f"hard negatives need the state fields {' and '.join(POSITION_KEYS)}")
         self.hard, self.hard_min = bool(hard), float(hard_min)
         self.store, self.groups, self.k, self.xi = store, groups, k, xi
         self.pos_window, self.h_groups, self.h_views = pos_window, h_groups, h_views

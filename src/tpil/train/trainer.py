@@ -199,26 +199,24 @@ class _State:
 
 
 def _sampler(cfg: TrainConfig, store: FrameStore) -> MultiViewSampler:
-    if cfg.hard_negatives and not store.has_siblings:
-        raise DatasetError(f"--hard-negatives: the train split of {cfg.data} has no off-path siblings; "
-                           "collect it with `tpil collect ... --off-path N`")  # fmt: skip
-    if cfg.hard_negatives and store.positions is None:
-        raise DatasetError(f"--hard-negatives: {cfg.data} records no hand and object positions to tell "
-                           "a sibling's states from its expert's (ee_position, object_position)")  # fmt: skip
-    return MultiViewSampler(
-        store,
-        groups=cfg.groups,
-        k=cfg.k,
-        xi=cfg.xi,
-        pos_window=cfg.pos_window,
-        h_groups=cfg.h_groups if uses_h_groups(cfg) else 0,
-        h_views=max(2, min(cfg.h_views, store.num_views)),
-        seed=cfg.seed,
-        shift=cfg.shift,
-        color=cfg.color,
-        hard=cfg.hard_negatives,
-        hard_min=cfg.hard_min,
-    )
+    """The train split's sampler; data it cannot sample is refused naming the file."""
+    try:
+        return MultiViewSampler(
+            store,
+            groups=cfg.groups,
+            k=cfg.k,
+            xi=cfg.xi,
+            pos_window=cfg.pos_window,
+            h_groups=cfg.h_groups if uses_h_groups(cfg) else 0,
+            h_views=max(2, min(cfg.h_views, store.num_views)),
+            seed=cfg.seed,
+            shift=cfg.shift,
+            color=cfg.color,
+            hard=cfg.hard_negatives,
+            hard_min=cfg.hard_min,
+        )
+    except DatasetError as e:
+        raise DatasetError(f"{cfg.data}: {e}") from None
 
 
 def train(

@@ -118,17 +118,15 @@ class DisplacedExpert(PandaPickExpert):
 
     def __init__(self, env: PandaPickEnv, offset: tuple[float, float, float] = (0.04, 0.0, 0.0),
                  recover_after: int | None = None) -> None:  # fmt: skip
-        super().__init__(env)
         self._real = env
         self._shifted = _ShiftedHand(env, np.asarray(offset, dtype=np.float64))
         self.recover_after = recover_after
-        self.env = self._shifted  # type: ignore[assignment]
+        super().__init__(env)  # its reset() puts the shifted hand in place
 
     def reset(self) -> None:
         super().reset()
         self._t = 0
-        if hasattr(self, "_shifted"):
-            self.env = self._shifted  # type: ignore[assignment]
+        self.env = self._shifted  # type: ignore[assignment]
 
     def act(self) -> np.ndarray:
         if self.recover_after is not None and (self._t >= self.recover_after or self.phase != "approach"):
