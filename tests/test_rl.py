@@ -202,7 +202,7 @@ def test_imitate_bad_inputs(tiny_dataset: Path, tmp_path: Path) -> None:
     for bad, needle in (
         (
             ["--reward", "bogus"],
-            "--reward must be one of paper, cosine, progress, ordered, ot, temporal-ot, goal, env",
+            "--reward must be one of paper, cosine, progress, ordered, orca, ot, temporal-ot, goal, env",
         ),
         (["--reward", "ordered", "--window", "0"], "--window must be at least 1"),
         (["--reward", "ordered", "--window", "99"], "--window must be in [1, "),
@@ -406,6 +406,7 @@ def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> N
         "cosine",
         "progress",
         "ordered",
+        "orca",
         "ot",
         "temporal-ot",
         "goal",

@@ -5,19 +5,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from tpil.envs import adapter_of
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
 
-REWARDS = ("paper", "cosine", "progress", "ordered", "ot", "temporal-ot", "goal", "env")
-LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "ot", "temporal-ot", "goal")
+REWARDS = ("paper", "cosine", "progress", "ordered", "orca", "ot", "temporal-ot", "goal", "env")
+LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "orca", "ot", "temporal-ot", "goal")
+STATEFUL = ("ordered", "orca")  # rewards that carry a state from step to step (a pointer, a coverage row)
 EPISODIC = ("ot", "temporal-ot")  # rewards known when the episode ends (tpil.rl.sequence)
 VEC_ENVS = ("subproc", "grouped", "dummy")
 THRESHOLDED = ("paper", "progress", "ordered")  # the rewards that use the calibrated xi_r
 AUTO_GATE = (0.2, 0.5, 0.8)  # --xi-quantile auto: the gates tried in turn (docs/imitation.md, "The gate")
 GATES = ("global", "per-frame")  # --gate of the ordered reward (docs/imitation.md, "The gate")
 ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation.md, "The ordered reward")
+ADVANCES = ("nearest", "furthest")  # --advance of the ordered reward: where a gated step moves the pointer
+OFF_GATES = ("penalty", "hold")  # --off-gate of the ordered reward: what a frame that passes no gate earns
+ORDERED_RULES = {"advance": "nearest", "off_gate": "penalty"}  # the ordered reward's rules when not given
+ORCA_TAU = 0.1  # --tau of the orca reward: p = exp(-(1 - cos) / tau) (docs/imitation.md, "orca")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
 ALGOS = ("ppo", "sac")  # tpil.rl.algos
@@ -79,6 +85,48 @@ def _check_gate_fields(window: int, gate: str, xi_r: float | None) -> None:
         raise TpilError(f"--xi-r must be a cosine in [-1, 1], got {xi_r}")
 
 
+def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, object] | None = None) -> None:
+    """``--advance``, ``--off-gate`` (the ordered reward's rules) and ``--tau`` (orca's temperature) on a
+    frozen config whose rewards are ``kinds``: refused when none of its rewards uses them, resolved to
+    the preset's (or the built-in) value when one does. The resolved values are the recorded ones."""
+    for name, default in ORDERED_RULES.items():
+        value = getattr(cfg, name)
+        if "ordered" not in kinds:
+            if value is not None:
+                raise TpilError(f"--{name.replace('_', '-')} is a rule of the ordered reward; "
+                                f"--reward {kinds[0]} has none: drop it or use --reward ordered")  # fmt: skip
+            continue
+        if value is None:
+            value = (preset or {}).get(name, default)
+        allowed = ADVANCES if name == "advance" else OFF_GATES
+        if value not in allowed:
+            raise TpilError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got {value!r}")
+        object.__setattr__(cfg, name, value)
+    if "orca" not in kinds:
+        if cfg.tau is not None:
+            raise TpilError(f"--tau is the orca reward's temperature; --reward {kinds[0]} has none: drop it "
+                            "or use --reward orca")  # fmt: skip
+        return
+    tau = ORCA_TAU if cfg.tau is None else cfg.tau
+    try:
+        tau = float(tau)
+    except (TypeError, ValueError):
+        tau = float("nan")
+    if not (math.isfinite(tau) and tau > 0):
+        raise TpilError(f"--tau must be a number above 0 (the orca reward's temperature), got {cfg.tau!r}")
+    object.__setattr__(cfg, "tau", tau)
+
+
+def reward_options(cfg: Any) -> dict[str, Any]:
+    """The keyword arguments of :class:`tpil.rl.reward.DemoReward` a resolved config gives (the window,
+    the ordered reward's rules, orca's temperature), for every place that builds a reward from one."""
+    opts: dict[str, Any] = {"window": int(cfg.window)}
+    for name in (*ORDERED_RULES, "tau"):
+        if getattr(cfg, name, None) is not None:
+            opts[name] = getattr(cfg, name)
+    return opts
+
+
 def _check_gamma(gamma: float | None) -> None:
     if gamma is not None and not (math.isfinite(gamma) and 0 < gamma <= 1):
         raise TpilError(f"--gamma is out of range: {gamma} (a discount in (0, 1])")
@@ -96,17 +144,18 @@ class ImitateConfig:
     :param data: dataset to take the demonstration from (default: the run's; it must be of the run's
         env): for example the same trajectories filmed by cameras the representation never saw
         (``tpil collect panda --rig unseen``).
-    :param preset: ``default`` (the best recipe measured: the progress reward, a 64-64 policy) or ``paper``
+    :param preset: ``default`` (the best recipe measured: the ordered reward, a 64-64 policy) or ``paper``
         (the paper's thresholded time-indexed reward and an MLP as wide as its input); ``--reward`` and
         ``--policy-width`` override it.
-    :param reward: ``paper`` (the paper's thresholded cosine), ``cosine``, ``progress``, ``goal`` (see
-        :mod:`tpil.rl.reward`) or ``env`` (the env's privileged dense reward: the ceiling, not imitation);
+    :param reward: ``paper`` (the paper's thresholded cosine), ``cosine``, ``progress``, ``ordered``,
+        ``orca``, ``ot``, ``temporal-ot``, ``goal`` (see :mod:`tpil.rl.reward`) or ``env`` (the env's
+        privileged dense reward: the ceiling, not imitation);
         default: the preset's.
     :param obs: the policy's observation: ``h`` (the frozen FPV state code, the paper's), ``h+proprio``
         (plus the hand's position and gripper width) or ``state`` (the privileged object and hand state,
         no images; only with ``--reward env``: the learnability ceiling of the task itself).
-    :param xi_r: threshold of the ``paper`` reward and gate of ``progress``; default: calibrated, see
-        :func:`calibrate_xi`.
+    :param xi_r: threshold of the ``paper`` reward and gate of ``progress`` and ``ordered``; default:
+        calibrated, see :func:`calibrate_xi`.
     :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps), or
         ``auto``: start at 0.2 and, when an evaluation's learned return passes the exploit bound (see
         ``--stop-on-exploit``), start again at the next stricter gate of 0.5 and 0.8 (the last runs its
@@ -122,6 +171,12 @@ class ImitateConfig:
         may reach (1 to the demonstration's length; 3 lets the agent go up to 3x the demonstrator's speed).
     :param gate: the ``ordered`` reward's gate: ``global`` (``xi_r`` for every frame) or ``per-frame`` (frame
         ``j``'s own: the ``--xi-quantile`` of the held-out experts' best cosines to it).
+    :param advance: the ``ordered`` reward's rule for a gated step: ``nearest`` (the pointer moves to the
+        window's frame of the best cosine) or ``furthest`` (to the window's furthest frame that passes the
+        gate); default: the preset's.
+    :param off_gate: the ``ordered`` reward's pay for a frame that passes no gate: ``penalty`` (-1) or
+        ``hold`` (the pointer's own value); default: the preset's.
+    :param tau: the ``orca`` reward's temperature: ``p = exp(-(1 - cos) / tau)`` (default 0.1).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
         default: the preset's.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
@@ -180,6 +235,9 @@ class ImitateConfig:
     stop_on_plateau: int = 0
     window: int = ORDERED_WINDOW
     gate: str = "global"
+    advance: str | None = None
+    off_gate: str | None = None
+    tau: float | None = None
     policy_width: int | None = None
     normalize: bool = True
     log_std_init: float = -1.0
@@ -246,6 +304,7 @@ class ImitateConfig:
             raise TpilError(f"--demo must be tpv or fpv, got {self.demo!r}")
         if self.reward not in REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        resolve_reward_options(self, (self.reward,), PRESETS[self.preset])
         if self.obs not in OBSERVATIONS:
             raise TpilError(f"--obs must be one of {', '.join(OBSERVATIONS)}, got {self.obs!r}")
         if self.obs == "state" and self.reward != "env":
@@ -297,7 +356,8 @@ class RewardCheckConfig:
     :param demo: ``tpv`` (third-person demonstration) or ``fpv``.
     :param demo_traj: test-split trajectory used as the demonstration (default: the first).
     :param demo_view: TPV view of the demonstration: a camera index, or ``all`` (codes averaged over cameras).
-    :param reward: one learned reward (``paper``, ``cosine``, ``progress``, ``goal``) or ``all`` of them.
+    :param reward: one learned reward (``paper``, ``cosine``, ``progress``, ``ordered``, ``orca``, ``ot``,
+        ``temporal-ot``, ``goal``) or ``all`` of them.
     :param data: dataset to take the demonstration from (default: the run's; must be of the run's env).
     :param episodes: episodes per behaviour.
     :param seed: seed of the first episode; the rollouts use seeds seed, seed + 1, ... (the datasets use
@@ -306,6 +366,11 @@ class RewardCheckConfig:
     :param xi_quantile: the calibration's quantile.
     :param window: the ``ordered`` reward's window (demonstration frames its pointer may advance a step).
     :param gate: the ``ordered`` reward's gate: ``global`` or ``per-frame``.
+    :param advance: the ``ordered`` reward's rule for a gated step: ``nearest`` or ``furthest`` (default:
+        ``tpil imitate``'s default preset's).
+    :param off_gate: the ``ordered`` reward's pay off the gate: ``penalty`` (-1) or ``hold`` (default: as
+        ``tpil imitate``'s default preset).
+    :param tau: the ``orca`` reward's temperature (default 0.1).
     :param episode_length: steps per episode (default: the env's).
     :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
@@ -327,6 +392,9 @@ class RewardCheckConfig:
     xi_quantile: float = 0.2
     window: int = ORDERED_WINDOW
     gate: str = "global"
+    advance: str | None = None
+    off_gate: str | None = None
+    tau: float | None = None
     episode_length: int | None = None
     terminate_on_success: bool = True
     gamma: float | None = None
@@ -350,6 +418,7 @@ class RewardCheckConfig:
         if not 0.0 <= self.xi_quantile <= 1.0:
             raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
         _check_gate_fields(self.window, self.gate, self.xi_r)
+        resolve_reward_options(self, self.kinds, PRESETS["default"])
         _check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")

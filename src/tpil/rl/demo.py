@@ -13,7 +13,7 @@ from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, run_dataset
 from tpil.models import load, resolve_device
-from tpil.rl.config import THRESHOLDED, ImitateConfig
+from tpil.rl.config import THRESHOLDED, ImitateConfig, reward_options
 from tpil.rl.reward import DemoReward, cosine, cosine_matrix, unit
 
 
@@ -134,7 +134,11 @@ def reward_of(
             xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], float(cfg.xi_quantile))
     assert cfg.reward is not None  # the preset resolved it
     gates = frame_gates(cfg, enc, demo)
-    reward = None if cfg.reward == "env" else DemoReward(cfg.reward, demo["h"], xi_r, cfg.window, gates)
+    reward = (
+        None
+        if cfg.reward == "env"
+        else DemoReward(cfg.reward, demo["h"], xi_r, frame_gates=gates, **reward_options(cfg))
+    )
     return reward, xi_r
 
 

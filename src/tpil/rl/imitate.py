@@ -61,6 +61,9 @@ def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None,
         "reward": cfg.reward,
         "window": cfg.window,
         "gate": cfg.gate,
+        "advance": cfg.advance,
+        "off_gate": cfg.off_gate,
+        "tau": cfg.tau,
         "frame_gates": None if reward is None or reward.frame_gates is None else reward.frame_gates.tolist(),
         "obs": cfg.obs,
         "episode_length": T,
@@ -82,6 +85,8 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
     rc = RewardCheckConfig(
         run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, reward=cfg.reward,
         data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window, gate=cfg.gate,
+        xi_quantile=float(cfg.xi_quantile) if cfg.xi_quantile != "auto" else AUTO_GATE[0],
+        advance=cfg.advance, off_gate=cfg.off_gate, tau=cfg.tau,
         episode_length=cfg.episode_length, terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma,
         device=cfg.device,
     )  # fmt: skip

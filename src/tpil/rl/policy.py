@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.rl.algos import make_policy
-from tpil.rl.config import ORDERED_WINDOW, ImitateConfig
+from tpil.rl.config import ORDERED_WINDOW, ImitateConfig, reward_options
 from tpil.rl.envs import greedy
 from tpil.rl.reward import DemoReward
 
@@ -72,12 +72,17 @@ class ImitationPolicy:
         demo_h = load_file(str(out / "demo.safetensors"))["demo_h"].numpy()
         kind = self.reward_config["reward"]
         gates = self.reward_config.get("frame_gates")
-        window = int(self.reward_config.get("window", ORDERED_WINDOW))
+        opts: dict[str, Any] = reward_options(cfg)
+        opts["window"] = int(self.reward_config.get("window", ORDERED_WINDOW))
         self.reward = (
             None
             if kind == "env"
             else DemoReward(
-                kind, demo_h, self.reward_config["xi_r"], window, None if gates is None else np.asarray(gates)
+                kind,
+                demo_h,
+                self.reward_config["xi_r"],
+                frame_gates=None if gates is None else np.asarray(gates),
+                **opts,
             )
         )
         tensors = load_file(str(out / "policy.safetensors"))

@@ -21,7 +21,17 @@ The frozen FPV encoder F_theta turns every agent frame into ``h^F_t``; the obser
   the demonstration's first frame with every episode, so the reward pays for covering the demonstration
   in order, at most ``window`` frames a step: a frame that looks like the demonstration's end earns
   nothing until the frames before it have been shown. Its fraction ``p_t / (T_E - 1)`` is appended to the
-  policy's observation, which keeps the reward Markov in what the policy sees;
+  policy's observation, which keeps the reward Markov in what the policy sees. Two options change its
+  rules (``--advance furthest``: the pointer moves to the furthest frame of its window that passes the
+  gate; ``--off-gate hold``: a frame that fails the gate is paid the pointer's own value instead of -1);
+- ``orca``: ORCA's ordered coverage (Huey et al., ICML 2025): with ``p[i, j] = exp(-(1 - cos(h^F_i,
+  h^E_j)) / tau)``, ``covered[i, j] = max(covered[i-1, j], covered[i, j-1] p[i, j])`` (nothing covered
+  before the first step, the frame before the demonstration always covered), and the last frame
+  ``covered[i, T-1] = covered[i, T-2] p[i, T-1]``; the reward of step ``i`` is ``covered[i, T-1]``, the
+  probability that the demonstration has been covered in order and the agent stands at its end. Row ``i``
+  needs only row ``i - 1`` and the current frame, so it is computed online, the row being the reward's
+  state; the mean of the row (the expected share of the demonstration covered) is appended to the policy's
+  observation;
 - ``goal``: ``-|u(h^F_t) - g| / |u(h^E_0) - g|`` with ``u`` the unit-norm code and ``g`` the mean unit code
   of the demonstration's last :data:`GOAL_FRAMES` frames: XIRL's distance to the goal embedding, normalised
   by this demonstration's own start-to-goal distance (0 at the goal, -1 as far as the demonstration's start);
@@ -32,6 +42,7 @@ The env's own reward stays in ``info["env_reward"]``; ``is_success`` and ``conti
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -41,7 +52,17 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from tpil.errors import TpilError
-from tpil.rl.config import EPISODIC, LEARNED_REWARDS, ORDERED_WINDOW, REWARDS, THRESHOLDED
+from tpil.rl.config import (
+    ADVANCES,
+    EPISODIC,
+    LEARNED_REWARDS,
+    OFF_GATES,
+    ORCA_TAU,
+    ORDERED_WINDOW,
+    REWARDS,
+    STATEFUL,
+    THRESHOLDED,
+)
 from tpil.rl.sequence import ot_rewards
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # uint8 (N, H, W, 3) -> float32 (N, D)
@@ -77,6 +98,11 @@ class DemoReward:
     :param window: ``ordered``: how many demonstration frames past the pointer a step may reach (1 to T).
     :param frame_gates: ``ordered``: one gate per demonstration frame (T,) instead of ``xi_r`` for all
         (``--gate per-frame``, :func:`tpil.rl.demo.calibrate_frame_gates`).
+    :param advance: ``ordered``: where a gated step moves the pointer: ``nearest`` (the window's frame of the
+        best cosine) or ``furthest`` (the window's furthest frame that passes the gate).
+    :param off_gate: ``ordered``: what a step whose frame passes no gate earns: ``penalty`` (-1) or ``hold``
+        (the pointer's own value, ``p / (T_E - 1) - 1``).
+    :param tau: ``orca``: the temperature of ``p = exp(-(1 - cos) / tau)`` (> 0).
     """
 
     def __init__(
@@ -86,6 +112,9 @@ class DemoReward:
         xi_r: float | None = None,
         window: int = ORDERED_WINDOW,
         frame_gates: np.ndarray | None = None,
+        advance: str = "nearest",
+        off_gate: str = "penalty",
+        tau: float = ORCA_TAU,
     ) -> None:
         if kind not in LEARNED_REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {kind!r}")
@@ -94,7 +123,10 @@ class DemoReward:
         self.kind = kind
         self.demo_h = np.asarray(demo_h, dtype=np.float32)
         self.xi_r = None if xi_r is None else float(xi_r)
-        if kind in ("progress", "ordered", "goal") and len(self.demo_h) < 2:
+        if advance not in ADVANCES or off_gate not in OFF_GATES or not (math.isfinite(tau) and tau > 0):
+            raise ValueError(f"advance={advance!r}, off_gate={off_gate!r}, tau={tau!r} out of range")
+        self.advance, self.off_gate, self.tau = advance, off_gate, float(tau)
+        if kind in ("progress", "ordered", "orca", "goal") and len(self.demo_h) < 2:
             raise TpilError(f"the demonstration has {len(self.demo_h)} frame(s); {kind} needs at least 2")
         if kind == "ordered" and not 1 <= window <= len(self.demo_h):
             raise TpilError(f"--window must be in [1, {len(self.demo_h)}] (the demonstration's length) for "
@@ -119,8 +151,44 @@ class DemoReward:
 
     @property
     def stateful(self) -> bool:
-        """Whether the reward carries a pointer from step to step (``ordered``): see :meth:`ordered`."""
-        return self.kind == "ordered"
+        """Whether the reward carries a state from step to step (``ordered``'s pointer, ``orca``'s coverage
+        row): see :meth:`step`."""
+        return self.kind in STATEFUL
+
+    def initial_state(self, n: int) -> np.ndarray:
+        """The state of ``n`` episodes at their reset: pointers (n,) at 0, or coverage rows (n, T) at 0."""
+        if self.kind == "orca":
+            return np.zeros((n, len(self.demo_h)), dtype=np.float64)
+        return np.zeros(n, dtype=np.int64)
+
+    def step(self, h: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A stateful reward's step: codes ``h`` (N, D) and states (N, ...) -> (rewards (N,), new states)."""
+        if self.kind == "orca":
+            return self.orca(h, state)
+        return self.ordered(h, state)
+
+    def fraction(self, state: np.ndarray) -> np.ndarray:
+        """How far along the demonstration each state is, in [0, 1] (N,): the pointer's fraction, or the
+        mean of the coverage row (the expected share covered). Appended to the policy's observation."""
+        if self.kind == "orca":
+            return np.asarray(state, dtype=np.float64).mean(axis=1)
+        return np.asarray(state, dtype=np.float64) / max(len(self.demo_h) - 1, 1)
+
+    def orca(self, h: np.ndarray, covered: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The ``orca`` reward of codes ``h`` (N, D) for coverage rows ``covered`` (N, T) of the step before
+        (zeros at a reset): ``(rewards (N,) float32, new rows (N, T) float64)``. The row is computed left to
+        right: ``new[j] = max(covered[j], new[j - 1] p[j])`` with ``new[-1] = 1``, and the last entry is
+        ``new[T-2] p[T-1]`` (ORCA's final frame must be occupied now, not in the past)."""
+        p = np.exp(-(1.0 - cosine_matrix(h, self.demo_h)) / self.tau)
+        covered = np.asarray(covered, dtype=np.float64)
+        new = np.empty_like(p)
+        left = np.ones(len(h), dtype=np.float64)
+        last = len(self.demo_h) - 1
+        for j in range(last):
+            left = np.maximum(covered[:, j], left * p[:, j])
+            new[:, j] = left
+        new[:, last] = left * p[:, last]
+        return new[:, last].astype(np.float32), new
 
     def ordered(self, h: np.ndarray, pointer: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The ``ordered`` reward of codes ``h`` (N, D) for pointers ``pointer`` (N,) (demonstration frame
@@ -132,19 +200,27 @@ class DemoReward:
         j = np.arange(len(self.demo_h))
         window = (j >= pointer[:, None]) & (j <= np.minimum(pointer + self.window, last)[:, None])
         masked = np.where(window, sims, -np.inf)
-        nearest = masked.argmax(axis=1)
-        gate = self.xi_r if self.frame_gates is None else self.frame_gates[nearest]
-        on = masked[np.arange(len(h)), nearest] >= gate
-        new = np.where(on, nearest, pointer)
-        rewards = np.where(on, new / last - 1.0, -1.0)
+        if self.advance == "furthest":  # the furthest frame of the window whose own gate its cosine passes
+            gates = self.xi_r if self.frame_gates is None else self.frame_gates[None, :]
+            passing = masked >= gates
+            on = passing.any(axis=1)
+            target = np.where(on, last - np.argmax(passing[:, ::-1], axis=1), pointer)
+        else:
+            target = masked.argmax(axis=1)
+            gate = self.xi_r if self.frame_gates is None else self.frame_gates[target]
+            on = masked[np.arange(len(h)), target] >= gate
+        new = np.where(on, target, pointer)
+        held = new / last - 1.0 if self.off_gate == "hold" else -1.0
+        rewards = np.where(on, new / last - 1.0, held)
         return rewards.astype(np.float32), new.astype(np.int64)
 
     def __call__(self, h: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rewards (N,) float32 of codes ``h`` (N, D) at timesteps ``t`` (N,), and the time-indexed
-        cosines (N,) (logged for every kind). Not for ``ordered``, whose reward needs its pointer
-        (:meth:`ordered`)."""
+        cosines (N,) (logged for every kind). Not for ``ordered`` and ``orca``, whose rewards need their
+        state (:meth:`step`)."""
         if self.stateful:
-            raise ValueError("the ordered reward needs its pointer: call DemoReward.ordered")
+            raise ValueError(f"the {self.kind} reward needs its state (the pointer, the coverage row): call "
+                             "DemoReward.step")  # fmt: skip
         if self.episodic:
             raise ValueError(
                 f"the {self.kind} reward is known when the episode ends: call DemoReward.episode"
@@ -172,37 +248,46 @@ class DemoReward:
             return ot_rewards(h[1:], self.demo_h, self.kind)
         if not self.stateful:
             return self(h[1:], np.arange(1, len(h)))[0]
-        return self.pointer_path(h)[0]
+        return self.state_path(h)[0]
 
-    def absorbing(self, h_last: np.ndarray, pointer: int, reward: float, t: int, horizon: int, gamma: float
+    def absorbing(self, h_last: np.ndarray, state: Any, reward: float, t: int, horizon: int, gamma: float
                   ) -> float:  # fmt: skip
         """What staying in an episode's final state (codes ``h_last`` (D,), the step's ``reward``, the
         pointer it left) from step ``t`` until ``horizon`` would earn, discounted: the final frame repeats,
         and the reward's own rule judges each repeat. For a frame-level reward that is ``reward`` every
-        step (:func:`absorbing_bonus`); for ``ordered`` the pointer keeps moving to the nearest frame of
-        its window until the final frame is nearest to where it stands (a success whose frame looks like
-        the demonstration's later frames is paid as reaching them: the demonstration runs on past the
-        moment the env ends the episode)."""
+        step (:func:`absorbing_bonus`); for a stateful reward the state (``state``: the one the step left)
+        follows its rule: ``ordered``'s pointer keeps moving through its window until the final frame is
+        nearest to where it stands (a success whose frame looks like the demonstration's later frames is
+        paid as reaching them: the demonstration runs on past the moment the env ends the episode), and
+        ``orca``'s coverage row is updated with the same frame again."""
         if not self.stateful:
             return absorbing_bonus(reward, t, horizon, gamma)
-        p = np.asarray([pointer], dtype=np.int64)
+        p = np.asarray(state)[None]
         total, discount = 0.0, 1.0
         for _ in range(max(horizon - t, 0)):
-            r, p = self.ordered(h_last[None], p)
+            r, p = self.step(h_last[None], p)
             discount *= gamma
             total += discount * float(r[0])
         return total
 
+    def state_path(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A stateful reward: the T' rewards of an episode's codes (T' + 1, D), reset frame first, and the
+        state after each step (T', ...): the state starts at :meth:`initial_state` on the reset frame."""
+        state = self.initial_state(1)
+        rewards, states = [], []
+        for k in range(1, len(h)):
+            r, state = self.step(h[k : k + 1], state)
+            rewards.append(float(r[0]))
+            states.append(state[0])
+        empty = self.initial_state(0)
+        return np.asarray(rewards, dtype=np.float32), np.stack(states) if states else empty
+
     def pointer_path(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``ordered``: the T' rewards of an episode's codes (T' + 1, D), reset frame first, and the
         pointer after each step (T',): the pointer starts at 0 on the reset frame."""
-        pointer = np.zeros(1, dtype=np.int64)
-        rewards, pointers = [], []
-        for k in range(1, len(h)):
-            r, pointer = self.ordered(h[k : k + 1], pointer)
-            rewards.append(float(r[0]))
-            pointers.append(int(pointer[0]))
-        return np.asarray(rewards, dtype=np.float32), np.asarray(pointers, dtype=np.int64)
+        if self.kind != "ordered":
+            raise ValueError(f"the {self.kind} reward has no pointer: call DemoReward.state_path")
+        return self.state_path(h)
 
 
 def _codes(obs: np.ndarray) -> np.ndarray:
@@ -264,27 +349,29 @@ class EmbeddingReward(VecEnvWrapper):
         obs_space = spaces.Box(-np.inf, np.inf, (d,), dtype=np.float32)
         super().__init__(venv, observation_space=obs_space)
         self.t = np.zeros(self.num_envs, dtype=np.int64)
-        self.pointer = np.zeros(self.num_envs, dtype=np.int64)
-        self.demo_last = max(len(demo_h) - 1, 1)
+        self.state = reward.initial_state(self.num_envs) if reward is not None and reward.stateful else None
         self.codes: list[list[np.ndarray]] = [[] for _ in range(self.num_envs)]  # episodic: since the reset
 
-    def _observe(self, h: np.ndarray, infos: list[dict[str, Any]], pointer: np.ndarray) -> np.ndarray:
-        """The policy's observation: ``h``, then the proprioception, then the ordered reward's pointer
-        as a fraction of the demonstration (each when it applies)."""
+    def _observe(self, h: np.ndarray, infos: list[dict[str, Any]], state: np.ndarray | None) -> np.ndarray:
+        """The policy's observation: ``h``, then the proprioception, then a stateful reward's fraction of
+        the demonstration (:meth:`DemoReward.fraction`; each when it applies)."""
         parts = [h]
         if self.proprio:
             parts.append(np.stack([np.asarray(info["proprio"], dtype=np.float32) for info in infos]))
         if self.with_pointer:
-            parts.append((np.asarray(pointer, dtype=np.float32) / self.demo_last)[:, None])
+            assert self.reward is not None and state is not None
+            parts.append(self.reward.fraction(state).astype(np.float32)[:, None])
         return np.concatenate(parts, axis=1) if len(parts) > 1 else h
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
         self.t[:] = 0
-        self.pointer[:] = 0
+        if self.state is not None:
+            assert self.reward is not None
+            self.state = self.reward.initial_state(self.num_envs)
         h = self.encoder(np.asarray(obs))
         self.codes = [[h[i]] for i in range(self.num_envs)]
-        return self._observe(h, self.venv.reset_infos, self.pointer)
+        return self._observe(h, self.venv.reset_infos, self.state)
 
     def episode_so_far(self, i: int) -> np.ndarray:
         """Episodic rewards: the per-step rewards of env ``i``'s unfinished episode, from its codes so far
@@ -306,9 +393,9 @@ class EmbeddingReward(VecEnvWrapper):
         h = self.encoder(frames)
         learned, cos = self.logger_reward(h, self.t)
         if self.with_pointer:
-            assert self.reward is not None
-            learned, self.pointer = self.reward.ordered(h, self.pointer)
-        stepped = self.pointer.copy()
+            assert self.reward is not None and self.state is not None
+            learned, self.state = self.reward.step(h, self.state)
+        stepped = None if self.state is None else self.state.copy()
         episode_rewards: dict[int, np.ndarray] = {}
         if self.episodic:  # paid 0 a step and, at the episode's end, the whole episode's return at once
             assert self.reward is not None
@@ -330,27 +417,32 @@ class EmbeddingReward(VecEnvWrapper):
             gamma, horizon = self.absorbing
             for i in done_idx:
                 if not infos[i].get("TimeLimit.truncated", False):
-                    rewards[i] += self.reward.absorbing(h[i], int(stepped[i]), float(learned[i]),
-                                                        int(self.t[i]), horizon, gamma)  # fmt: skip
-        new_obs = self._observe(h, list(infos), self.pointer)
+                    state = None if stepped is None else stepped[i]
+                    rewards[i] += self.reward.absorbing(h[i], state, float(learned[i]), int(self.t[i]),
+                                                        horizon, gamma)  # fmt: skip
+        new_obs = self._observe(h, list(infos), self.state)
         if len(done_idx):
             new_obs = new_obs.copy()
             reset_h = self.encoder(np.asarray(obs)[done_idx])
             reset_infos = [self.venv.reset_infos[i] for i in done_idx]
-            reset_obs = self._observe(reset_h, reset_infos, np.zeros(len(done_idx), dtype=np.int64))
+            fresh = None if self.reward is None else self.reward.initial_state(len(done_idx))
+            reset_obs = self._observe(reset_h, reset_infos, fresh)
             for k, i in enumerate(done_idx):
                 infos[i]["terminal_observation"] = new_obs[i].copy()
                 new_obs[i] = reset_obs[k]
             self.t[done_idx] = 0
-            self.pointer[done_idx] = 0
+            if self.state is not None and fresh is not None:
+                self.state[done_idx] = fresh
             for k, i in enumerate(done_idx):
                 self.codes[i] = [reset_h[k]]
         for j, info in enumerate(infos):
             info["env_reward"] = float(env_rewards[j])
             info["learned_reward"] = float(learned[j])
             info["cosine"] = float(cos[j])
-            if self.with_pointer:
-                info["pointer"] = int(stepped[j])  # where this step left it, before any reset
+            if stepped is not None and self.reward is not None:  # where this step left it, before any reset
+                if self.reward.kind == "ordered":
+                    info["pointer"] = int(stepped[j])
+                info["demo_fraction"] = float(self.reward.fraction(stepped[j : j + 1])[0])
             if j in episode_rewards:  # the finished episode's per-step rewards, for relabelling
                 info["episode_rewards"] = episode_rewards[j]
         return new_obs, rewards.astype(np.float32), dones, infos

@@ -19,7 +19,7 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.envs import make, make_expert, make_off_path
 from tpil.outputs import Claim, check_output_dir, prepare_output_dir
-from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma
+from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma, reward_options
 from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
 from tpil.rl.reward import DemoReward
@@ -113,8 +113,10 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     gates = frame_gates(cfg, enc, demo, reward="ordered")
-    rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None, cfg.window,
-                             gates if k == "ordered" else None) for k in cfg.kinds}  # fmt: skip
+    opts = reward_options(cfg)
+    rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None,
+                             frame_gates=gates if k == "ordered" else None, **opts)
+               for k in cfg.kinds}  # fmt: skip
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
     env = make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
     try:
@@ -149,10 +151,10 @@ def _score_behaviours(
             h = enc.fpv(ep["frames"])
             if b < len(BEHAVIOURS):  # the probe reads the four behaviours its figures were measured on
                 probe.append((h, ep["relative_target"], np.full(len(h), i % 2 == 0)))  # even episodes fit
-            paths = {k: r.pointer_path(h) if r.stateful else (r.episode(h), None) for k, r in rewards.items()}
+            paths = {k: r.state_path(h) if r.stateful else (r.episode(h), None) for k, r in rewards.items()}
             per_step = {k: v for k, (v, _) in paths.items()}
             bonus = {
-                k: rewards[k].absorbing(h[-1], int(p[-1]) if p is not None else 0, float(v[-1]), len(v), T,
+                k: rewards[k].absorbing(h[-1], p[-1] if p is not None else None, float(v[-1]), len(v), T,
                                         cfg.gamma) if ep["terminated"] else 0.0
                 for k, (v, p) in paths.items()
             }  # fmt: skip
