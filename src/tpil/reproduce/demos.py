@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
@@ -91,6 +92,7 @@ DATA_FINGERPRINT = ("env", "trajectories", "views", "size", "seed", "test_fracti
                     "expert_noise", "off_path", "after_success", "env_kwargs")  # fmt: skip
 TRAIN_RUNTIME = ("data", "out", "device", "threads", "eval_every", "ckpt_every", "stream", "val_data")
 FINGERPRINT = "fingerprint.json"
+TRAIN_DEFAULTS = {f.name: f.default for f in fields(TrainConfig) if f.default is not MISSING}
 
 
 def fingerprint(data: str, tc: TrainConfig) -> dict[str, Any]:
@@ -117,6 +119,8 @@ def check_fingerprint(path: Path, want: dict[str, Any]) -> None:
     for part in ("data", "train"):
         for key in sorted(set(have.get(part, {})) | set(want[part])):
             a, b = have.get(part, {}).get(key), want[part].get(key)
+            if key not in have.get(part, {}) and part == "train" and b == TRAIN_DEFAULTS.get(key):
+                continue  # a setting added since, at its default: the weights are what it would make
             if a != b:
                 what = "data" if part == "data" else "settings"
                 raise TpilError(f"{path}: made from other {what} than this table asks ({part} {key}: {a!r} "
