@@ -7,6 +7,7 @@ cosine of an agent code at angle ``a`` with frame ``j`` is ``cos(a - 20 j)``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -16,6 +17,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.errors import TpilError
+from tpil.rl.config import ImitateConfig, RewardCheckConfig
 from tpil.rl.reward import DemoReward, EmbeddingReward
 
 STEP = 20.0
@@ -252,3 +254,100 @@ def test_per_frame_gates_judge_each_frame_by_its_own_gate() -> None:
     # best cosines: run 1: 1, cos 20, 1; run 2: cos 10, cos 10, cos 10; the minimum over runs
     c10, c20 = np.cos(np.radians(10.0)), np.cos(np.radians(20.0))
     np.testing.assert_allclose(got, [c10, c20, c10], rtol=1e-6)
+
+
+# orca (ORCA's ordered coverage, online) and the ordered reward's optional rules
+def orca_offline(cost: np.ndarray, tau: float) -> np.ndarray:
+    """ORCA's recurrence over a whole (learner x demonstration) cost matrix, cell by cell as the paper
+    writes it: the reward of learner frame i is the coverage of the last demonstration frame."""
+    p = np.exp(-cost / tau)
+    n, m = p.shape
+    cov = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            before = cov[i - 1, j] if i > 0 else 0.0  # nothing is covered before the first frame
+            left = cov[i, j - 1] if j > 0 else 1.0  # the frame before the demonstration always is
+            cov[i, j] = max(before, left * p[i, j]) if j < m - 1 else left * p[i, j]
+    return cov[:, -1]
+
+
+def test_orca_on_a_hand_computed_three_by_three_case() -> None:
+    # demonstration frames at 0, 90 and 180 degrees; the learner at 0, 90, 180: cos 1 on the diagonal
+    demo = at([0.0, 90.0, 180.0])
+    r = DemoReward("orca", demo, tau=1.0)
+    rewards, _ = r.state_path(at([0.0, 0.0, 90.0, 180.0]))  # reset frame first
+    e = math.e
+    # p = exp(-(1 - cos)): 1 on a match, e^-1 at 90 degrees, e^-2 at 180
+    # step 1 (0 deg): row [1, e^-1, e^-1 * e^-2] -> reward e^-3
+    # step 2 (90 deg): col0 max(1, e^-1) = 1; col1 max(e^-1, 1 * 1) = 1; last 1 * e^-1
+    # step 3 (180 deg): col0 1; col1 max(1, e^-1) = 1; last 1 * p(180, 180) = 1
+    np.testing.assert_allclose(rewards, [e**-3, e**-1, 1.0], rtol=1e-5)
+
+
+def test_orca_online_equals_its_recurrence_on_random_codes() -> None:
+    rng = np.random.default_rng(0)
+    for trial in range(20):
+        demo = rng.normal(size=(int(rng.integers(2, 12)), 4)).astype(np.float32)
+        agent = rng.normal(size=(int(rng.integers(1, 15)) + 1, 4)).astype(np.float32)
+        tau = float(rng.uniform(0.05, 2.0))
+        online, states = DemoReward("orca", demo, tau=tau).state_path(agent)
+        an = agent[1:] / np.linalg.norm(agent[1:], axis=1, keepdims=True)
+        dn = demo / np.linalg.norm(demo, axis=1, keepdims=True)
+        want = orca_offline(1.0 - an @ dn.T, tau)
+        np.testing.assert_allclose(online, want, rtol=1e-4, atol=1e-12, err_msg=f"trial {trial}")
+        assert states.shape == (len(agent) - 1, len(demo))
+
+
+def test_orca_carries_one_row_per_env_and_its_fraction_is_the_rows_mean() -> None:
+    r = DemoReward("orca", DEMO, tau=0.5)
+    state = r.initial_state(2)
+    assert state.shape == (2, len(DEMO)) and not state.any()
+    # env 0 walks the demonstration, env 1 stays at the start: env 0's coverage and reward grow faster
+    for t in range(1, 6):
+        rewards, state = r.step(at([STEP * t, 0.0]), state)
+    frac = r.fraction(state)
+    np.testing.assert_allclose(frac, state.mean(axis=1))
+    assert frac[0] > frac[1] and rewards[0] > rewards[1]
+
+
+def test_furthest_advance_jumps_to_the_furthest_gated_frame_of_the_window() -> None:
+    r = DemoReward("ordered", DEMO, xi_r=LOOSE, window=3, advance="furthest")
+    # at 20 degrees the window 0..3 holds frames at 0..60, 20, 0, 20 and 40 degrees away: all pass (45)
+    rewards, pointers = r.pointer_path(at([0.0, 20.0]))
+    assert list(pointers) == [3] and rewards[0] == pytest.approx(3 / LAST - 1)
+    # nearest would stay at frame 1
+    assert list(DemoReward("ordered", DEMO, xi_r=LOOSE, window=3).pointer_path(at([0.0, 20.0]))[1]) == [1]
+    # a still agent walks to the end under furthest (the reason nearest is the built-in rule)
+    _, still = DemoReward("ordered", DEMO, xi_r=LOOSE, advance="furthest").pointer_path(at([0.0] + [0.0] * 4))
+    assert list(still) == [2, 2, 2, 2]  # 0 degrees: frames 0..2 pass (0, 20, 40), never frame 3 (60)
+
+
+def test_hold_pays_the_pointers_value_off_the_gate_instead_of_minus_one() -> None:
+    frames = [20.0, 40.0, 60.0, 200.0, 200.0]  # three frames on the demonstration, then far off it
+    pen, p1 = DemoReward("ordered", DEMO, xi_r=TIGHT).pointer_path(at([0.0, *frames]))
+    hold, p2 = DemoReward("ordered", DEMO, xi_r=TIGHT, off_gate="hold").pointer_path(at([0.0, *frames]))
+    np.testing.assert_array_equal(p1, p2)  # the pointer moves alike
+    np.testing.assert_allclose(pen[3:], [-1.0, -1.0])
+    np.testing.assert_allclose(hold[3:], [3 / LAST - 1, 3 / LAST - 1])  # the pointer's value, 3 frames in
+    np.testing.assert_allclose(hold[:3], pen[:3])
+
+
+def test_the_ordered_rules_and_tau_are_refused_with_another_reward(tmp_path: object) -> None:
+    with pytest.raises(TpilError, match="--advance is a rule of the ordered reward"):
+        ImitateConfig(run="r", reward="progress", advance="furthest")
+    with pytest.raises(TpilError, match="--off-gate is a rule of the ordered reward"):
+        ImitateConfig(run="r", reward="orca", off_gate="hold")
+    with pytest.raises(TpilError, match="--tau is the orca reward's temperature"):
+        ImitateConfig(run="r", reward="ordered", tau=0.5)
+    with pytest.raises(TpilError, match="--advance must be one of nearest, furthest"):
+        ImitateConfig(run="r", reward="ordered", advance="far")
+    for bad in (0.0, -1.0, float("nan"), "x"):
+        with pytest.raises(TpilError, match="--tau must be a number above 0"):
+            ImitateConfig(run="r", reward="orca", tau=bad)  # type: ignore[arg-type]
+    with pytest.raises(TpilError, match="--tau"):
+        RewardCheckConfig(run="r", reward="progress", tau=1.0)
+    # resolved: the recorded values are the ones used
+    cfg = ImitateConfig(run="r", reward="ordered")
+    assert (cfg.advance, cfg.off_gate, cfg.tau) == ("nearest", "penalty", None)
+    assert ImitateConfig(run="r", reward="orca").tau == 1.0
+    assert RewardCheckConfig(run="r", reward="all", advance="furthest").advance == "furthest"

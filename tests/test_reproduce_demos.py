@@ -193,6 +193,17 @@ def test_a_kept_representation_is_reused_checked_and_its_data_collected_again(tm
     stamp = (run / "model.safetensors").stat().st_mtime_ns
     assert representation(cfg, "ours", str(data)) == str(run)  # kept: not trained again
     assert (run / "model.safetensors").stat().st_mtime_ns == stamp
+    # made before a train setting existed: taken while this table asks that setting's default ...
+    old = {**fp, "train": {k: v for k, v in fp["train"].items() if k != "hard_min"}}
+    (run / "fingerprint.json").write_text(json.dumps(old))
+    assert representation(cfg, "ours", str(data)) == str(run)
+    assert (run / "model.safetensors").stat().st_mtime_ns == stamp
+    # ... and refused when it asks another value of it
+    cfg_hard = ReproduceConfig(table="demos", data=str(data), out=str(tmp_path / "res"), demos=1,
+                               imitation_steps=2, seeds=(0,), set=(*small, "hard_min=0.05"))  # fmt: skip
+    with pytest.raises(TpilError, match=r"other settings than this table asks \(train hard_min: None there"):
+        representation(cfg_hard, "ours", str(data))
+    (run / "fingerprint.json").write_text(json.dumps(fp))
     with open_dataset(data) as ds:
         test = ds.split_names("test")
     data.unlink()
@@ -225,6 +236,17 @@ def test_the_demo_takes_a_kept_representation_only_for_the_data_it_was_made_from
     assert kept_representation(str(kept), str(a)) == str(kept)
     assert kept_representation(str(kept), str(b)) is None  # collected with another seed
     assert kept_representation("", str(a)) is None
+
+
+def test_the_demo_uses_the_representation_shipped_with_the_package() -> None:
+    """`tpil demo` outside the repository finds the kept representation in the installed package, made
+    from the data the demo collects (30 Panda trajectories, seed 0)."""
+    from tpil.demo import KEPT, DemoConfig
+
+    kept = Path(KEPT)
+    assert kept.is_absolute() and (kept / "model.safetensors").stat().st_size > 1_000_000
+    fp = json.loads((kept / "fingerprint.json").read_text())["data"]
+    assert (fp["trajectories"], fp["seed"], fp["views"], fp["size"]) == (DemoConfig().trajectories, 0, 9, 64)
 
 
 def test_a_fingerprint_names_off_path_siblings_only_where_a_dataset_has_them(tmp_path: Path) -> None:

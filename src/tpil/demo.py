@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +19,9 @@ from tpil.rl.imitate import format_result, imitate
 from tpil.train import TrainConfig, train
 from tpil.viz.figures import FiguresConfig, make_figures
 
-KEPT = (
-    "results/demos/reps/ours-panda-1500"  # ours 8-d v, 1500 steps on 30 trajectories: kept in the repository
-)
+# ours 8-d v, 1500 steps on the demo's 30 trajectories: shipped with the package (package data), so that
+# `tpil demo` uses it from any folder; the repository's results/demos/reps/ours-panda-1500 links to it
+KEPT = str(files("tpil") / "assets" / "ours-panda-1500")
 
 
 @dataclass(frozen=True)
@@ -29,8 +30,8 @@ class DemoConfig:
     :param trajectories: Panda trajectories to collect (30: the kept representation's dataset).
     :param steps: training steps of each representation trained here. :param ppo_steps: PPO steps.
     :param kept: a representation to use instead of training ours, when its fingerprint matches the
-        collected data and these steps ("" trains it here): the repository keeps the 1500-step one of
-        the demonstration sweep, which the demo's 10 minutes could not train.
+        collected data ("" trains it here): the package ships the 1500-step one of the demonstration
+        sweep, which the demo's 10 minutes could not train.
     :param reward: imitation reward (default: tpil imitate's). :param policy_width: policy width (0: the
         paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy.
     :param check_episodes: episodes per behaviour of the reward check before PPO."""

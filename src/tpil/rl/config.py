@@ -23,7 +23,7 @@ ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation
 ADVANCES = ("nearest", "furthest")  # --advance of the ordered reward: where a gated step moves the pointer
 OFF_GATES = ("penalty", "hold")  # --off-gate of the ordered reward: what a frame that passes no gate earns
 ORDERED_RULES = {"advance": "nearest", "off_gate": "penalty"}  # the ordered reward's rules when not given
-ORCA_TAU = 0.1  # --tau of the orca reward: p = exp(-(1 - cos) / tau) (docs/imitation.md, "orca")
+ORCA_TAU = 1.0  # --tau of the orca reward, ORCA's own: p = exp(-(1 - cos) / tau) (docs/imitation.md, "orca")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
 ALGOS = ("ppo", "sac")  # tpil.rl.algos
@@ -176,7 +176,7 @@ class ImitateConfig:
         gate); default: the preset's.
     :param off_gate: the ``ordered`` reward's pay for a frame that passes no gate: ``penalty`` (-1) or
         ``hold`` (the pointer's own value); default: the preset's.
-    :param tau: the ``orca`` reward's temperature: ``p = exp(-(1 - cos) / tau)`` (default 0.1).
+    :param tau: the ``orca`` reward's temperature: ``p = exp(-(1 - cos) / tau)`` (default 1, ORCA's).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
         default: the preset's.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
@@ -370,7 +370,7 @@ class RewardCheckConfig:
         ``tpil imitate``'s default preset's).
     :param off_gate: the ``ordered`` reward's pay off the gate: ``penalty`` (-1) or ``hold`` (default: as
         ``tpil imitate``'s default preset).
-    :param tau: the ``orca`` reward's temperature (default 0.1).
+    :param tau: the ``orca`` reward's temperature (default 1, ORCA's).
     :param episode_length: steps per episode (default: the env's).
     :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
