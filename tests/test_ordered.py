@@ -333,12 +333,18 @@ def test_hold_pays_the_pointers_value_off_the_gate_instead_of_minus_one() -> Non
 
 
 def test_the_ordered_rules_and_tau_are_refused_with_another_reward(tmp_path: object) -> None:
-    with pytest.raises(TpilError, match="--advance is a rule of the ordered reward"):
+    with pytest.raises(
+        TpilError, match="--advance is a setting of the ordered reward; --reward progress has none"
+    ):
         ImitateConfig(run="r", reward="progress", advance="furthest")
-    with pytest.raises(TpilError, match="--off-gate is a rule of the ordered reward"):
+    with pytest.raises(TpilError, match="--off-gate is a setting of the ordered reward"):
         ImitateConfig(run="r", reward="orca", off_gate="hold")
-    with pytest.raises(TpilError, match="--tau is the orca reward's temperature"):
+    with pytest.raises(TpilError, match="--tau is a setting of the orca reward; --reward ordered has none"):
         ImitateConfig(run="r", reward="ordered", tau=0.5)
+    with pytest.raises(TpilError, match="--window is a setting of the ordered reward; --reward cosine"):
+        ImitateConfig(run="r", reward="cosine", window=5)
+    with pytest.raises(TpilError, match="--gate is a setting of the ordered reward"):
+        ImitateConfig(run="r", reward="progress", gate="per-frame")
     with pytest.raises(TpilError, match="--advance must be one of nearest, furthest"):
         ImitateConfig(run="r", reward="ordered", advance="far")
     for bad in (0.0, -1.0, float("nan"), "x"):
@@ -351,3 +357,35 @@ def test_the_ordered_rules_and_tau_are_refused_with_another_reward(tmp_path: obj
     assert (cfg.advance, cfg.off_gate, cfg.tau) == ("nearest", "penalty", None)
     assert ImitateConfig(run="r", reward="orca").tau == 1.0
     assert RewardCheckConfig(run="r", reward="all", advance="furthest").advance == "furthest"
+
+
+def test_every_reward_is_in_the_help_and_the_docs_table_from_one_registry() -> None:
+    """--help of imitate and reward-check, and docs/imitation.md's table of rewards, name every reward of
+    the registry with its line: adding a reward without its words fails here."""
+    import re
+    from pathlib import Path
+
+    from tpil.cli import build_parser
+    from tpil.rl.config import PRESETS, REWARD_SPECS
+
+    for command in ("imitate", "reward-check"):
+        parser = build_parser(command)
+        sub = next(a for a in parser._actions if a.choices and command in a.choices).choices[command]
+        text = " ".join(sub.format_help().split())
+        for spec in REWARD_SPECS:
+            if command == "reward-check" and spec.name == "env":
+                assert "env: the env" not in text
+                continue
+            assert f"{spec.name}: {' '.join(spec.summary.split())}" in text, (command, spec.name)
+    help_text = " ".join(
+        next(a for a in build_parser("imitate")._actions if a.choices and "imitate" in a.choices)
+        .choices["imitate"]
+        .format_help()
+        .split()
+    )
+    assert (
+        f"the {PRESETS['default']['reward']} reward" in help_text and "progress reward, a 64" not in help_text
+    )
+    docs = (Path(__file__).parents[1] / "docs" / "imitation.md").read_text()
+    table = set(re.findall(r"^\| `([a-z-]+)` \|", docs, flags=re.M))
+    assert {s.name for s in REWARD_SPECS} <= table, {s.name for s in REWARD_SPECS} - table

@@ -109,7 +109,7 @@ def add_config_args(
         if f.name in skip or conv is None:
             continue
         typ, optional = _base_type(hints[f.name])
-        help_text = docs.get(f.name, "")
+        help_text = f.metadata.get("help") or docs.get(f.name, "")  # a registry's text, else the docstring's
         has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
         default = f.default if f.default is not dataclasses.MISSING else None
         if f.metadata.get("append"):  # a repeatable flag: --set a=1 --set b=2 -> ("a=1", "b=2")

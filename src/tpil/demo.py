@@ -34,7 +34,8 @@ class DemoConfig:
         sweep, which the demo's 10 minutes could not train.
     :param reward: imitation reward (default: tpil imitate's). :param policy_width: policy width (0: the
         paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy.
-    :param check_episodes: episodes per behaviour of the reward check before PPO."""
+    :param check_episodes: episodes per behaviour of the reward check before PPO.
+    :param seed: PPO's seed (and its evaluation's): BENCHMARKS.md gives the demo's spread over 5 of them."""
 
     out: str = "data/demo-panda.h5"
     runs: str = "runs/demo"
@@ -46,6 +47,7 @@ class DemoConfig:
     policy_width: int | None = None
     episodes: int = 40
     check_episodes: int = 6
+    seed: int = 0
 
     def __post_init__(self) -> None:
         for name in ("trajectories", "steps", "ppo_steps", "episodes"):
@@ -57,6 +59,8 @@ class DemoConfig:
             )
         if self.reward is not None and self.reward not in REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if self.seed < 0:
+            raise TpilError(f"--seed must be 0 or more, got {self.seed}")
         if self.check_episodes < 0 or self.check_episodes == 1:
             raise TpilError(f"--check-episodes must be 0 (no check) or at least 2, got {self.check_episodes}")
         if self.policy_width is not None and self.policy_width < 0:
@@ -123,6 +127,7 @@ def run_demo(args: DemoConfig) -> None:
         eval_episodes=min(20, args.episodes),
         final_episodes=args.episodes,
         check_episodes=args.check_episodes,
+        seed=args.seed,
     )
     print(
         f"[demo 4/5] PPO from one third-person demonstration ({icfg.reward} reward), {args.ppo_steps} steps"

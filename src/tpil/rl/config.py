@@ -4,19 +4,86 @@ CLI builds its flags from these dataclasses without loading PyTorch or Stable-Ba
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from tpil.envs import adapter_of
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
 
-REWARDS = ("paper", "cosine", "progress", "ordered", "orca", "ot", "temporal-ot", "goal", "env")
-LEARNED_REWARDS = ("paper", "cosine", "progress", "ordered", "orca", "ot", "temporal-ot", "goal")
-STATEFUL = ("ordered", "orca")  # rewards that carry a state from step to step (a pointer, a coverage row)
-EPISODIC = ("ot", "temporal-ot")  # rewards known when the episode ends (tpil.rl.sequence)
+
+@dataclass(frozen=True)
+class RewardSpec:
+    """One ``--reward``: its name, the line ``--help`` and docs/imitation.md show, the settings only it
+    uses (refused with any other reward), and what kind of reward it is.
+
+    :param gated: uses the calibrated ``xi_r`` (``--xi-r``, ``--xi-quantile``).
+    :param stateful: carries a state from step to step (:meth:`tpil.rl.reward.DemoReward.step`).
+    :param episodic: known when the episode ends (:mod:`tpil.rl.sequence`)."""
+
+    name: str
+    summary: str
+    options: tuple[str, ...] = ()
+    gated: bool = False
+    stateful: bool = False
+    episodic: bool = False
+
+
+# Every reward, in the order --help lists them: the one registry the help, the docs' table (checked by
+# tests/test_rl.py) and the bad-input messages read.
+REWARD_SPECS = (
+    RewardSpec(
+        "paper",
+        "the paper's: 1 when the cosine with the demonstration's frame at the same time "
+        "passes xi_r (section IV-D)",
+        gated=True,
+    ),  # fmt: skip
+    RewardSpec("cosine", "the cosine with the demonstration's frame at the same time (dense)"),
+    RewardSpec(
+        "progress",
+        "minus the share of the demonstration still ahead of the frame nearest the agent's, gated by xi_r",
+        gated=True,
+    ),  # fmt: skip
+    RewardSpec(
+        "ordered",
+        "minus the share ahead of a pointer that covers the demonstration in order, at "
+        "most --window frames a step, gated by xi_r",
+        ("window", "gate", "advance", "off_gate"),
+        gated=True,
+        stateful=True,
+    ),  # fmt: skip
+    RewardSpec(
+        "orca",
+        "ORCA's ordered coverage: the probability that every demonstration frame was "
+        "matched in order and the agent is at its end (no gate)",
+        ("tau",),
+        stateful=True,
+    ),  # fmt: skip
+    RewardSpec(
+        "ot",
+        "minus each frame's cost under the optimal transport of the episode onto the "
+        "demonstration (ROT), paid when the episode ends",
+        episodic=True,
+    ),  # fmt: skip
+    RewardSpec("temporal-ot", "ot with the plan kept near the diagonal in time (TemporalOT)", episodic=True),
+    RewardSpec("goal", "minus the code's distance to the demonstration's goal code (XIRL)"),
+    RewardSpec("env", "the env's own dense reward (privileged): the ceiling, not imitation"),
+)
+SPECS = {s.name: s for s in REWARD_SPECS}
+REWARDS = tuple(SPECS)
+LEARNED_REWARDS = tuple(s.name for s in REWARD_SPECS if s.name != "env")
+STATEFUL = tuple(s.name for s in REWARD_SPECS if s.stateful)
+EPISODIC = tuple(s.name for s in REWARD_SPECS if s.episodic)
+THRESHOLDED = tuple(s.name for s in REWARD_SPECS if s.gated)
 VEC_ENVS = ("subproc", "grouped", "dummy")
-THRESHOLDED = ("paper", "progress", "ordered")  # the rewards that use the calibrated xi_r
+
+
+def reward_help(default: str, learned_only: bool = False) -> str:
+    """``--reward``'s help, from :data:`REWARD_SPECS`: every reward with its line."""
+    specs = [s for s in REWARD_SPECS if not (learned_only and s.name == "env")]
+    return "; ".join(f"{s.name}: {s.summary}" for s in specs) + f". Default: {default}"
+
+
 AUTO_GATE = (0.2, 0.5, 0.8)  # --xi-quantile auto: the gates tried in turn (docs/imitation.md, "The gate")
 GATES = ("global", "per-frame")  # --gate of the ordered reward (docs/imitation.md, "The gate")
 ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation.md, "The ordered reward")
@@ -35,6 +102,25 @@ PRESETS: dict[str, dict[str, object]] = {
     "default": {"reward": "ordered", "policy_width": 64},
     "paper": {"reward": "paper", "policy_width": 0},
 }
+
+
+def preset_help() -> str:
+    """``--preset``'s help, from :data:`PRESETS`: what each one sets."""
+
+    def words(p: dict[str, object]) -> str:
+        width = p["policy_width"]
+        rules = ", ".join(f"{k.replace('_', '-')} {v}" for k, v in p.items() if k in ORDERED_RULES)
+        return (f"the {p['reward']} reward{f' ({rules})' if rules else ''}, "
+                f"{f'a {width}-{width} policy' if width else 'a policy as wide as its input'}")  # fmt: skip
+
+    return (
+        "default: the best recipe measured, "
+        + words(PRESETS["default"])
+        + "; paper: the paper's, "
+        + words(PRESETS["paper"])
+        + ". --reward, --policy-width and the ordered rules override it"
+    )
+
 
 # PPO's discount per env, matched to its episode length: Panda's 40-step episodes learn with 0.95 (the
 # ladder's setting); the block world's 100-step episodes, where the expert needs up to 59 steps, with 0.99
@@ -86,26 +172,30 @@ def _check_gate_fields(window: int, gate: str, xi_r: float | None) -> None:
 
 
 def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, object] | None = None) -> None:
-    """``--advance``, ``--off-gate`` (the ordered reward's rules) and ``--tau`` (orca's temperature) on a
-    frozen config whose rewards are ``kinds``: refused when none of its rewards uses them, resolved to
-    the preset's (or the built-in) value when one does. The resolved values are the recorded ones."""
-    for name, default in ORDERED_RULES.items():
-        value = getattr(cfg, name)
-        if "ordered" not in kinds:
-            if value is not None:
-                raise TpilError(f"--{name.replace('_', '-')} is a rule of the ordered reward; "
-                                f"--reward {kinds[0]} has none: drop it or use --reward ordered")  # fmt: skip
+    """The settings only some rewards use (:attr:`RewardSpec.options`: ``--window``, ``--gate``,
+    ``--advance``, ``--off-gate``, ``--tau``) on a frozen config whose rewards are ``kinds``: refused when
+    given (not their default) and none of its rewards uses them, resolved to the preset's (or the built-in)
+    value when one does. The resolved values are the recorded ones."""
+    defaults = {f.name: f.default for f in fields(cfg)}
+    for name in sorted({o for s in REWARD_SPECS for o in s.options}):
+        users = [s.name for s in REWARD_SPECS if name in s.options]
+        if not set(users) & set(kinds):
+            if getattr(cfg, name) != defaults[name]:
+                raise TpilError(f"--{name.replace('_', '-')} is a setting of the {' and '.join(users)} "
+                                f"reward; --reward {kinds[0]} has none: drop it or use --reward "
+                                f"{users[0]}")  # fmt: skip
             continue
-        if value is None:
-            value = (preset or {}).get(name, default)
-        allowed = ADVANCES if name == "advance" else OFF_GATES
-        if value not in allowed:
-            raise TpilError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got {value!r}")
-        object.__setattr__(cfg, name, value)
+        if name in ORDERED_RULES:
+            value = getattr(cfg, name)
+            if value is None:
+                value = (preset or {}).get(name, ORDERED_RULES[name])
+            allowed = ADVANCES if name == "advance" else OFF_GATES
+            if value not in allowed:
+                raise TpilError(
+                    f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got {value!r}"
+                )
+            object.__setattr__(cfg, name, value)
     if "orca" not in kinds:
-        if cfg.tau is not None:
-            raise TpilError(f"--tau is the orca reward's temperature; --reward {kinds[0]} has none: drop it "
-                            "or use --reward orca")  # fmt: skip
         return
     tau = ORCA_TAU if cfg.tau is None else cfg.tau
     try:
@@ -226,8 +316,8 @@ class ImitateConfig:
     demo_traj: str | None = None
     demo_view: str = "0"
     data: str | None = None
-    preset: str = "default"
-    reward: str | None = None
+    preset: str = field(default="default", metadata={"help": preset_help()})
+    reward: str | None = field(default=None, metadata={"help": reward_help("the preset's")})
     obs: str = "h"
     xi_r: float | None = None
     xi_quantile: float | str = 0.2
@@ -384,7 +474,7 @@ class RewardCheckConfig:
     demo: str = "tpv"
     demo_traj: str | None = None
     demo_view: str = "0"
-    reward: str = "all"
+    reward: str = field(default="all", metadata={"help": reward_help("all", learned_only=True)})
     data: str | None = None
     episodes: int = 10
     seed: int = 10_000
