@@ -19,7 +19,7 @@ for s in $shards; do
   done
   [ -f "results/$dir.json" ] && cp "results/$dir.json" "$main/results/$dir.json"
   (cd "$main" && for i in 1 2 3 4 5; do
-     git add "results/$dir" "results/$dir.json" 2>/dev/null
+     git add -f results/"$dir"/*/imitate.json "results/$dir.json"
      git commit -q -m "lane: $dir on $(basename "$data") shard $s" -- "results/$dir" "results/$dir.json" && break
      sleep 7
    done)
