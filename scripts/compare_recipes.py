@@ -1,8 +1,10 @@
 """One row per demonstration, one column per recipe of ``tpil reproduce --table demos``: success of the
-oracle-selected policy / the final one, and whether the exploit flag was raised, read from each recipe's
-JSON (``results/demos.json``, ``results/demos-TAG.json``).
+oracle-selected policy / the final one, and whether the exploit flag was raised. Each recipe is its JSON
+(``results/demos.json``, ``results/demos-TAG.json``) or its folder of runs (``results/demos-TAG``, read from
+each run's ``imitate.json``: the table of runs that several lanes made side by side). Seeds other than 0
+(the folder's ``*-sN`` runs) are their own columns.
 
-    python scripts/compare_recipes.py results/demos.json "results/demos-reward=ordered.json" ...
+    python scripts/compare_recipes.py "results/demos-reward=ordered" "results/demos-advance=furthest" ...
 """
 
 from __future__ import annotations
@@ -10,33 +12,70 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
+
+Records = dict[tuple[str, str], dict[str, Any]]
 
 
-def records(path: Path) -> dict[tuple[str, str], dict]:
+def record(best: float, last: float, exploit: dict[str, Any] | None) -> dict[str, Any]:
+    return {"best": best, "last": last, "exploit": (exploit or {}).get("suspected")}
+
+
+def from_json(path: Path) -> Records:
     d = json.loads(path.read_text())
-    return {(r["data"], r["traj"]): r for row in d["rows"] for r in row["demos"]}
+    out = {}
+    for row in d["rows"]:
+        for r in row["demos"]:
+            out[(r["data"], r["traj"])] = record(
+                r["success_rate"], r["selections"]["last"], r.get("reward_exploit")
+            )
+    return out
+
+
+def from_folder(path: Path, seed: int) -> Records:
+    out = {}
+    for f in sorted(path.glob(f"ours-tpv-*-s{seed}/imitate.json")):
+        r = json.loads(f.read_text())
+        data = Path(r["config"]["run"]).name.removeprefix("ours-").rsplit("-", 1)[0]
+        last = r["selections"]["last"]["success_rate"]
+        out[(data, r["demo_traj"])] = record(r["success_rate"], last, r.get("reward_exploit"))
+    return out
+
+
+def tables(paths: list[str]) -> dict[str, Records]:
+    out: dict[str, Records] = {}
+    for p in map(Path, paths):
+        name = p.name.removesuffix(".json").removeprefix("demos").lstrip("-") or "default"
+        if p.is_dir():
+            seeds = sorted({int(d.name.rsplit("-s", 1)[1]) for d in p.glob("ours-tpv-*-s*")})
+            for s in seeds:
+                out[name if s == 0 else f"{name} (PPO seed {s})"] = from_folder(p, s)
+        else:
+            out[name] = from_json(p)
+    return out
 
 
 def main(paths: list[str]) -> None:
-    tables = {Path(p).stem.removeprefix("demos").lstrip("-") or "default": records(Path(p)) for p in paths}
-    demos = sorted({k for t in tables.values() for k in t})
-    print("| demonstration | " + " | ".join(f"{name}: best / last (exploit?)" for name in tables) + " |")
-    print("|---|" + "---|" * len(tables))
+    ts = tables(paths)
+    demos = sorted({k for t in ts.values() for k in t})
+    print("| demonstration | " + " | ".join(f"{name}: best / last (exploit?)" for name in ts) + " |")
+    print("|---|" + "---|" * len(ts))
     for data, traj in demos:
         cells = []
-        for t in tables.values():
+        for t in ts.values():
             r = t.get((data, traj))
-            if r is None:
-                cells.append("-")
-                continue
-            ex = (r.get("reward_exploit") or {}).get("suspected")
-            cells.append(f"{r['success_rate']:.2f} / {r['selections']['last']:.2f}{' (yes)' if ex else ''}")
+            cells.append(
+                "-" if r is None else f"{r['best']:.2f} / {r['last']:.2f}{' (yes)' if r['exploit'] else ''}"
+            )
         print(f"| {data} {traj} | " + " | ".join(cells) + " |")
     print()
-    for name, t in tables.items():
-        s = [r["success_rate"] for r in t.values()]
+    for name, t in ts.items():
+        s = [r["best"] for r in t.values()]
         half = sum(x >= 0.5 for x in s)
-        print(f"{name}: {len(s)} demonstrations, mean {sum(s) / max(len(s), 1):.2f}, {half} reach 0.5")
+        gap = max((abs(r["best"] - r["last"]) for r in t.values()), default=0.0)
+        flagged = sum(bool(r["exploit"]) for r in t.values())
+        print(f"{name}: {len(s)} demonstrations, mean {sum(s) / max(len(s), 1):.2f}, {half} reach 0.5, "
+              f"{flagged} flagged, final policy within {gap:.2f} of the chosen one")  # fmt: skip
 
 
 if __name__ == "__main__":
