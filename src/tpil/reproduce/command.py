@@ -19,7 +19,7 @@ from tpil.reproduce.rows import (
     TABLE2_ROWS,
     TABLES,
 )
-from tpil.rl.config import VEC_ENVS
+from tpil.rl.config import PRESETS, VEC_ENVS
 from tpil.train import TrainConfig
 
 VECS = VEC_ENVS
@@ -49,7 +49,7 @@ class ReproduceConfig:
     :param jobs: Tables 1 and 2: rows trained at once.
     :param ppo_steps: Table 3, ladder, fig5: PPO steps (default: the paper's, 100000 on panda, 50000 on
         blockworld).
-    :param best_reward: Table 3's non-paper reward rows.
+    :param best_reward: Table 3's non-paper reward rows (default: tpil imitate's default reward).
     :param policy_width: Table 3, fig5: policy width (0: the paper's, two layers of the input's width).
     :param fig5_reward: fig5's reward (the paper's figure uses its own reward).
     :param rows: Tables 1, 2, 3, ladder, demos: only these row slugs, comma-separated (all when empty;
@@ -89,7 +89,7 @@ class ReproduceConfig:
     seeds: tuple[int, ...] = (0, 1, 2)
     jobs: int = 2
     ppo_steps: int | None = None
-    best_reward: str = "progress"
+    best_reward: str = str(PRESETS["default"]["reward"])
     policy_width: int = 0
     fig5_reward: str = "paper"
     rows: tuple[str, ...] = ()
