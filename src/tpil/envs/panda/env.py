@@ -80,7 +80,7 @@ class PandaPickEnv(MultiViewEnv[np.ndarray]):
     :param terminate_on_success: end the episode as soon as the object is lifted.
     :param auto_grasp: (``"ee"`` mode) the gripper closes by itself, and stays closed, once the grasp point
         is within 2 cm of the object: a task-design lever that makes the pick learnable by PPO in 1e5 steps
-        (DESIGN.md); off by default and in the datasets.
+        (BENCHMARKS.md, "The learnability ladder"); off by default and in the datasets.
     :param observation: ``"fpv"`` (the hand camera's image) or ``"state"``: the privileged 7-d vector
         (hand position, object position, finger width) and no rendering; for the PPO ceiling only.
     :param low_poly: render the arm with its collision meshes (about 18x faster than the stock visuals).
