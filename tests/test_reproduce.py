@@ -401,8 +401,16 @@ def test_reproduce_all_plans_table3_as_benchmarks_gives_it() -> None:
     cmd = ReproduceConfig(all=True)
     assert table3_plan(cmd) == [
         (0, ("random", "tcn-single-fpv", "ours-fpv", "tcn-multi-tpv", "ours-tpv")),
-        (64, ("ceiling-ours-w64", "tcn-single-fpv-ordered-w64", "ours-fpv-ordered-w64",
-              "tcn-multi-tpv-ordered-w64", "ours-tpv-ordered-w64")),
+        (
+            64,
+            (
+                "ceiling-ours-w64",
+                "tcn-single-fpv-ordered-w64",
+                "ours-fpv-ordered-w64",
+                "tcn-multi-tpv-ordered-w64",
+                "ours-tpv-ordered-w64",
+            ),
+        ),
     ]  # fmt: skip  (the extra rows take tpil imitate's default reward)
     stages = plan(cmd, "panda")  # the progress line counts those rows, 3 seeds each
     assert stages["table 3, paper policy"] + stages["table 3, 64-64 policy"] == 10 * 3

@@ -104,10 +104,15 @@ def add_config_args(
     the command line must not take silently)."""
     docs = field_docs(cls)
     hints = typing.get_type_hints(cls)
+    groups: dict[str, tuple[str, ...]] = getattr(cls, "HELP_GROUPS", {})  # --help's sections, in order
+    sections = {title: parser.add_argument_group(title) for title in groups}
+    where = {name: sections[title] for title, names in groups.items() for name in names}
+    top = parser
     for f in dataclasses.fields(cls):
         conv, is_tuple = _converter(hints[f.name], f.name)
         if f.name in skip or conv is None:
             continue
+        parser = where.get(f.name, top)  # type: ignore[assignment]
         typ, optional = _base_type(hints[f.name])
         help_text = f.metadata.get("help") or docs.get(f.name, "")  # a registry's text, else the docstring's
         has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING

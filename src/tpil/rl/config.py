@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, ClassVar
 
 from tpil.envs import adapter_of
 from tpil.errors import TpilError
@@ -308,6 +308,20 @@ class ImitateConfig:
     :param overwrite: replace an output written by tpil (never an input).
     :param quiet: no progress bar.
     """
+
+    HELP_GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {
+        "demonstration": ("demo", "demo_traj", "demo_view", "data"),
+        "reward (--preset sets the reward and the policy's width)": (
+            "preset", "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
+        ),
+        "policy and observation": ("obs", "policy_width", "normalize", "log_std_init"),
+        "environment": ("terminate_on_success", "auto_grasp", "episode_length", "n_envs", "vec", "encode"),
+        "learner": ("algo", "steps", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma",
+                    "ent_coef", "learning_starts", "gradient_steps", "seed"),
+        "evaluation and stopping": ("eval_every", "eval_episodes", "final_episodes", "select",
+                                    "check_episodes", "stop_on_exploit", "stop_on_plateau"),
+        "run": ("out", "device", "threads", "overwrite", "quiet"),
+    }  # fmt: skip
 
     run: str
     demo: str = "tpv"
