@@ -18,7 +18,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.errors import TpilError
 from tpil.rl.config import ImitateConfig, RewardCheckConfig
-from tpil.rl.reward import DemoReward, EmbeddingReward
+from tpil.rl.reward import DemoReward
+from tpil.rl.wrapper import EmbeddingReward
 
 STEP = 20.0
 DEMO_FRAMES = 11

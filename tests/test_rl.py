@@ -14,7 +14,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.errors import TpilError
-from tpil.rl.reward import DemoReward, EmbeddingReward, cosine
+from tpil.rl.reward import DemoReward, cosine
+from tpil.rl.wrapper import EmbeddingReward
 
 
 class CountingEnv(gym.Env[np.ndarray, np.ndarray]):

@@ -15,8 +15,9 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.rl.learn import EpisodicRelabel
-from tpil.rl.reward import DemoReward, EmbeddingReward
+from tpil.rl.reward import DemoReward
 from tpil.rl.sequence import band_mask, cost_matrix, ot_rewards, transport_plan
+from tpil.rl.wrapper import EmbeddingReward
 
 
 def test_the_plan_of_a_3x3_case_is_the_assignment_found_by_hand() -> None:

@@ -19,7 +19,8 @@ from tpil.models import resolve_device
 from tpil.rl.config import EPISODIC, ImitateConfig
 from tpil.rl.demo import Encoders, WorkerEncoder
 from tpil.rl.grouped import GroupedVecEnv
-from tpil.rl.reward import DemoReward, EmbeddingReward
+from tpil.rl.reward import DemoReward
+from tpil.rl.wrapper import EmbeddingReward
 
 
 def episode_length(env_id: str, requested: int | None = None) -> int:

@@ -16,7 +16,7 @@ from tpil.rl.algos import make_model
 from tpil.rl.config import EPISODIC, ImitateConfig
 from tpil.rl.envs import run_episodes
 from tpil.rl.policy import Snapshot
-from tpil.rl.reward import EmbeddingReward
+from tpil.rl.wrapper import EmbeddingReward
 
 
 class EpisodicRelabel(BaseCallback):

@@ -14,7 +14,7 @@ from tpil.rl.config import ImitateConfig
 from tpil.rl.demo import Encoders
 from tpil.rl.envs import env_kwargs, make_vec_env
 from tpil.rl.policy import load_imitation
-from tpil.rl.reward import EmbeddingReward
+from tpil.rl.wrapper import EmbeddingReward
 
 
 def replay_episode(out: str | Path, seed: int = 30_000) -> dict[str, Any]:
