@@ -20,7 +20,9 @@ for item in $runs; do
     --final-episodes 100 --out "results/$dir/$name" --overwrite --quiet "$@" || continue
   mkdir -p "$main/results/$dir/$name" && cp "$rel" "$main/$rel"
   (cd "$main" && for _ in 1 2 3 4 5; do
-     git add -f "$rel" && git commit -q -m "lane: $dir, $stem $traj" -- "$rel" && break
+     paths=("$rel")  # the README's results come from results/: rebuilt with the run when nobody is editing it
+     if git diff --quiet -- README.md && .venv/bin/python scripts/readme_results.py; then paths+=(README.md); fi
+     git add -f "${paths[@]}" && git commit -q -m "lane: $dir, $stem $traj" -- "${paths[@]}" && break
      sleep 7
    done)
 done

@@ -1,0 +1,95 @@
+"""The README's "Results at a glance", built from the JSON in results/ (never typed by hand):
+
+    python scripts/readme_results.py          # rewrite the block between <!-- RESULTS --> markers
+    python scripts/readme_results.py --check  # exit 1 when the README's block is not what results/ gives
+
+tests/test_readme.py runs the check, so a result that changes without the README fails the tests.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import statistics
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+# the sweep of the default imitation recipe: its runs' folder (one imitate.json per demonstration and seed)
+DEFAULT_SWEEP = "demos-advance=furthest"
+DATASETS = (("panda", "data/panda.h5"), ("panda-fig5", "data/panda-fig5.h5"),
+            ("panda-heldout", "data/panda-heldout.h5, held out"))  # fmt: skip
+MARK = re.compile(r"(<!-- RESULTS -->\n).*?(\n<!-- /RESULTS -->)", re.S)
+
+
+def _read(name: str) -> Any:
+    return json.loads((ROOT / "results" / name).read_text())
+
+
+def table1() -> list[str]:
+    rows = {r["row"]: r for r in _read("table1.json")["rows"]}
+    ours, tcn = rows["ours 8-d v"], rows["multi-view TCN"]
+    n = len(ours["per_seed"])
+    return [
+        f"| alignment error, Panda, training rig (Table I, {n} seeds; lower is better) | "
+        f"{ours['alignment_error_mean']:.4f} | {tcn['alignment_error_mean']:.4f} | "
+        f"{ours['paper']:.3f} / {tcn['paper']:.3f} | `results/table1.json` |",
+        f"| alignment error, 9 cameras the training never saw | {ours['unseen_alignment_error_mean']:.4f} | "
+        f"{tcn['unseen_alignment_error_mean']:.4f} | - | `results/table1.json` |",
+    ]
+
+
+def sweep() -> list[str]:
+    folder = ROOT / "results" / DEFAULT_SWEEP
+    by_data: dict[tuple[str, int], list[float]] = {}
+    for f in sorted(folder.glob("ours-tpv-*-s*/imitate.json")):
+        r = json.loads(f.read_text())
+        data = Path(r["config"]["run"]).name.removeprefix("ours-").rsplit("-", 1)[0]
+        by_data.setdefault((data, int(r["config"]["seed"])), []).append(float(r["success_rate"]))
+    lines = []
+    for stem, label in DATASETS:
+        for seed in sorted(s for d, s in by_data if d == stem):
+            xs = by_data[(stem, seed)]
+            lines.append(
+                f"| imitation from one third-person demonstration, `{label}` (PPO seed {seed}): success, "
+                f"mean over {len(xs)} demonstrations ({sum(x >= 0.5 for x in xs)} reach 0.5) | "
+                f"{statistics.fmean(xs):.2f} | - | - | `results/{DEFAULT_SWEEP}/` |"
+            )
+    return lines
+
+
+def table3() -> list[str]:
+    rows = {r["slug"]: r for r in _read("table3.json")["rows"]}
+    ours, tcn = rows["ours-tpv-progress-w64"], rows["tcn-multi-tpv-progress-w64"]
+    paper = f"{rows['ours-tpv']['paper'][0]:.2f} / {rows['tcn-multi-tpv']['paper'][0]:.2f}"
+    return [
+        f"| Table III, Panda, third-person ({len(ours['success_per_seed'])} PPO seeds, the superseded "
+        f"`progress` reward) | {ours['success_mean']:.2f} +- {ours['success_std']:.2f} | "
+        f"{tcn['success_mean']:.2f} | {paper} | `results/table3.json` |"
+    ]
+
+
+def block() -> str:
+    head = ["| result | ours 8-d v | multi-view TCN | paper (ours / TCN) | from |", "|---|---|---|---|---|"]
+    return "\n".join(head + table1() + sweep() + table3())
+
+
+def main(argv: list[str]) -> int:
+    path = ROOT / "README.md"
+    text = path.read_text()
+    if not MARK.search(text):
+        print("README.md: no <!-- RESULTS --> block", file=sys.stderr)
+        return 2
+    new = MARK.sub(lambda m: m.group(1) + block() + m.group(2), text)
+    if "--check" in argv:
+        if new != text:
+            print("README.md's results are stale: run python scripts/readme_results.py", file=sys.stderr)
+            return 1
+        return 0
+    path.write_text(new)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
