@@ -355,7 +355,9 @@ def test_the_ordered_rules_and_tau_are_refused_with_another_reward(tmp_path: obj
         RewardCheckConfig(run="r", reward="progress", tau=1.0)
     # resolved: the recorded values are the ones used
     cfg = ImitateConfig(run="r", reward="ordered")
-    assert (cfg.advance, cfg.off_gate, cfg.tau) == ("nearest", "penalty", None)
+    assert (cfg.advance, cfg.off_gate, cfg.tau) == ("furthest", "penalty", None)  # the default preset's
+    assert ImitateConfig(run="r", reward="ordered", advance="nearest").advance == "nearest"
+    assert ImitateConfig(run="r", reward="progress").advance is None  # the preset's rules only with ordered
     assert ImitateConfig(run="r", reward="orca").tau == 1.0
     assert RewardCheckConfig(run="r", reward="all", advance="furthest").advance == "furthest"
 

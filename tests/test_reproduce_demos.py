@@ -20,14 +20,16 @@ from tpil.reproduce.markdown import format_demos_table
 
 
 def _fake_run(folder: Path, slug: str, rep: str, ds: str, traj: str, success: float, last: float,
-              auc: float, steps: int = 100, reward: str = "ordered") -> None:  # fmt: skip
+              auc: float, steps: int = 100, reward: str = "ordered",
+              advance: str = "furthest") -> None:  # fmt: skip
     out = folder / f"{slug}-{ds}-{traj}-s0"
     out.mkdir(parents=True)
     check = {"ordered": auc > 0.9, "auc_success": auc, "gap_expert_30": 10 * auc, "expert_path_spearman": auc}
     res: dict[str, Any] = {
         "steps": steps, "demo_traj": traj, "success_rate": success, "continuous_reward_mean": 50.0,
         "best_step": 40, "train_seconds": 1.0,
-        "config": {"run": f"results/demos/reps/{rep}-{ds}-50", "seed": 0, "reward": reward},
+        "config": {"run": f"results/demos/reps/{rep}-{ds}-50", "seed": 0, "reward": reward,
+                   "advance": advance},
         "selections": {"best": {"success_rate": success}, "last": {"success_rate": last},
                        "learned-return": {"success_rate": last}},
         "reward_check": check,
@@ -59,6 +61,9 @@ def test_the_table_by_hand(tmp_path: Path) -> None:
     _fake_run(
         folder, "ours-tpv", "ours", "b", "traj_0008", 1.0, 1.0, 1.0, reward="progress"
     )  # nor another reward
+    _fake_run(
+        folder, "ours-tpv", "ours", "b", "traj_0007", 1.0, 1.0, 1.0, advance="nearest"
+    )  # nor the ordered reward under other rules than the default's
     cfg = ReproduceConfig(table="demos", data="a.h5", demo_data=("b.h5",), out=str(tmp_path), demos=2,
                           imitation_steps=50, ppo_steps=100, seeds=(0,))  # fmt: skip
     s = summarise(cfg, 0.0)

@@ -189,9 +189,29 @@ def _key(row: Row, data: str, traj: str) -> str:
 def _fingerprint(cfg: ReproduceConfig) -> dict[str, Any]:
     """What a run of the table is made with: the budgets, the seed and the reward (the default recipe's
     reward changes between versions: a run of another reward is not this table's)."""
-    reward = dict(cfg.imitate_overrides()).get("reward", RECIPE["reward"])
+    set_ = dict(cfg.imitate_overrides())
+    ic = ImitateConfig(
+        run="-", **{"reward": RECIPE["reward"], **{k: v for k, v in set_.items() if k in RULES}}
+    )
     return {"ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,
-            "reward": reward}  # fmt: skip
+            "reward": ic.reward, **rules_of(vars(ic))}  # fmt: skip
+
+
+RULES = ("reward", "preset", "advance", "off_gate", "tau")  # what decides a run's reward and its rules
+
+
+def rules_of(config: dict[str, Any]) -> dict[str, Any]:
+    """The reward's rules a run was made with, from its config (``imitate.json``'s): the ordered reward's
+    ``advance`` and ``off_gate`` (a run made before they existed had the first rules: nearest, penalty),
+    orca's ``tau``; nothing for the other rewards."""
+    if config.get("reward") == "ordered":
+        return {
+            "advance": config.get("advance") or "nearest",
+            "off_gate": config.get("off_gate") or "penalty",
+        }
+    if config.get("reward") == "orca":
+        return {"tau": config.get("tau")}
+    return {}
 
 
 def _from_folder(cfg: ReproduceConfig, folder: Path) -> dict[str, Any] | None:
@@ -208,7 +228,7 @@ def _from_folder(cfg: ReproduceConfig, folder: Path) -> dict[str, Any] | None:
     steps = int(rep.rsplit("-", 1)[1]) if rep.rsplit("-", 1)[-1].isdigit() else -1
     ds = rep.removeprefix(f"{row.rep}-").rsplit("-", 1)[0]
     fp = {"ppo_steps": int(res.get("steps", -1)), "rep_steps": steps, "seed": int(res["config"]["seed"]),
-          "reward": res["config"].get("reward")}  # fmt: skip
+          "reward": res["config"].get("reward"), **rules_of(res["config"])}  # fmt: skip
     return {**demo_record(res, ds, res["demo_traj"]), "slug": row.slug, "fingerprint": fp}
 
 
@@ -223,7 +243,8 @@ def book(cfg: ReproduceConfig) -> Ledger:
                 "rep_steps": old["rep_steps"],
                 "seed": old["seed"],
                 "reward": old.get("recipe", {}).get("reward", "progress"),
-            }  # before 0.2: the progress reward
+                **rules_of({"reward": "progress", **old.get("recipe", {})}),
+            }  # before 0.2: the progress reward; a recipe without rules: the ordered reward's first
             return {f"{r['slug']}-{rec['data']}-{rec['traj']}": {int(old["seed"]): {
                         **rec, "slug": r["slug"], "row": f"{r['slug']}-{rec['data']}-{rec['traj']}",
                         "seed": int(old["seed"]), "fingerprint": fp}}
@@ -335,7 +356,12 @@ def row_summary(
 def summarise(cfg: ReproduceConfig, wall: float) -> dict[str, Any]:
     found = _found(cfg)
     rows = [row_summary(r, found[r.slug], found) for r in DEMO_ROWS if found.get(r.slug)]
-    recipe = {**RECIPE, **dict(cfg.imitate_overrides())}
+    fp = _fingerprint(cfg)
+    recipe = {
+        **RECIPE,
+        **dict(cfg.imitate_overrides()),
+        **{k: fp[k] for k in ("advance", "off_gate", "tau") if k in fp},
+    }
     return {"table": "demos", "datasets": [str(d) for d in cfg.datasets], "demos_per_dataset": cfg.demos,
             "ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,
             "recipe": recipe, "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip

@@ -134,7 +134,8 @@ def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
 PAPER_ROWS = ("random", "tcn-single-fpv", "ours-fpv", "tcn-multi-tpv", "ours-tpv")
 
 
-RECIPE: dict[str, Any] = dict(PRESETS["default"])
+# the default preset's reward and width (its ordered rules are resolved by ImitateConfig from the preset)
+RECIPE: dict[str, Any] = {k: PRESETS["default"][k] for k in ("reward", "policy_width")}
 
 
 DEMO_ROWS = [

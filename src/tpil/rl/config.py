@@ -99,7 +99,7 @@ ALGOS = ("ppo", "sac")  # tpil.rl.algos
 # ``default`` is the best recipe measured (docs/imitation.md); ``paper`` the paper's (section IV-D: the
 # thresholded time-indexed reward, an MLP as wide as its input).
 PRESETS: dict[str, dict[str, object]] = {
-    "default": {"reward": "ordered", "policy_width": 64},
+    "default": {"reward": "ordered", "advance": "furthest", "policy_width": 64},
     "paper": {"reward": "paper", "policy_width": 0},
 }
 
@@ -377,7 +377,7 @@ class ImitateConfig:
         if self.preset not in PRESETS:
             raise TpilError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
         for name, value in PRESETS[self.preset].items():  # frozen: the resolved value is the recorded one
-            if getattr(self, name) is None:
+            if name not in ORDERED_RULES and getattr(self, name) is None:  # the rules: with the reward's
                 object.__setattr__(self, name, value)
         object.__setattr__(self, "demo_view", check_demo_view(self.demo_view))
         if self.select not in SELECTIONS:
