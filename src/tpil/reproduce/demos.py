@@ -357,11 +357,8 @@ def summarise(cfg: ReproduceConfig, wall: float) -> dict[str, Any]:
     found = _found(cfg)
     rows = [row_summary(r, found[r.slug], found) for r in DEMO_ROWS if found.get(r.slug)]
     fp = _fingerprint(cfg)
-    recipe = {
-        **RECIPE,
-        **dict(cfg.imitate_overrides()),
-        **{k: fp[k] for k in ("advance", "off_gate", "tau") if k in fp},
-    }
+    rules: dict[str, Any] = {k: fp[k] for k in ("advance", "off_gate", "tau") if k in fp}
+    recipe: dict[str, Any] = {**RECIPE, **dict(cfg.imitate_overrides()), **rules}
     return {"table": "demos", "datasets": [str(d) for d in cfg.datasets], "demos_per_dataset": cfg.demos,
             "ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,
             "recipe": recipe, "wall_seconds_this_call": wall, "rows": rows}  # fmt: skip
