@@ -11,7 +11,7 @@ for s in $seeds; do
   [ -f "$main/$rel" ] && continue
   PYTHONPATH="$wt/src" "$main/.venv/bin/python" -m tpil.cli imitate src/tpil/assets/ours-panda-1500 --demo tpv \
     --data data/panda.h5 --seed "$s" --steps 80000 --eval-every 20000 --eval-episodes 20 --final-episodes 40 \
-    --check-episodes 6 --out "results/demo-spread/seed-$s" --overwrite --quiet || continue
+    --check-episodes 6 --advance furthest --out "results/demo-spread/seed-$s" --overwrite --quiet || continue
   mkdir -p "$main/$(dirname "$rel")" && cp "$rel" "$main/$rel"
   (cd "$main" && for _ in 1 2 3 4 5; do
      git add -f "$rel" && git commit -q -m "demo spread: PPO seed $s" -- "$rel" && break
