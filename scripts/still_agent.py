@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from tpil.envs import make
-from tpil.rl.config import ADVANCES
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
 from tpil.rl.envs import env_kwargs
+from tpil.rl.registry import ADVANCES
 from tpil.rl.reward import DemoReward
 
 ENV = "tpil/PandaPick-v0"

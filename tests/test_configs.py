@@ -43,13 +43,13 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
          "seed": -1, "threads": -1,
          "n_steps": 0, "batch_size": 0, "n_epochs": 0, "learning_rate": 0.0, "gamma": 1.5, "ent_coef": -1.0,
          "episode_length": 0, "check_episodes": 1, "learning_starts": -1, "gradient_steps": 0, "window": 0,
-         "stop_on_plateau": -1},
+         "stop_on_plateau": -1, "tau": 0.0},
         {},
     ),
     RewardCheckConfig: (
         {"run": "r"},
         {"demo_view": -1, "episodes": 1, "seed": -1, "xi_r": -2.0, "xi_quantile": -0.1, "episode_length": 0,
-         "window": 0, "gamma": 0.0},
+         "window": 0, "gamma": 0.0, "tau": -1.0},
         {},
     ),
     ReproduceConfig: (
@@ -70,7 +70,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
         {"after_success": "any value: negative keeps the whole episode, None the env's default"},
     ),
     DemoConfig: ({}, {"steps": 0, "ppo_steps": 0, "policy_width": -1, "episodes": 0, "check_episodes": 1,
-                      "trajectories": 4},
+                      "trajectories": 4, "seed": -1},
                  {}),
     ExportVideoConfig: (
         {"file": "d.h5", "traj": "traj_0000"},

@@ -369,7 +369,8 @@ def test_every_reward_is_in_the_help_and_the_docs_table_from_one_registry() -> N
     from pathlib import Path
 
     from tpil.cli import build_parser
-    from tpil.rl.config import PRESETS, REWARD_SPECS
+    from tpil.rl.config import PRESETS
+    from tpil.rl.registry import REWARD_SPECS
 
     for command in ("imitate", "reward-check"):
         parser = build_parser(command)

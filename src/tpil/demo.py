@@ -13,9 +13,10 @@ from tpil.data.summary import format_summary
 from tpil.errors import TpilError
 from tpil.evaluate import format_table
 from tpil.report import ReportConfig, build_report
-from tpil.rl.config import REWARDS, ImitateConfig
+from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import episode_length, evaluate_random
 from tpil.rl.imitate import format_result, imitate
+from tpil.rl.registry import REWARDS
 from tpil.train import TrainConfig, train
 from tpil.viz.figures import FiguresConfig, make_figures
 

@@ -13,7 +13,8 @@ from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, run_dataset
 from tpil.models import load, resolve_device
-from tpil.rl.config import THRESHOLDED, ImitateConfig, reward_options
+from tpil.rl.config import ImitateConfig
+from tpil.rl.registry import THRESHOLDED, reward_options
 from tpil.rl.reward import DemoReward, cosine, cosine_matrix, unit
 
 

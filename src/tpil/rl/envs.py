@@ -16,9 +16,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from tpil.envs import adapter_of, default_max_steps, register
 from tpil.errors import TpilError
 from tpil.models import resolve_device
-from tpil.rl.config import EPISODIC, ImitateConfig
+from tpil.rl.config import ImitateConfig
 from tpil.rl.demo import Encoders, WorkerEncoder
 from tpil.rl.grouped import GroupedVecEnv
+from tpil.rl.registry import EPISODIC
 from tpil.rl.reward import DemoReward
 from tpil.rl.wrapper import EmbeddingReward
 

@@ -20,18 +20,12 @@ from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.evaluate import run_dataset
 from tpil.outputs import Claim, check_output_dir, staged_output_dir
-from tpil.rl.config import (
-    AUTO_GATE,
-    LEARNED_REWARDS,
-    THRESHOLDED,
-    ImitateConfig,
-    RewardCheckConfig,
-    env_gamma,
-)
+from tpil.rl.config import ImitateConfig, RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
+from tpil.rl.registry import AUTO_GATE, LEARNED_REWARDS, THRESHOLDED
 from tpil.rl.reward import DemoReward
 from tpil.rl.reward_check import reward_check, verdict
 

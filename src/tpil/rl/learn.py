@@ -13,9 +13,10 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_nor
 from tqdm import tqdm
 
 from tpil.rl.algos import make_model
-from tpil.rl.config import EPISODIC, ImitateConfig
+from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import run_episodes
 from tpil.rl.policy import Snapshot
+from tpil.rl.registry import EPISODIC
 from tpil.rl.wrapper import EmbeddingReward
 
 

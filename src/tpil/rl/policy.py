@@ -16,8 +16,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.rl.algos import make_policy
-from tpil.rl.config import ORDERED_WINDOW, ImitateConfig, reward_options
+from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import greedy
+from tpil.rl.registry import ORDERED_WINDOW, reward_options
 from tpil.rl.reward import DemoReward
 
 

@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from tpil.errors import TpilError
-from tpil.rl.config import (
+from tpil.rl.registry import (
     ADVANCES,
     EPISODIC,
     LEARNED_REWARDS,

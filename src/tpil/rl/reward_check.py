@@ -19,9 +19,10 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.envs import make, make_expert, make_off_path
 from tpil.outputs import Claim, check_output_dir, prepare_output_dir
-from tpil.rl.config import THRESHOLDED, RewardCheckConfig, env_gamma, reward_options
+from tpil.rl.config import RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
+from tpil.rl.registry import THRESHOLDED, reward_options
 from tpil.rl.reward import DemoReward
 
 BEHAVIOURS: tuple[tuple[str, float], ...] = (

@@ -101,6 +101,24 @@ class EmbeddingReward(VecEnvWrapper):
             return np.zeros(0, dtype=np.float32)
         return self.reward.episode(np.stack(self.codes[i]))
 
+    def _restart(self, obs: np.ndarray, done_idx: np.ndarray, new_obs: np.ndarray, infos: list[dict[str, Any]]
+                 ) -> np.ndarray:  # fmt: skip
+        """The finished envs' episodes start again: their final observation goes to ``terminal_observation``,
+        the reset frame's (its code, a fresh reward state) takes its place."""
+        new_obs = new_obs.copy()
+        reset_h = self.encoder(obs[done_idx])
+        reset_infos = [self.venv.reset_infos[i] for i in done_idx]
+        fresh = None if self.reward is None else self.reward.initial_state(len(done_idx))
+        reset_obs = self._observe(reset_h, reset_infos, fresh)
+        for k, i in enumerate(done_idx):
+            infos[i]["terminal_observation"] = new_obs[i].copy()
+            new_obs[i] = reset_obs[k]
+            self.codes[i] = [reset_h[k]]
+        self.t[done_idx] = 0
+        if self.state is not None and fresh is not None:
+            self.state[done_idx] = fresh
+        return new_obs
+
     def step_wait(self) -> VecEnvStepReturn:
         obs, env_rewards, dones, infos = self.venv.step_wait()
         self.t += 1
@@ -142,19 +160,7 @@ class EmbeddingReward(VecEnvWrapper):
                                                         horizon, gamma)  # fmt: skip
         new_obs = self._observe(h, list(infos), self.state)
         if len(done_idx):
-            new_obs = new_obs.copy()
-            reset_h = self.encoder(np.asarray(obs)[done_idx])
-            reset_infos = [self.venv.reset_infos[i] for i in done_idx]
-            fresh = None if self.reward is None else self.reward.initial_state(len(done_idx))
-            reset_obs = self._observe(reset_h, reset_infos, fresh)
-            for k, i in enumerate(done_idx):
-                infos[i]["terminal_observation"] = new_obs[i].copy()
-                new_obs[i] = reset_obs[k]
-            self.t[done_idx] = 0
-            if self.state is not None and fresh is not None:
-                self.state[done_idx] = fresh
-            for k, i in enumerate(done_idx):
-                self.codes[i] = [reset_h[k]]
+            new_obs = self._restart(np.asarray(obs), done_idx, new_obs, infos)
         for j, info in enumerate(infos):
             info["env_reward"] = float(env_rewards[j])
             info["learned_reward"] = float(learned[j])
