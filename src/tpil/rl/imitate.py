@@ -86,7 +86,7 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
     )  # fmt: skip
     s = reward_check(rc, enc, demo)
     ok, line = verdict(s, cfg.reward)
-    print(line, flush=True)
+    print(line + ("" if xi_r is None else f"; gate xi_r {xi_r:.3f}"), flush=True)
     r = s["rewards"][cfg.reward]
     return {"episodes": cfg.check_episodes, "ordered": ok, "auc_success": r["auc_success"],
             "gap_expert_30": r["gap_expert_30"], "expert_path_spearman": r["expert_path_spearman"],
