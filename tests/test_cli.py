@@ -90,6 +90,7 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
     for needle in (
         "[demo 1/5]",
         "reward check (ordered, 2 episodes each)",
+        "; gate xi_r 0.",
         "expert success",
         "dual-ae-v8",
         "tcn-multi",
