@@ -14,7 +14,8 @@ for item in $runs; do
   name="ours-tpv-$stem-$traj-s0"; rel="results/$dir/$name/imitate.json"
   [ -f "$main/$rel" ] && continue
   rep="results/demos/reps/ours-$stem-1500"
-  [ -f "$rep/model.safetensors" ] || cp -r "$main/$rep" "$(dirname "$rep")/"
+  # MAIN's kept representation, always: a worktree's checkout may hold a stale file of the same name
+  cmp -s "$main/$rep/model.safetensors" "$rep/model.safetensors" || { mkdir -p "$rep" && cp "$main/$rep"/* "$rep"/; }
   PYTHONPATH="$wt/src" "$main/.venv/bin/python" -m tpil.cli imitate "$rep" --demo tpv --demo-traj "$traj" \
     --data "$data" --seed 0 --steps 100000 --n-envs 8 --eval-every 10000 --eval-episodes 40 \
     --final-episodes 100 --out "results/$dir/$name" --overwrite --quiet "$@" || continue
