@@ -19,7 +19,7 @@ from tpil.envs import make
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
 from tpil.rl.envs import env_kwargs
 from tpil.rl.registry import ADVANCES
-from tpil.rl.reward import DemoReward
+from tpil.rl.rewards import make_reward
 
 ENV = "tpil/PandaPick-v0"
 
@@ -41,7 +41,7 @@ def main(rep: str, data: str, trajs: list[str]) -> None:
                 frames.append(obs)
             h = enc.fpv(np.stack(frames))
             for adv in ADVANCES:
-                r, p = DemoReward("ordered", demo["h"], xi, advance=adv).state_path(h)
+                r, p = make_reward("ordered", demo["h"], xi, advance=adv).state_path(h)
                 ends[adv].append((int(p[-1]), float(r.sum())))
         row = {"demo_length": len(demo["h"]), "xi_r": xi}
         for adv, v in ends.items():

@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.errors import TpilError
 from tpil.rl.config import ImitateConfig, RewardCheckConfig
-from tpil.rl.reward import DemoReward
+from tpil.rl.rewards import make_reward
 from tpil.rl.wrapper import EmbeddingReward
 
 STEP = 20.0
@@ -38,7 +38,7 @@ LOOSE = float(np.cos(np.radians(45.0)))  # the frames two either side pass too
 
 def episode(frames_at: list[float], xi: float = TIGHT, window: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """(rewards, pointers) of an episode whose reset frame is the demonstration's first."""
-    r = DemoReward("ordered", DEMO, xi_r=xi, window=window)
+    r = make_reward("ordered", DEMO, xi_r=xi, window=window)
     return r.pointer_path(at([0.0, *frames_at]))
 
 
@@ -67,7 +67,7 @@ def test_jumping_to_the_last_frame_earns_only_what_one_window_allows() -> None:
     rewards, pointers = episode([200.0] * 8)
     np.testing.assert_array_equal(pointers, np.zeros(8))
     np.testing.assert_allclose(rewards, -1.0)
-    progress = DemoReward("progress", DEMO, xi_r=TIGHT).episode(at([0.0, *[200.0] * 8]))
+    progress = make_reward("progress", DEMO, xi_r=TIGHT).episode(at([0.0, *[200.0] * 8]))
     np.testing.assert_allclose(progress, 0.0, atol=1e-6)
     # a jump past the window (frame 5) is just as unseen; one into it (frame 3) is taken, and no more
     assert list(episode([100.0])[1]) == [0]
@@ -97,11 +97,13 @@ def test_falling_back_holds_the_pointer_and_pays_minus_one() -> None:
 
 def test_window_bounds_are_refused() -> None:
     with pytest.raises(TpilError, match=r"--window must be in \[1, 11\]"):
-        DemoReward("ordered", DEMO, xi_r=0.5, window=12)
+        make_reward("ordered", DEMO, xi_r=0.5, window=12)
     with pytest.raises(TpilError, match=r"--window must be in \[1, 11\]"):
-        DemoReward("ordered", DEMO, xi_r=0.5, window=0)
-    with pytest.raises(ValueError, match="pointer"):
-        DemoReward("ordered", DEMO, xi_r=0.5)(DEMO[:1], np.zeros(1, dtype=np.int64))
+        make_reward("ordered", DEMO, xi_r=0.5, window=0)
+    # one step from the reset's pointer: frame 2 itself is the window's best, so the pointer moves to 2
+    rewards, pointer = make_reward("ordered", DEMO, xi_r=0.5).step(DEMO[2:3], np.zeros(1, dtype=np.int64))
+    assert pointer.tolist() == [2]
+    np.testing.assert_allclose(rewards, [2 / 10 - 1], atol=1e-6)
 
 
 class Counting(gym.Env[np.ndarray, np.ndarray]):
@@ -132,7 +134,7 @@ def encode(frames: np.ndarray) -> np.ndarray:
 def test_the_wrapper_carries_one_pointer_per_env_and_shows_it_to_the_policy() -> None:
     demo = np.array([[0.0, 10.0], [10.0, 10.0], [20.0, 10.0], [30.0, 10.0]], dtype=np.float32)
     venv = DummyVecEnv([lambda: Counting(0), lambda: Counting(5)])
-    env = EmbeddingReward(venv, encode, DemoReward("ordered", demo, xi_r=0.99, window=1), demo)
+    env = EmbeddingReward(venv, encode, make_reward("ordered", demo, xi_r=0.99, window=1), demo)
     assert env.observation_space.shape == (3,)  # h, then the pointer's fraction
     np.testing.assert_allclose(env.reset(), [[0, 10, 0], [5, 10, 0]])
     act = np.zeros((2, 1), dtype=np.float32)
@@ -217,15 +219,15 @@ def test_a_success_is_paid_as_staying_in_its_final_state_with_the_pointer_moving
     horizon and the pointer follows its rule, so a final frame that looks like the demonstration's end is
     paid as reaching it, one window a step; a frame-level reward is paid its final value every step."""
     final = at([200.0])[0]  # the demonstration's last frame
-    loose = DemoReward("ordered", DEMO, xi_r=LOOSE)
+    loose = make_reward("ordered", DEMO, xi_r=LOOSE)
     # pointer 5: the window 5..8 reaches frame 8 (40 degrees, cosine 0.77 >= 0.71): -0.2, then 10: 0, 0
     assert loose.absorbing(final, 5, -0.5, t=5, horizon=9, gamma=0.5) == pytest.approx(0.5 * -0.2)
     # at a tight gate the final frame matches no frame of the window: -1 at every repeat
-    tight = DemoReward("ordered", DEMO, xi_r=TIGHT)
+    tight = make_reward("ordered", DEMO, xi_r=TIGHT)
     want = -(0.5 + 0.25 + 0.125 + 0.0625)
     assert tight.absorbing(final, 5, -0.5, t=5, horizon=9, gamma=0.5) == pytest.approx(want)
     assert tight.absorbing(final, 5, -0.5, t=9, horizon=9, gamma=0.5) == 0.0  # the time limit: nothing
-    progress = DemoReward("progress", DEMO, xi_r=TIGHT)
+    progress = make_reward("progress", DEMO, xi_r=TIGHT)
     assert progress.absorbing(final, 0, -0.5, t=5, horizon=9, gamma=0.5) == pytest.approx(0.5 * want)
 
 
@@ -237,11 +239,11 @@ def test_per_frame_gates_judge_each_frame_by_its_own_gate() -> None:
     # 10 degrees off frame 1 (cosine 0.985): a tight gate there refuses it, a loose one takes it
     gates = np.full(DEMO_FRAMES, TIGHT)
     assert list(
-        DemoReward("ordered", DEMO, xi_r=0.0, frame_gates=gates).pointer_path(at([0.0, 30.0]))[1]
+        make_reward("ordered", DEMO, xi_r=0.0, frame_gates=gates).pointer_path(at([0.0, 30.0]))[1]
     ) == [0]
     gates[1] = LOOSE
     assert list(
-        DemoReward("ordered", DEMO, xi_r=0.0, frame_gates=gates).pointer_path(at([0.0, 30.0]))[1]
+        make_reward("ordered", DEMO, xi_r=0.0, frame_gates=gates).pointer_path(at([0.0, 30.0]))[1]
     ) == [1]
 
     class Identity:
@@ -275,7 +277,7 @@ def orca_offline(cost: np.ndarray, tau: float) -> np.ndarray:
 def test_orca_on_a_hand_computed_three_by_three_case() -> None:
     # demonstration frames at 0, 90 and 180 degrees; the learner at 0, 90, 180: cos 1 on the diagonal
     demo = at([0.0, 90.0, 180.0])
-    r = DemoReward("orca", demo, tau=1.0)
+    r = make_reward("orca", demo, tau=1.0)
     rewards, _ = r.state_path(at([0.0, 0.0, 90.0, 180.0]))  # reset frame first
     e = math.e
     # p = exp(-(1 - cos)): 1 on a match, e^-1 at 90 degrees, e^-2 at 180
@@ -291,7 +293,7 @@ def test_orca_online_equals_its_recurrence_on_random_codes() -> None:
         demo = rng.normal(size=(int(rng.integers(2, 12)), 4)).astype(np.float32)
         agent = rng.normal(size=(int(rng.integers(1, 15)) + 1, 4)).astype(np.float32)
         tau = float(rng.uniform(0.05, 2.0))
-        online, states = DemoReward("orca", demo, tau=tau).state_path(agent)
+        online, states = make_reward("orca", demo, tau=tau).state_path(agent)
         an = agent[1:] / np.linalg.norm(agent[1:], axis=1, keepdims=True)
         dn = demo / np.linalg.norm(demo, axis=1, keepdims=True)
         want = orca_offline(1.0 - an @ dn.T, tau)
@@ -300,7 +302,7 @@ def test_orca_online_equals_its_recurrence_on_random_codes() -> None:
 
 
 def test_orca_carries_one_row_per_env_and_its_fraction_is_the_rows_mean() -> None:
-    r = DemoReward("orca", DEMO, tau=0.5)
+    r = make_reward("orca", DEMO, tau=0.5)
     state = r.initial_state(2)
     assert state.shape == (2, len(DEMO)) and not state.any()
     # env 0 walks the demonstration, env 1 stays at the start: env 0's coverage and reward grow faster
@@ -312,21 +314,22 @@ def test_orca_carries_one_row_per_env_and_its_fraction_is_the_rows_mean() -> Non
 
 
 def test_furthest_advance_jumps_to_the_furthest_gated_frame_of_the_window() -> None:
-    r = DemoReward("ordered", DEMO, xi_r=LOOSE, window=3, advance="furthest")
+    r = make_reward("ordered", DEMO, xi_r=LOOSE, window=3, advance="furthest")
     # at 20 degrees the window 0..3 holds frames at 0..60, 20, 0, 20 and 40 degrees away: all pass (45)
     rewards, pointers = r.pointer_path(at([0.0, 20.0]))
     assert list(pointers) == [3] and rewards[0] == pytest.approx(3 / LAST - 1)
     # nearest would stay at frame 1
-    assert list(DemoReward("ordered", DEMO, xi_r=LOOSE, window=3).pointer_path(at([0.0, 20.0]))[1]) == [1]
+    assert list(make_reward("ordered", DEMO, xi_r=LOOSE, window=3).pointer_path(at([0.0, 20.0]))[1]) == [1]
     # a still agent walks to the end under furthest (the reason nearest is the built-in rule)
-    _, still = DemoReward("ordered", DEMO, xi_r=LOOSE, advance="furthest").pointer_path(at([0.0] + [0.0] * 4))
+    furthest = make_reward("ordered", DEMO, xi_r=LOOSE, advance="furthest")
+    _, still = furthest.pointer_path(at([0.0] + [0.0] * 4))
     assert list(still) == [2, 2, 2, 2]  # 0 degrees: frames 0..2 pass (0, 20, 40), never frame 3 (60)
 
 
 def test_hold_pays_the_pointers_value_off_the_gate_instead_of_minus_one() -> None:
     frames = [20.0, 40.0, 60.0, 200.0, 200.0]  # three frames on the demonstration, then far off it
-    pen, p1 = DemoReward("ordered", DEMO, xi_r=TIGHT).pointer_path(at([0.0, *frames]))
-    hold, p2 = DemoReward("ordered", DEMO, xi_r=TIGHT, off_gate="hold").pointer_path(at([0.0, *frames]))
+    pen, p1 = make_reward("ordered", DEMO, xi_r=TIGHT).pointer_path(at([0.0, *frames]))
+    hold, p2 = make_reward("ordered", DEMO, xi_r=TIGHT, off_gate="hold").pointer_path(at([0.0, *frames]))
     np.testing.assert_array_equal(p1, p2)  # the pointer moves alike
     np.testing.assert_allclose(pen[3:], [-1.0, -1.0])
     np.testing.assert_allclose(hold[3:], [3 / LAST - 1, 3 / LAST - 1])  # the pointer's value, 3 frames in

@@ -14,7 +14,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.errors import TpilError
-from tpil.rl.reward import DemoReward, cosine
+from tpil.rl.rewards import cosine, make_reward
 from tpil.rl.wrapper import EmbeddingReward
 
 
@@ -50,7 +50,7 @@ def test_reward_hand_computed_and_batched() -> None:
     venv = DummyVecEnv([lambda: CountingEnv(0), lambda: CountingEnv(5)])
     demo = np.array([[0.0, 10.0], [10.0, 10.0]], dtype=np.float32)  # 2 frames: past the end -> last frame
     xi = float(np.cos(np.pi / 8))  # 22.5 degrees
-    env = EmbeddingReward(venv, encoder, DemoReward("paper", demo, xi), demo)
+    env = EmbeddingReward(venv, encoder, make_reward("paper", demo, xi), demo)
     obs = env.reset()
     np.testing.assert_allclose(obs, [[0, 10], [5, 10]])
     act = np.zeros((2, 1), dtype=np.float32)
@@ -228,7 +228,7 @@ def test_goal_reward_by_hand() -> None:
     goal = np.array([0.0, 1.0])  # the unit codes of the last three frames are all (0, 1)
     scale = np.sqrt(2.0)  # |(1, 0) - (0, 1)|
     h = np.array([[2.0, 0.0], [0.0, 7.0], [1.0, 1.0]], dtype=np.float32)
-    r, _ = DemoReward("goal", demo)(h, np.zeros(3, dtype=np.int64))
+    r, _ = make_reward("goal", demo).at(h, np.zeros(3, dtype=np.int64))
     u = np.array([1.0, 1.0]) / np.sqrt(2.0)
     want = [-np.sqrt(2.0) / scale, 0.0, -np.linalg.norm(u - goal) / scale]
     np.testing.assert_allclose(r, want, rtol=1e-6, atol=1e-7)
@@ -237,13 +237,13 @@ def test_goal_reward_by_hand() -> None:
 
 def test_a_one_frame_demonstration_is_refused() -> None:
     with pytest.raises(TpilError, match="has 1 frame"):
-        DemoReward("progress", np.ones((1, 4), np.float32), xi_r=0.5)
+        make_reward("progress", np.ones((1, 4), np.float32), xi_r=0.5)
 
 
 def test_demo_view_all_averages_every_cameras_unit_codes(tiny_dataset: Path, tmp_path: Path) -> None:
     from tpil.data.dataset import open_dataset
     from tpil.rl.demo import Encoders, load_demo
-    from tpil.rl.reward import unit
+    from tpil.rl.rewards import unit
     from tpil.train import TrainConfig, train
 
     run = tmp_path / "rep"
@@ -287,7 +287,7 @@ def test_cosine_and_progress_rewards_by_hand() -> None:
     demo = np.array([[0.0, 10.0], [10.0, 10.0], [30.0, 10.0]], dtype=np.float32)
     h = np.array([[5.0, 10.0], [40.0, 10.0], [0.0, 10.0], [15.0, 10.0]], dtype=np.float32)
     t = np.array([1, 1, 5, 0])
-    r, cos = DemoReward("cosine", demo)(h, t)
+    r, cos = make_reward("cosine", demo).at(h, t)
     # [5,10].[10,10] = 150 / (sqrt(125) sqrt(200)); [40,10].[10,10] = 500 / (sqrt(1700) sqrt(200));
     # t=5 is past the end: [0,10] vs the last frame [30,10] = 100 / (10 sqrt(1000)); [15,10] vs [0,10]
     want = [
@@ -300,20 +300,20 @@ def test_cosine_and_progress_rewards_by_hand() -> None:
     np.testing.assert_allclose(cos, want, rtol=1e-6)
     # progress ignores t: nearest demo frames by cosine are 1 (0.949 vs 0.894, 0.707), 2, 0 and 1 of 0..2,
     # minus the share of the demonstration still ahead
-    r, _ = DemoReward("progress", demo, xi_r=0.9)(h, t)
+    r, _ = make_reward("progress", demo, xi_r=0.9).at(h, t)
     np.testing.assert_allclose(r, [-0.5, 0.0, -1.0, -0.5])
     # the gate: best cosines 0.949, 0.997, 1.0 and 0.981; at xi_r 0.95 the first frame earns -1, not -0.5
-    r, _ = DemoReward("progress", demo, xi_r=0.95)(h, t)
+    r, _ = make_reward("progress", demo, xi_r=0.95).at(h, t)
     np.testing.assert_allclose(r, [-1.0, 0.0, -1.0, -0.5])
     # the paper's threshold on the same cosines
-    r, _ = DemoReward("paper", demo, xi_r=0.9)(h, t)
+    r, _ = make_reward("paper", demo, xi_r=0.9).at(h, t)
     np.testing.assert_allclose(r, [1.0, 0.0, 0.0, 0.0])
     # an episode's codes (reset frame first): T' frames after the reset are judged at t = 1..T'
     ep = np.array([[0.0, 10.0], [10.0, 10.0], [30.0, 10.0]], dtype=np.float32)
-    np.testing.assert_allclose(DemoReward("cosine", demo).episode(ep), [1.0, 1.0], rtol=1e-6)
-    np.testing.assert_allclose(DemoReward("progress", demo, 0.5).episode(ep), [-0.5, 0.0])
+    np.testing.assert_allclose(make_reward("cosine", demo).episode(ep), [1.0, 1.0], rtol=1e-6)
+    np.testing.assert_allclose(make_reward("progress", demo, 0.5).episode(ep), [-0.5, 0.0])
     with pytest.raises(Exception, match="--reward"):
-        DemoReward("bogus", demo)
+        make_reward("bogus", demo)
 
 
 class ProprioEnv(CountingEnv):
@@ -451,7 +451,7 @@ def test_absorbing_success_pays_the_remaining_steps() -> None:
     demo = np.array([[10.0, 10.0]], dtype=np.float32)
     gamma = 0.5
     venv = DummyVecEnv([lambda: SuccessEnv(0), lambda: SuccessEnv(0)])
-    env = EmbeddingReward(venv, encoder, DemoReward("cosine", demo), demo, absorbing=(gamma, 4))
+    env = EmbeddingReward(venv, encoder, make_reward("cosine", demo), demo, absorbing=(gamma, 4))
     env.reset()
     act = np.array([[1.0], [-1.0]], dtype=np.float32)
     env.step(act)

@@ -8,15 +8,14 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pytest
 from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.rl.learn import EpisodicRelabel
-from tpil.rl.reward import DemoReward
-from tpil.rl.sequence import band_mask, cost_matrix, ot_rewards, transport_plan
+from tpil.rl.rewards import make_reward
+from tpil.rl.rewards.episodic import band_mask, cost_matrix, ot_rewards, transport_plan
 from tpil.rl.wrapper import EmbeddingReward
 
 
@@ -58,10 +57,12 @@ def test_what_ot_and_temporal_ot_pay() -> None:
     # the reward's own episode API: frames after the reset frame
     ep = np.concatenate([demo[:1], demo])
     np.testing.assert_allclose(
-        DemoReward("temporal-ot", demo).episode(ep), ot_rewards(demo, demo, "temporal-ot")
+        make_reward("temporal-ot", demo).episode(ep), ot_rewards(demo, demo, "temporal-ot")
     )
-    with pytest.raises(ValueError, match="episode ends"):
-        DemoReward("ot", demo)(demo, np.zeros(3, dtype=np.int64))
+    # a step pays nothing and moves the timestep on: the whole episode is paid when it ends
+    ot = make_reward("ot", demo)
+    rewards, t = ot.step(demo[:3], np.array([0, 1, 4]))
+    assert ot.paid_at_end and rewards.tolist() == [0.0, 0.0, 0.0] and t.tolist() == [1, 2, 5]
 
 
 class Ending(gym.Env[np.ndarray, np.ndarray]):
@@ -102,7 +103,7 @@ def test_ppo_rollouts_are_relabelled_with_each_steps_own_reward() -> None:
     episode the rollout's end cuts) its one frame's; the next rollout's steps 0-1 finish that episode and
     get the whole episode's rewards for its steps 2 and 3."""
     demo = encode(np.stack([np.full((2, 2, 3), v, np.uint8) for v in (0, 10, 20, 30)]))
-    venv = EmbeddingReward(DummyVecEnv([Ending]), encode, DemoReward("temporal-ot", demo), demo)
+    venv = EmbeddingReward(DummyVecEnv([Ending]), encode, make_reward("temporal-ot", demo), demo)
     grab = Grab()
     model = PPO("MlpPolicy", venv, n_steps=4, batch_size=4, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=8, callback=CallbackList([EpisodicRelabel(venv), grab]))

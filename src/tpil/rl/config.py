@@ -101,7 +101,7 @@ class ImitateConfig:
         (the paper's thresholded time-indexed reward and an MLP as wide as its input); ``--reward`` and
         ``--policy-width`` override it.
     :param reward: ``paper`` (the paper's thresholded cosine), ``cosine``, ``progress``, ``ordered``,
-        ``orca``, ``ot``, ``temporal-ot``, ``goal`` (see :mod:`tpil.rl.reward`) or ``env`` (the env's
+        ``orca``, ``ot``, ``temporal-ot``, ``goal`` (see :mod:`tpil.rl.rewards`) or ``env`` (the env's
         privileged dense reward: the ceiling, not imitation);
         default: the preset's.
     :param obs: the policy's observation: ``h`` (the frozen FPV state code, the paper's), ``h+proprio``

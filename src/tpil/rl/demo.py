@@ -14,8 +14,8 @@ from tpil.errors import TpilError
 from tpil.evaluate import embed_frames, run_dataset
 from tpil.models import load, resolve_device
 from tpil.rl.config import ImitateConfig
-from tpil.rl.registry import THRESHOLDED, reward_options
-from tpil.rl.reward import DemoReward, cosine, cosine_matrix, unit
+from tpil.rl.registry import THRESHOLDED
+from tpil.rl.rewards import Reward, build_reward, cosine, cosine_matrix, unit
 
 
 class Encoders:
@@ -123,9 +123,7 @@ def calibrate_frame_gates(enc: Encoders, demo_h: np.ndarray, held_out_fpv: list[
     return np.asarray(np.quantile(best, quantile, axis=0), dtype=np.float64)
 
 
-def reward_of(
-    cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any]
-) -> tuple[DemoReward | None, float | None]:
+def reward_of(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any]) -> tuple[Reward | None, float | None]:
     """The reward of ``cfg`` for this demonstration, and its threshold xi_r (None for unthresholded ones)."""
     xi_r = None
     if cfg.reward in THRESHOLDED:
@@ -135,12 +133,7 @@ def reward_of(
             xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], float(cfg.xi_quantile))
     assert cfg.reward is not None  # the preset resolved it
     gates = frame_gates(cfg, enc, demo)
-    reward = (
-        None
-        if cfg.reward == "env"
-        else DemoReward(cfg.reward, demo["h"], xi_r, frame_gates=gates, **reward_options(cfg))
-    )
-    return reward, xi_r
+    return build_reward(cfg, demo["h"], xi_r, gates), xi_r
 
 
 def frame_gates(

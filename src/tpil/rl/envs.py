@@ -20,7 +20,7 @@ from tpil.rl.config import ImitateConfig
 from tpil.rl.demo import Encoders, WorkerEncoder
 from tpil.rl.grouped import GroupedVecEnv
 from tpil.rl.registry import EPISODIC
-from tpil.rl.reward import DemoReward
+from tpil.rl.rewards import Reward
 from tpil.rl.wrapper import EmbeddingReward
 
 
@@ -212,7 +212,7 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: DemoReward | None, T: int,
+def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: Reward | None, T: int,
                ) -> tuple[VecEnv, VecEnv]:  # fmt: skip
     """The training and evaluation vec envs: observation (``h``, ``h+proprio`` or ``state``), reward and
     normalisation wrappers, identical but for the evaluation's raw rewards and frozen statistics."""

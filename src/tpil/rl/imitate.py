@@ -26,8 +26,8 @@ from tpil.rl.envs import build_envs, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
 from tpil.rl.registry import AUTO_GATE, LEARNED_REWARDS, THRESHOLDED
-from tpil.rl.reward import DemoReward
 from tpil.rl.reward_check import reward_check, verdict
+from tpil.rl.rewards import Reward
 
 __all__ = ["format_result", "imitate", "load_imitation"]
 
@@ -42,7 +42,7 @@ def _encoders_and_demo(cfg: ImitateConfig) -> tuple[Encoders, dict[str, Any]]:
 
 
 def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None, T: int, train_env: VecEnv,
-                   reward: DemoReward | None = None) -> dict[str, Any]:  # fmt: skip
+                   reward: Reward | None = None) -> dict[str, Any]:  # fmt: skip
     """``reward_config.json``: everything needed to rebuild the reward and the policy without the data."""
     return {
         "run": str(Path(cfg.run).resolve()),
@@ -58,7 +58,7 @@ def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None,
         "advance": cfg.advance,
         "off_gate": cfg.off_gate,
         "tau": cfg.tau,
-        "frame_gates": None if reward is None or reward.frame_gates is None else reward.frame_gates.tolist(),
+        "frame_gates": None if (gates := getattr(reward, "frame_gates", None)) is None else gates.tolist(),
         "obs": cfg.obs,
         "episode_length": T,
         "demo_length": len(demo["h"]),

@@ -18,8 +18,7 @@ from tpil.errors import TpilError
 from tpil.rl.algos import make_policy
 from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import greedy
-from tpil.rl.registry import ORDERED_WINDOW, reward_options
-from tpil.rl.reward import DemoReward
+from tpil.rl.rewards import build_reward
 
 
 def action_space_json(space: spaces.Space[Any]) -> dict[str, Any]:
@@ -71,20 +70,10 @@ class ImitationPolicy:
         self.reward_config = ckpt.read_json(out / "reward_config.json")
         cfg = ImitateConfig(**ckpt.read_json(out / "imitate.json")["config"])
         demo_h = load_file(str(out / "demo.safetensors"))["demo_h"].numpy()
-        kind = self.reward_config["reward"]
         gates = self.reward_config.get("frame_gates")
-        opts: dict[str, Any] = reward_options(cfg)
-        opts["window"] = int(self.reward_config.get("window", ORDERED_WINDOW))
-        self.reward = (
-            None
-            if kind == "env"
-            else DemoReward(
-                kind,
-                demo_h,
-                self.reward_config["xi_r"],
-                frame_gates=None if gates is None else np.asarray(gates),
-                **opts,
-            )
+        gates = None if gates is None else np.asarray(gates)
+        self.reward = build_reward(
+            cfg, demo_h, self.reward_config["xi_r"], gates, self.reward_config["reward"]
         )
         tensors = load_file(str(out / "policy.safetensors"))
         pol = self.reward_config.get("policy")

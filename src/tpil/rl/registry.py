@@ -1,6 +1,6 @@
 """The registry of ``--reward``: every reward's name, help line and the settings only it uses
 (:class:`RewardSpec`), the ordered reward's rules and orca's temperature, and how a config's reward
-settings are checked and resolved. ``tpil.rl.config`` (the commands' configs) and ``tpil.rl.reward`` (the
+settings are checked and resolved. ``tpil.rl.config`` (the commands' configs) and ``tpil.rl.rewards`` (the
 mathematics) read it; light on imports, like the configs."""
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ class RewardSpec:
     uses (refused with any other reward), and what kind of reward it is.
 
     :param gated: uses the calibrated ``xi_r`` (``--xi-r``, ``--xi-quantile``).
-    :param stateful: carries a state from step to step (:meth:`tpil.rl.reward.DemoReward.step`).
-    :param episodic: known when the episode ends (:mod:`tpil.rl.sequence`)."""
+    :param stateful: carries a state from step to step (:meth:`tpil.rl.rewards.Reward.step`).
+    :param episodic: known when the episode ends (:mod:`tpil.rl.rewards.episodic`)."""
 
     name: str
     summary: str
@@ -127,7 +127,7 @@ def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, o
 
 
 def reward_options(cfg: Any) -> dict[str, Any]:
-    """The keyword arguments of :class:`tpil.rl.reward.DemoReward` a resolved config gives (the window,
+    """The keyword arguments of :func:`tpil.rl.rewards.make_reward` a resolved config gives (the window,
     the ordered reward's rules, orca's temperature), for every place that builds a reward from one."""
     opts: dict[str, Any] = {"window": int(cfg.window)}
     for name in (*ORDERED_RULES, "tau"):

@@ -2,7 +2,7 @@
 
 On new object positions (or layouts) it rolls out four behaviours, ``episodes`` each: the oracle expert,
 the expert with 30% and with 60% of its actions replaced by uniformly random ones, and a random policy.
-Every episode is scored with each learned reward (:class:`~tpil.rl.reward.DemoReward`) from the same
+Every episode is scored with each learned reward (:class:`~tpil.rl.rewards.Reward`) from the same
 demonstration. A reward worth optimising orders expert > noisy > random, tells successful from failed
 episodes (ROC AUC of the learned return) and agrees with the env's dense return (Spearman rank
 correlation).
@@ -22,8 +22,8 @@ from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.config import RewardCheckConfig, env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
-from tpil.rl.registry import THRESHOLDED, reward_options
-from tpil.rl.reward import DemoReward
+from tpil.rl.registry import THRESHOLDED
+from tpil.rl.rewards import Reward, build_reward
 
 BEHAVIOURS: tuple[tuple[str, float], ...] = (
     ("expert", 0.0),
@@ -114,10 +114,8 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
         xi_r = calibrate_xi(enc, demo["h"], demo["held_out_fpv"], cfg.xi_quantile)
     gates = frame_gates(cfg, enc, demo, reward="ordered")
-    opts = reward_options(cfg)
-    rewards = {k: DemoReward(k, demo["h"], xi_r if k in THRESHOLDED else None,
-                             frame_gates=gates if k == "ordered" else None, **opts)
-               for k in cfg.kinds}  # fmt: skip
+    built = {k: build_reward(cfg, demo["h"], xi_r, gates, kind=k) for k in cfg.kinds}
+    rewards = {k: r for k, r in built.items() if r is not None}  # the check's kinds are learned ones
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
     env = make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
     try:
@@ -133,7 +131,7 @@ Scored = tuple[list[dict[str, Any]], dict[str, Any], tuple[np.ndarray, ...]]
 
 
 def _score_behaviours(
-    cfg: RewardCheckConfig, env: Any, enc: Encoders, rewards: dict[str, DemoReward], T: int, demo_length: int
+    cfg: RewardCheckConfig, env: Any, enc: Encoders, rewards: dict[str, Reward], T: int, demo_length: int
 ) -> Scored:
     """Every behaviour's episodes scored by every reward: the episode records, the traces of the first
     expert and random episodes, and the (codes, relative target, fit split) of the linear probe. The
@@ -152,10 +150,10 @@ def _score_behaviours(
             h = enc.fpv(ep["frames"])
             if b < len(BEHAVIOURS):  # the probe reads the four behaviours its figures were measured on
                 probe.append((h, ep["relative_target"], np.full(len(h), i % 2 == 0)))  # even episodes fit
-            paths = {k: r.state_path(h) if r.stateful else (r.episode(h), None) for k, r in rewards.items()}
+            paths = {k: r.state_path(h) for k, r in rewards.items()}
             per_step = {k: v for k, (v, _) in paths.items()}
             bonus = {
-                k: rewards[k].absorbing(h[-1], p[-1] if p is not None else None, float(v[-1]), len(v), T,
+                k: rewards[k].absorbing(h[-1], p[-1], float(v[-1]), len(v), T,
                                         cfg.gamma) if ep["terminated"] else 0.0
                 for k, (v, p) in paths.items()
             }  # fmt: skip

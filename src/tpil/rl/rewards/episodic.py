@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-EPISODIC = ("ot", "temporal-ot")
+from tpil.rl.rewards.base import Reward
+
 REG = 0.05  # Sinkhorn's entropic regularisation, on costs in [0, 2] (ROT's setting)
 BAND = 0.2  # temporal-ot: the largest difference in normalised time of a pair of frames
 FORBIDDEN = 1e3  # the cost of a pair outside the band: no mass crosses it at REG 0.05
@@ -63,3 +64,17 @@ def ot_rewards(h: np.ndarray, demo_h: np.ndarray, kind: str = "ot", reg: float =
     mask = band_mask(*cost.shape) if kind == "temporal-ot" else None
     plan = transport_plan(cost, mask, reg)
     return (-len(h) * (plan * cost).sum(axis=1)).astype(np.float32)
+
+
+class EpisodeReward(Reward):
+    """``ot`` or ``temporal-ot``: a step pays 0 and moves the timestep on; the wrapper keeps the episode's
+    codes and, when it ends, pays the whole episode's rewards (:meth:`episode`) at once (a final frame
+    repeated until the horizon earns the last frame's reward every step)."""
+
+    paid_at_end = True
+
+    def step(self, h: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(len(h), dtype=np.float32), np.asarray(state, dtype=np.int64) + 1
+
+    def state_path(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return ot_rewards(h[1:], self.demo_h, self.kind), np.arange(1, len(h), dtype=np.int64)
