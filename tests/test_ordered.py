@@ -175,10 +175,11 @@ def test_auto_gate_starts_again_stricter_and_stop_on_exploit_keeps_what_was_eval
     import json
 
     import tpil.rl.imitate as im
+    import tpil.rl.stops as stops
     from tpil.rl.config import ImitateConfig
 
     run = _tiny_run(tiny_dataset, tmp_path)
-    monkeypatch.setattr(im, "exploit_bound", lambda check: float("-inf"))
+    monkeypatch.setattr(stops, "exploit_bound", lambda check: float("-inf"))
     r = im.imitate(ImitateConfig(run=str(run), reward="ordered", xi_quantile="auto", out=str(tmp_path / "a"),
                                  **SMALL), progress=False)  # fmt: skip
     tried = [(a["xi_quantile"], a["stopped"]["step"] if a["stopped"] else None) for a in r["gate_attempts"]]

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -115,7 +116,9 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
     assert [h["step"] for h in saved["history"]] == [128, 256, 256]  # every 128 steps, then the final one
     sel = saved["selections"]
     assert set(sel) == {"best", "last", "learned-return"} and sel["last"]["step"] == 256
-    assert saved["success_rate"] == sel["best"]["success_rate"] and saved["best_step"] == sel["best"]["step"]
+    assert saved["success_rate"] == sel["best"]["success_rate"]
+    assert saved["selected_step"] == sel["best"]["step"]
+    assert saved["select"] == "best" and "best_step" not in saved
     best_eval = max(saved["history"], key=lambda h: (h["success_rate"], h["continuous_reward_mean"]))
     assert sel["best"]["step"] == best_eval["step"]
     by_return = max(saved["history"], key=lambda h: h["return_mean"])
@@ -531,7 +534,7 @@ def test_a_one_frame_demonstration_and_all_views_of_one_are_refused(
 def test_a_policy_far_above_the_expert_on_its_own_reward_is_flagged() -> None:
     """The numbers of two sweep runs (BENCHMARKS.md): traj_0002 imitated (0.93 success) at about the
     expert's return; traj_0004 failed (0.00) with a return near the reward's maximum, 0."""
-    from tpil.rl.imitate import reward_exploit
+    from tpil.rl.stops import reward_exploit
 
     check = {"learned_return": {"expert": -20.2, "random": -39.4}}
     ok = reward_exploit(check, -18.2)
@@ -601,3 +604,36 @@ def test_sac_refuses_discrete_actions_and_bad_sac_flags() -> None:
         ImitateConfig(run="r", algo="td3")
     with pytest.raises(TpilError, match="--gradient-steps must be at least 1"):
         ImitateConfig(run="r", algo="sac", gradient_steps=0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"algo": "sac", "n_steps": 512}, "--n-steps is a setting of --algo ppo; --algo sac has none"),
+        ({"algo": "sac", "n_epochs": 4}, "--n-epochs is a setting of --algo ppo"),
+        ({"algo": "sac", "ent_coef": 0.01}, "--ent-coef is a setting of --algo ppo"),
+        ({"learning_starts": 100}, "--learning-starts is a setting of --algo sac; --algo ppo has none"),
+        ({"gradient_steps": 2}, "--gradient-steps is a setting of --algo sac"),
+        (
+            {"reward": "cosine", "xi_r": 0.5},
+            "--xi-r is the gate of the paper, progress, ordered rewards; --reward cosine has none",
+        ),  # fmt: skip
+        ({"reward": "orca", "xi_r": 0.5}, "--reward orca has none"),
+        ({"reward": "ordered", "gate": "per-frame", "xi_r": 0.5}, "--gate per-frame gives each frame"),
+    ],
+)
+def test_a_setting_that_changes_nothing_is_refused(kwargs: dict[str, object], message: str) -> None:
+    from tpil.rl.config import ImitateConfig
+
+    with pytest.raises(TpilError, match=re.escape(message)):
+        ImitateConfig(run="r", **kwargs)  # type: ignore[arg-type]
+    # the same settings where they are read are taken
+    if "algo" in kwargs:
+        ImitateConfig(run="r", **{k: v for k, v in kwargs.items() if k != "algo"})  # type: ignore[arg-type]
+    elif kwargs.get("gate") == "per-frame":
+        ImitateConfig(run="r", reward="ordered", gate="per-frame")
+        ImitateConfig(run="r", reward="ordered", xi_r=0.5)
+    elif "xi_r" in kwargs:
+        ImitateConfig(run="r", reward="progress", xi_r=0.5)
+    else:
+        ImitateConfig(run="r", algo="sac", **kwargs)  # type: ignore[arg-type]

@@ -13,7 +13,7 @@ import pytest
 from tpil.envs.sim import Sim
 from tpil.errors import TpilError
 from tpil.rl.config import ImitateConfig
-from tpil.rl.learn import Plateau
+from tpil.rl.stops import Plateau
 
 ENV = "tpil/PandaPick-v0"
 
@@ -45,7 +45,7 @@ def test_plateau_counts_evaluations_without_a_gain_above_delta() -> None:
 
 
 def test_plateau_delta_is_a_share_of_the_checks_gap() -> None:
-    from tpil.rl.imitate import PLATEAU_SHARE, plateau_delta
+    from tpil.rl.stops import PLATEAU_SHARE, plateau_delta
 
     check = {"learned_return": {"expert": -18.0, "random": -38.0}}
     assert plateau_delta(check) == pytest.approx(PLATEAU_SHARE * 20.0)
@@ -159,3 +159,27 @@ def same_infos(a: list[dict], b: list[dict]) -> bool:  # type: ignore[type-arg]
     return len(a) == len(b) and all(
         x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x) for x, y in zip(a, b, strict=True)
     )
+
+
+def test_the_selection_names_its_step_and_the_stops_say_why() -> None:
+    from tpil.rl.stops import Stops, selected, selected_step
+
+    sel = {"best": {"step": 40, "success_rate": 0.9}, "last": {"step": 100, "success_rate": 0.7}}
+    last = selected(sel, "last")
+    assert last == {"success_rate": 0.7, "select": "last", "selected_step": 100}  # not the best's step
+    assert selected_step(last) == 100 and selected_step({"best_step": 40}) == 40  # older results
+    # the exploit bound: expert -20 + half of its gap to random -40 = -10
+    check = {"learned_return": {"expert": -20.0, "random": -40.0}}
+    cfg = type("Cfg", (), {"stop_on_exploit": True, "stop_on_plateau": 2})()
+    s = Stops.of(cfg, check, last_try=True)
+    assert s.stop_above == -10.0 and s.delta == pytest.approx(0.4)  # 2% of the gap of 20
+    assert s.at_evaluation(10, -12.0) is None  # the first evaluation sets the plateau's anchor
+    exploit = {"reason": "exploit", "step": 20, "learned_return": -9.0, "bound": -10.0}
+    assert s.at_evaluation(20, -9.0) == exploit
+    assert s.at_evaluation(30, -11.9) is None  # +0.1 over -12: no gain, 1 of 2
+    assert s.at_evaluation(40, -11.8)["reason"] == "plateau"  # type: ignore[index]
+    assert not s.abandons({"reason": "exploit"})  # the last try always finishes
+    plain = type("Cfg", (), {"stop_on_exploit": False, "stop_on_plateau": 0})()
+    auto = Stops.of(plain, check, last_try=False)
+    assert auto.stop_above == -10.0 and auto.abandons({"reason": "exploit"})
+    assert not auto.abandons({"reason": "plateau"}) and not auto.abandons(None)

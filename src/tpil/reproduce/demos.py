@@ -37,6 +37,7 @@ from tpil.reproduce.rows import (
 )
 from tpil.rl.config import ImitateConfig
 from tpil.rl.imitate import imitate
+from tpil.rl.stops import selected_step
 from tpil.train import TrainConfig, train
 
 CHECK_STATS = ("auc_success", "gap_expert_30", "expert_path_spearman")
@@ -172,7 +173,7 @@ def demo_record(result: dict[str, Any], data: str, traj: str) -> dict[str, Any]:
         "traj": traj,
         "success_rate": float(result["success_rate"]),
         "continuous_reward_mean": float(result["continuous_reward_mean"]),
-        "best_step": int(result.get("best_step", 0)),
+        "selected_step": selected_step(result),
         "selections": {k: float(v["success_rate"]) for k, v in sel.items()},
         "reward_check": result.get("reward_check"),
         "reward_exploit": result.get("reward_exploit"),

@@ -4,12 +4,12 @@ CLI builds its flags from these dataclasses without loading PyTorch or Stable-Ba
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import ClassVar
 
-from tpil.envs import adapter_of
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
+from tpil.rl.presets import DEFAULT_GAMMA, ENV_GAMMA, PRESETS, env_gamma, preset_help
 from tpil.rl.registry import (
     EPISODIC,
     LEARNED_REWARDS,
@@ -29,47 +29,8 @@ VEC_ENVS = ("subproc", "grouped", "dummy")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
 ALGOS = ("ppo", "sac")  # tpil.rl.algos
-
-# ``--preset``: the reward and policy width a preset gives when ``--reward`` / ``--policy-width`` are not set.
-# ``default`` is the best recipe measured (docs/imitation.md); ``paper`` the paper's (section IV-D: the
-# thresholded time-indexed reward, an MLP as wide as its input).
-PRESETS: dict[str, dict[str, object]] = {
-    "default": {"reward": "ordered", "advance": "furthest", "policy_width": 64},
-    "paper": {"reward": "paper", "policy_width": 0},
-}
-
-
-def preset_help() -> str:
-    """``--preset``'s help, from :data:`PRESETS`: what each one sets."""
-
-    def words(p: dict[str, object]) -> str:
-        width = p["policy_width"]
-        rules = ", ".join(f"{k.replace('_', '-')} {v}" for k, v in p.items() if k in ORDERED_RULES)
-        return (f"the {p['reward']} reward{f' ({rules})' if rules else ''}, "
-                f"{f'a {width}-{width} policy' if width else 'a policy as wide as its input'}")  # fmt: skip
-
-    return (
-        "default: the best recipe measured, "
-        + words(PRESETS["default"])
-        + "; paper: the paper's, "
-        + words(PRESETS["paper"])
-        + ". --reward, --policy-width and the ordered rules override it"
-    )
-
-
-# PPO's discount per env, matched to its episode length: Panda's 40-step episodes learn with 0.95 (the
-# ladder's setting); the block world's 100-step episodes, where the expert needs up to 59 steps, with 0.99
-# (PPO on the privileged state, 3 seeds, 5e4 steps: 0.89 +- 0.01 with 0.95, 0.92 +- 0.04 with 0.99).
-ENV_GAMMA = {"tpil/PandaPick-v0": 0.95, "tpil/BlockWorldReach-v0": 0.99}
-DEFAULT_GAMMA = 0.95
-
-
-def env_gamma(env_id: str, requested: float | None = None) -> float:
-    """``requested`` when given, else the env's discount (:data:`ENV_GAMMA`, or an adapted env's own)."""
-    if requested is not None:
-        return float(requested)
-    adapter = adapter_of(env_id)  # registers an adapted env not yet known to this process
-    return adapter.gamma if adapter is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)
+__all__ = ["DEFAULT_GAMMA", "ENV_GAMMA", "PRESETS", "ImitateConfig", "RewardCheckConfig", "env_gamma",
+           "preset_help"]  # fmt: skip
 
 
 def check_demo_view(view: object) -> str:
@@ -83,6 +44,10 @@ def check_demo_view(view: object) -> str:
 def _check_gamma(gamma: float | None) -> None:
     if gamma is not None and not (math.isfinite(gamma) and 0 < gamma <= 1):
         raise TpilError(f"--gamma is out of range: {gamma} (a discount in (0, 1])")
+
+
+# the settings only one learner reads: refused with the other (--algo)
+LEARNER_ONLY = {"ppo": ("n_steps", "n_epochs", "ent_coef"), "sac": ("learning_starts", "gradient_steps")}
 
 
 @dataclass(frozen=True)
@@ -247,16 +212,8 @@ class ImitateConfig:
             raise TpilError(f"--select must be one of {', '.join(SELECTIONS)}, got {self.select!r}")
         if self.check_episodes < 0 or self.check_episodes == 1:
             raise TpilError(f"--check-episodes must be 0 (no check) or at least 2, got {self.check_episodes}")
-        positive = (
-            "steps",
-            "n_envs",
-            "eval_every",
-            "eval_episodes",
-            "final_episodes",
-            "n_steps",
-            "batch_size",
-        )
-        for name in (*positive, "n_epochs"):
+        for name in ("steps", "n_envs", "eval_every", "eval_episodes", "final_episodes", "n_steps",
+                     "batch_size", "n_epochs"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.algo not in ALGOS:
@@ -272,6 +229,7 @@ class ImitateConfig:
         if self.reward not in REWARDS:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
         resolve_reward_options(self, (self.reward,), PRESETS[self.preset])
+        self._check_no_effect()
         if self.obs not in OBSERVATIONS:
             raise TpilError(f"--obs must be one of {', '.join(OBSERVATIONS)}, got {self.obs!r}")
         if self.obs == "state" and self.reward != "env":
@@ -294,6 +252,25 @@ class ImitateConfig:
                             f"{self.stop_on_plateau}")  # fmt: skip
         if not (math.isfinite(self.ent_coef) and self.ent_coef >= 0):
             raise TpilError(f"--ent-coef must be a number >= 0, got {self.ent_coef}")
+
+    def _check_no_effect(self) -> None:
+        """A setting given where it changes nothing is refused: a learner's own with the other learner
+        (:data:`LEARNER_ONLY`), ``--xi-r`` where no gate reads it (a reward without a gate, or
+        ``--gate per-frame``, whose gates are each frame's quantile)."""
+        defaults = {f.name: f.default for f in fields(self)}
+        for algo, names in LEARNER_ONLY.items():
+            for name in names:
+                if self.algo != algo and getattr(self, name) != defaults[name]:
+                    raise TpilError(f"--{name.replace('_', '-')} is a setting of --algo {algo}; --algo "
+                                    f"{self.algo} has none: drop it")  # fmt: skip
+        if self.xi_r is None or self.reward is None:
+            return
+        if self.reward not in THRESHOLDED:
+            raise TpilError(f"--xi-r is the gate of the {', '.join(THRESHOLDED)} rewards; --reward "
+                            f"{self.reward} has none: drop it")  # fmt: skip
+        if self.gate == "per-frame":
+            raise TpilError("--xi-r is the one gate of --gate global; --gate per-frame gives each frame "
+                            "its own (set by --xi-quantile): drop one of them")  # fmt: skip
 
     def _check_reward_and_gate(self) -> None:
         """The episodic rewards' learner, the auto gate and the exploit stop: the combinations that mean

@@ -25,9 +25,10 @@ from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
-from tpil.rl.registry import AUTO_GATE, LEARNED_REWARDS, THRESHOLDED
+from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED
 from tpil.rl.reward_check import reward_check, verdict
 from tpil.rl.rewards import Reward
+from tpil.rl.stops import Stops, gate_attempts, reward_exploit, selected_step, stopped_line
 
 __all__ = ["format_result", "imitate", "load_imitation"]
 
@@ -79,7 +80,7 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
     rc = RewardCheckConfig(
         run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, reward=cfg.reward,
         data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window, gate=cfg.gate,
-        xi_quantile=float(cfg.xi_quantile) if cfg.xi_quantile != "auto" else AUTO_GATE[0],
+        xi_quantile=float(cfg.xi_quantile) if cfg.xi_quantile != "auto" else gate_attempts("auto")[0],
         advance=cfg.advance, off_gate=cfg.off_gate, tau=cfg.tau,
         episode_length=cfg.episode_length, terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma,
         device=cfg.device,
@@ -93,53 +94,6 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
             "spearman_env_return": r["spearman_env_return"], "exploitable": r.get("exploitable"),
             "exploited_by": r.get("exploited_by", []),
             "learned_return": {k: b["learned_return_mean"] for k, b in r["behaviours"].items()}}  # fmt: skip
-
-
-PLATEAU_SHARE = 0.02  # of the expert-to-random gap: the ordered sweep's runs gain 0.1-0.5 an evaluation
-
-
-def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[str, Any] | None:
-    """Whether PPO's policy scored far above the expert on its own learned reward (``policy_return``: the
-    best evaluation's learned return): past the expert's return by half the expert-to-random gap of the
-    reward check. A policy that beats the demonstrator at looking
-    like the demonstration has most likely found frames the reward overpays (BENCHMARKS.md, "Imitation
-    from any demonstration"): no oracle is needed to see it."""
-    bound = exploit_bound(check)
-    if check is None or bound is None:
-        return None
-    expert = check["learned_return"]["expert"]
-    return {"policy_return": policy_return, "expert_return": expert, "bound": bound,
-            "suspected": bool(policy_return > bound)}  # fmt: skip
-
-
-def stopped_line(s: dict[str, Any], steps: int) -> str:
-    """The one line that says a run stopped early, and why."""
-    if s["reason"] == "plateau":
-        return (f"stopped at step {s['step']} of {steps} (--stop-on-plateau {s['evaluations']}): the learned "
-                f"return has not passed {s['best_learned_return']:.1f} + {s['min_delta']:.2f} in "
-                f"{s['evaluations']} evaluations")  # fmt: skip
-    return (
-        f"stopped at step {s['step']} of {steps} (--stop-on-exploit): the learned return "
-        f"{s['learned_return']:.1f} passed the exploit bound {s['bound']:.1f}"
-    )
-
-
-def plateau_delta(check: dict[str, Any] | None) -> float:
-    """The gain in learned return that counts for ``--stop-on-plateau``: :data:`PLATEAU_SHARE` of the
-    reward check's expert-to-random gap (the reward's own scale), or any gain without a check."""
-    if not check:
-        return 0.0
-    lr = check["learned_return"]
-    return PLATEAU_SHARE * max(float(lr["expert"]) - float(lr["random"]), 0.0)
-
-
-def exploit_bound(check: dict[str, Any] | None) -> float | None:
-    """The learned return past which a policy is suspected of exploiting the reward: the expert's return
-    in the reward check plus half its gap to the random policy's (None without a check)."""
-    if check is None:
-        return None
-    expert, random = check["learned_return"]["expert"], check["learned_return"]["random"]
-    return float(expert + 0.5 * abs(expert - random))
 
 
 def imitate(
@@ -169,7 +123,7 @@ def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: s
              overwrite: bool, progress: bool) -> dict[str, Any]:  # fmt: skip
     torch.set_num_threads(cfg.threads)
     T = episode_length(demo["env_id"], cfg.episode_length)
-    quantiles = AUTO_GATE if cfg.xi_quantile == "auto" else (cfg.xi_quantile,)
+    quantiles = gate_attempts(cfg.xi_quantile)
     attempts: list[dict[str, Any]] = []
     with staged_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json") as out:
         demo_tensors = {"demo_h": torch.as_tensor(demo["h"]), "demo_frames": torch.as_tensor(demo["frames"])}
@@ -178,14 +132,12 @@ def _imitate(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], out_arg: s
             qcfg = replace(cfg, xi_quantile=q)
             reward, xi_r = reward_of(qcfg, enc, demo)
             check = check_reward(qcfg, enc, demo, xi_r)
-            last_try = n == len(quantiles) - 1
-            stop_above = exploit_bound(check) if cfg.stop_on_exploit or not last_try else None
+            stops = Stops.of(qcfg, check, last_try=n == len(quantiles) - 1)
             train_env, eval_env = build_envs(qcfg, enc, demo, reward, T)
             ckpt.write_json(
                 out / "reward_config.json", _reward_config(qcfg, demo, xi_r, T, train_env, reward)
             )
-            result, policy = train_policy(qcfg, train_env, eval_env, out, progress, stop_above, last_try,
-                                          plateau_delta(check))  # fmt: skip
+            result, policy = train_policy(qcfg, train_env, eval_env, out, progress, stops)
             attempts.append({"xi_quantile": q, "xi_r": xi_r, "stopped": result["stopped"]})
             if policy is not None:
                 break
@@ -223,7 +175,7 @@ def run_imitate(cfg: ImitateConfig) -> None:
     print(format_result(label, result))
     others = ", ".join(f"{name} (step {r['step']}) {r['success_rate']:.2f}"
                        for name, r in result["selections"].items())  # fmt: skip
-    print(f"kept the {cfg.select} policy, step {result['best_step']}; every selection: {others}; "
+    print(f"kept the {cfg.select} policy, step {selected_step(result)}; every selection: {others}; "
           f"{result['env_steps_per_s']:.0f} env steps/s")  # fmt: skip
     ex = result.get("reward_exploit")
     if ex and ex["suspected"]:

@@ -17,6 +17,7 @@ from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import run_episodes
 from tpil.rl.policy import Snapshot
 from tpil.rl.registry import EPISODIC
+from tpil.rl.stops import Stops, selected
 from tpil.rl.wrapper import EmbeddingReward
 
 
@@ -70,33 +71,14 @@ def embedding_wrapper(venv: VecEnv) -> EmbeddingReward:
     return venv
 
 
-class Plateau:
-    """``--stop-on-plateau K``: true once ``K`` evaluations in a row have not raised the learned return by
-    more than ``delta`` above the last one that did (the first evaluation sets it)."""
-
-    def __init__(self, patience: int, delta: float) -> None:
-        self.patience, self.delta = int(patience), float(delta)
-        self.anchor: float | None = None
-        self.since = 0
-
-    def update(self, learned_return: float) -> bool:
-        if self.anchor is None or learned_return > self.anchor + self.delta:
-            self.anchor, self.since = float(learned_return), 0
-        else:
-            self.since += 1
-        return self.since >= self.patience
-
-
 class ImitationCallback(BaseCallback):
     """Logs the training reward's return and true success of finished episodes; evaluates the policy every
     ``eval_every`` steps and keeps, with its normaliser statistics, the best one by true success (ties:
     continuous reward) and the best one by the learned reward's return."""
 
-    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm, stop_above: float | None = None,
-                 plateau_delta: float = 0.0) -> None:  # fmt: skip
+    def __init__(self, eval_env: VecEnv, cfg: ImitateConfig, bar: tqdm, stops: Stops) -> None:
         super().__init__()
-        self.stop_above = stop_above  # stop at an evaluation whose learned return passes this (an exploit)
-        self.plateau = Plateau(cfg.stop_on_plateau, plateau_delta) if cfg.stop_on_plateau else None
+        self.stops = stops
         self.stopped: dict[str, Any] | None = None
         self.eval_env, self.cfg, self.bar = eval_env, cfg, bar
         self.best: dict[str, tuple[float, ...]] = {"best": (-np.inf,), "learned-return": (-np.inf,)}
@@ -153,32 +135,24 @@ class ImitationCallback(BaseCallback):
         if last:
             self.snapshots["last"] = (self.num_timesteps, snap or Snapshot(self.model, train_env))
         self.bar.set_postfix(succ=f"{r['success_rate']:.2f}", best=f"{self.best['best'][0]:.2f}")
-        if last:
-            return
-        at = {"step": self.num_timesteps, "learned_return": r["return_mean"]}
-        if self.stop_above is not None and r["return_mean"] > self.stop_above:
-            self.stopped = {"reason": "exploit", **at, "bound": self.stop_above}
-        elif self.plateau is not None and self.plateau.update(r["return_mean"]):
-            pl = self.plateau
-            self.stopped = {"reason": "plateau", **at, "best_learned_return": pl.anchor,
-                            "evaluations": pl.patience, "min_delta": pl.delta}  # fmt: skip
+        if not last:
+            self.stopped = self.stops.at_evaluation(self.num_timesteps, r["return_mean"])
 
 
 def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: Path, progress: bool,
-                 stop_above: float | None = None, finish: bool = True, plateau_delta: float = 0.0,
-                 ) -> tuple[dict[str, Any], Snapshot | None]:  # fmt: skip
+                 stops: Stops | None = None) -> tuple[dict[str, Any], Snapshot | None]:  # fmt: skip
     """The learner (PPO or SAC) with the evaluation callback, then ``final_episodes`` of each selection
     (``best``, ``last``, ``learned-return``). Closes both envs. Returns the result (the fields of
     ``cfg.select``'s evaluation at the top level, every selection under ``selections``) and the selected
     policy.
 
-    ``stop_above``: stop at the first evaluation whose learned return passes it (``result["stopped"]``
-    says where). ``finish`` False: a run so stopped is abandoned (``--xi-quantile auto`` starts again),
-    with no final evaluations and no policy. ``cfg.stop_on_plateau`` K: stop after K evaluations without a
-    gain above ``plateau_delta`` (:class:`Plateau`); such a run is finished, never abandoned."""
+    ``stops``: the attempt's early stops (:class:`tpil.rl.stops.Stops`; default none): where one ends the
+    run ``result["stopped"]`` says why, and a run it abandons (an auto gate that is not the last) returns
+    no final evaluations and no policy."""
+    stops = stops or Stops()
     model = make_model(cfg, train_env, out)
     bar = tqdm(total=cfg.steps, desc=f"imitate {cfg.demo} {cfg.reward}", unit="step", disable=not progress)
-    cb = ImitationCallback(eval_env, cfg, bar, stop_above, plateau_delta)
+    cb = ImitationCallback(eval_env, cfg, bar, stops)
     callbacks: list[BaseCallback] = [cb]
     if cfg.reward in EPISODIC:
         callbacks.append(EpisodicRelabel(embedding_wrapper(train_env)))
@@ -187,7 +161,7 @@ def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: P
     try:
         model.learn(total_timesteps=cfg.steps, callback=CallbackList(callbacks), tb_log_name=cfg.algo)
         train_seconds = time.perf_counter() - t0
-        if cb.stopped is not None and cb.stopped["reason"] == "exploit" and not finish:
+        if stops.abandons(cb.stopped):
             return {"stopped": cb.stopped, "history": cb.history, "train_seconds": train_seconds}, None
         cb.evaluate(last=True)
         by_step: dict[int, dict[str, Any]] = {}
@@ -201,10 +175,8 @@ def train_policy(cfg: ImitateConfig, train_env: VecEnv, eval_env: VecEnv, out: P
         model.logger.close()  # TensorBoard's files are complete before the directory moves
         train_env.close()
         eval_env.close()
-    chosen = selections[cfg.select]
     result = {
-        **{k: v for k, v in chosen.items() if k != "step"},
-        "best_step": chosen["step"],
+        **selected(selections, cfg.select),
         "selections": selections,
         "steps": cfg.steps,
         "steps_run": int(model.num_timesteps),

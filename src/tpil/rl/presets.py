@@ -1,0 +1,48 @@
+"""``tpil imitate``'s presets (``--preset``: the reward, its rules and the policy's width) and each env's
+discount. Light on imports, like the configs that read them."""
+
+from __future__ import annotations
+
+from tpil.envs import adapter_of
+from tpil.rl.registry import ORDERED_RULES
+
+# ``--preset``: the reward and policy width a preset gives when ``--reward`` / ``--policy-width`` are not set.
+# ``default`` is the best recipe measured (docs/imitation.md); ``paper`` the paper's (section IV-D: the
+# thresholded time-indexed reward, an MLP as wide as its input).
+PRESETS: dict[str, dict[str, object]] = {
+    "default": {"reward": "ordered", "advance": "furthest", "policy_width": 64},
+    "paper": {"reward": "paper", "policy_width": 0},
+}
+
+
+def preset_help() -> str:
+    """``--preset``'s help, from :data:`PRESETS`: what each one sets."""
+
+    def words(p: dict[str, object]) -> str:
+        width = p["policy_width"]
+        rules = ", ".join(f"{k.replace('_', '-')} {v}" for k, v in p.items() if k in ORDERED_RULES)
+        return (f"the {p['reward']} reward{f' ({rules})' if rules else ''}, "
+                f"{f'a {width}-{width} policy' if width else 'a policy as wide as its input'}")  # fmt: skip
+
+    return (
+        "default: the best recipe measured, "
+        + words(PRESETS["default"])
+        + "; paper: the paper's, "
+        + words(PRESETS["paper"])
+        + ". --reward, --policy-width and the ordered rules override it"
+    )
+
+
+# PPO's discount per env, matched to its episode length: Panda's 40-step episodes learn with 0.95 (the
+# ladder's setting); the block world's 100-step episodes, where the expert needs up to 59 steps, with 0.99
+# (PPO on the privileged state, 3 seeds, 5e4 steps: 0.89 +- 0.01 with 0.95, 0.92 +- 0.04 with 0.99).
+ENV_GAMMA = {"tpil/PandaPick-v0": 0.95, "tpil/BlockWorldReach-v0": 0.99}
+DEFAULT_GAMMA = 0.95
+
+
+def env_gamma(env_id: str, requested: float | None = None) -> float:
+    """``requested`` when given, else the env's discount (:data:`ENV_GAMMA`, or an adapted env's own)."""
+    if requested is not None:
+        return float(requested)
+    adapter = adapter_of(env_id)  # registers an adapted env not yet known to this process
+    return adapter.gamma if adapter is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)

@@ -1,0 +1,134 @@
+"""What ends an imitation run and which of its policies is kept, in one place.
+
+A run ends at ``--steps``; earlier at an evaluation whose learned return passes the exploit bound
+(``--stop-on-exploit``, :func:`exploit_bound`), or after ``--stop-on-plateau`` K evaluations without a gain
+(:class:`Plateau`). ``--xi-quantile auto`` abandons a gate whose run passes the bound and starts again at
+the next stricter one (:func:`gate_attempts`; the last runs its whole budget). Every evaluation is kept
+where it is the best so far of its selection (``best``: true success, an oracle; ``learned-return``: the
+learned reward's return, none), and the final one as ``last``; ``--select`` names the one saved
+(:func:`selected`). The reward check's returns set the scales: no oracle is needed to stop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from tpil.rl.registry import AUTO_GATE
+
+PLATEAU_SHARE = 0.02  # of the expert-to-random gap: the ordered sweep's runs gain 0.1-0.5 an evaluation
+
+
+def exploit_bound(check: dict[str, Any] | None) -> float | None:
+    """The learned return past which a policy is suspected of exploiting the reward: the expert's return
+    in the reward check plus half its gap to the random policy's (None without a check)."""
+    if check is None:
+        return None
+    expert, random = check["learned_return"]["expert"], check["learned_return"]["random"]
+    return float(expert + 0.5 * abs(expert - random))
+
+
+def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[str, Any] | None:
+    """Whether PPO's policy scored far above the expert on its own learned reward (``policy_return``: the
+    best evaluation's learned return): past :func:`exploit_bound`. A policy that beats the demonstrator at
+    looking like the demonstration has most likely found frames the reward overpays (BENCHMARKS.md,
+    "Imitation from any demonstration"): no oracle is needed to see it."""
+    bound = exploit_bound(check)
+    if check is None or bound is None:
+        return None
+    expert = check["learned_return"]["expert"]
+    return {"policy_return": policy_return, "expert_return": expert, "bound": bound,
+            "suspected": bool(policy_return > bound)}  # fmt: skip
+
+
+def plateau_delta(check: dict[str, Any] | None) -> float:
+    """The gain in learned return that counts for ``--stop-on-plateau``: :data:`PLATEAU_SHARE` of the
+    reward check's expert-to-random gap (the reward's own scale), or any gain without a check."""
+    if not check:
+        return 0.0
+    lr = check["learned_return"]
+    return PLATEAU_SHARE * max(float(lr["expert"]) - float(lr["random"]), 0.0)
+
+
+class Plateau:
+    """``--stop-on-plateau K``: true once ``K`` evaluations in a row have not raised the learned return by
+    more than ``delta`` above the last one that did (the first evaluation sets it)."""
+
+    def __init__(self, patience: int, delta: float) -> None:
+        self.patience, self.delta = int(patience), float(delta)
+        self.anchor: float | None = None
+        self.since = 0
+
+    def update(self, learned_return: float) -> bool:
+        if self.anchor is None or learned_return > self.anchor + self.delta:
+            self.anchor, self.since = float(learned_return), 0
+        else:
+            self.since += 1
+        return self.since >= self.patience
+
+
+def gate_attempts(xi_quantile: float | str) -> tuple[float, ...]:
+    """The gates a run tries in turn: ``auto``'s :data:`~tpil.rl.registry.AUTO_GATE`, or the one given."""
+    return AUTO_GATE if xi_quantile == "auto" else (float(xi_quantile),)
+
+
+@dataclass
+class Stops:
+    """The early stops of one attempt: ``stop_above`` (the exploit bound, or None: never) and ``plateau``
+    (``--stop-on-plateau``'s K evaluations and the gain that counts; 0: never). ``abandon``: a run stopped
+    at the bound is given up, with no final evaluation and no policy (an auto gate that is not the last)."""
+
+    stop_above: float | None = None
+    patience: int = 0
+    delta: float = 0.0
+    abandon: bool = False
+
+    @classmethod
+    def of(cls, cfg: Any, check: dict[str, Any] | None, last_try: bool) -> Stops:
+        """The stops of an attempt of ``cfg`` after its reward check ``check``."""
+        bound = exploit_bound(check) if cfg.stop_on_exploit or not last_try else None
+        return cls(bound, int(cfg.stop_on_plateau), plateau_delta(check), abandon=not last_try)
+
+    def __post_init__(self) -> None:
+        self._plateau = Plateau(self.patience, self.delta) if self.patience else None
+
+    def at_evaluation(self, step: int, learned_return: float) -> dict[str, Any] | None:
+        """Whether the evaluation at ``step`` ends the run: the record of why (``reason`` exploit or
+        plateau), or None."""
+        at = {"step": int(step), "learned_return": float(learned_return)}
+        if self.stop_above is not None and learned_return > self.stop_above:
+            return {"reason": "exploit", **at, "bound": self.stop_above}
+        if self._plateau is not None and self._plateau.update(learned_return):
+            pl = self._plateau
+            return {"reason": "plateau", **at, "best_learned_return": pl.anchor, "evaluations": pl.patience,
+                    "min_delta": pl.delta}  # fmt: skip
+        return None
+
+    def abandons(self, stopped: dict[str, Any] | None) -> bool:
+        """Whether a run that ended so is given up (the auto gate starts again)."""
+        return self.abandon and stopped is not None and stopped["reason"] == "exploit"
+
+
+def selected(selections: dict[str, dict[str, Any]], select: str) -> dict[str, Any]:
+    """The result's top-level fields from ``--select``'s final evaluation: its success and returns,
+    ``select`` (which selection) and ``selected_step`` (the evaluation it comes from)."""
+    chosen = selections[select]
+    fields = {k: v for k, v in chosen.items() if k != "step"}
+    return {**fields, "select": select, "selected_step": chosen["step"]}
+
+
+def stopped_line(s: dict[str, Any], steps: int) -> str:
+    """The one line that says a run stopped early, and why."""
+    if s["reason"] == "plateau":
+        return (f"stopped at step {s['step']} of {steps} (--stop-on-plateau {s['evaluations']}): the learned "
+                f"return has not passed {s['best_learned_return']:.1f} + {s['min_delta']:.2f} in "
+                f"{s['evaluations']} evaluations")  # fmt: skip
+    return (
+        f"stopped at step {s['step']} of {steps} (--stop-on-exploit): the learned return "
+        f"{s['learned_return']:.1f} passed the exploit bound {s['bound']:.1f}"
+    )
+
+
+def selected_step(result: dict[str, Any]) -> int:
+    """The step of a result's kept policy (``best_step`` in results written before ``selected_step``)."""
+    return int(result.get("selected_step", result.get("best_step", 0)))
