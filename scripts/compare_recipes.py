@@ -55,11 +55,13 @@ def tables(paths: list[str]) -> dict[str, Records]:
     return out
 
 
-def main(paths: list[str]) -> None:
+def markdown(paths: list[str]) -> str:
+    """The table, then one summary line per recipe (its mean, how many reach 0.5, how many were flagged,
+    how far the final policy is from the chosen one)."""
     ts = tables(paths)
     demos = sorted({k for t in ts.values() for k in t})
-    print("| demonstration | " + " | ".join(f"{name}: best / last (exploit?)" for name in ts) + " |")
-    print("|---|" + "---|" * len(ts))
+    lines = ["| demonstration | " + " | ".join(f"{name}: best / last (exploit?)" for name in ts) + " |",
+             "|---|" + "---|" * len(ts)]  # fmt: skip
     for data, traj in demos:
         cells = []
         for t in ts.values():
@@ -67,15 +69,21 @@ def main(paths: list[str]) -> None:
             cells.append(
                 "-" if r is None else f"{r['best']:.2f} / {r['last']:.2f}{' (yes)' if r['exploit'] else ''}"
             )
-        print(f"| {data} {traj} | " + " | ".join(cells) + " |")
-    print()
+        lines.append(f"| {data} {traj} | " + " | ".join(cells) + " |")
+    lines.append("")
     for name, t in ts.items():
         s = [r["best"] for r in t.values()]
         half = sum(x >= 0.5 for x in s)
         gap = max((abs(r["best"] - r["last"]) for r in t.values()), default=0.0)
         flagged = sum(bool(r["exploit"]) for r in t.values())
-        print(f"{name}: {len(s)} demonstrations, mean {sum(s) / max(len(s), 1):.2f}, {half} reach 0.5, "
-              f"{flagged} flagged, final policy within {gap:.2f} of the chosen one")  # fmt: skip
+        mean = sum(s) / max(len(s), 1)
+        lines.append(f"{name}: {len(s)} demonstrations, mean {mean:.2f}, {half} reach 0.5, {flagged} "
+                     f"flagged, final policy within {gap:.2f} of the chosen one")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main(paths: list[str]) -> None:
+    print(markdown(paths))
 
 
 if __name__ == "__main__":

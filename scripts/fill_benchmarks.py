@@ -1,8 +1,10 @@
 """Regenerate the tables of BENCHMARKS.md between their markers from the results JSON on disk:
 
-    python scripts/fill_benchmarks.py    # TABLE1_, TABLE2_, LADDER_, TABLE3_, REWARD_, FIG5_, the BW_ ones
+    python scripts/fill_benchmarks.py          # TABLE1_, TABLE2_, LADDER_, TABLE3_, REWARD_, FIG5_, BW_, ...
+    python scripts/fill_benchmarks.py --check  # exit 1 when a table is not what the files give
 
-Every figure in those tables comes from a result file; this keeps the markdown and the files in step.
+Every figure in those tables comes from a result file; this keeps the markdown and the files in step
+(tests/test_readme.py runs the check).
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import json
 import re
 import sys
 from pathlib import Path
+
+from compare_recipes import markdown as recipes_table
 
 from tpil.reproduce.markdown import format_imitation_table, format_markdown
 
@@ -68,10 +72,15 @@ def representation_tables() -> dict[str, str]:
     return fills
 
 
-def main() -> None:
+# the recipes of issue 40's table: issue 32's first rules, the default, and the default with --off-gate hold
+ISSUE40 = ("demos-reward=ordered", "demos-advance=furthest", "demos-advance=furthest,off_gate=hold")
+
+
+def main(argv: list[str]) -> int:
     path = ROOT / "BENCHMARKS.md"
     text = path.read_text()
     fills = {"REWARD_TABLE": reward_table(), "BW_REWARD_TABLE": reward_table("blockworld")}
+    fills["ISSUE40_TABLE"] = recipes_table([str(ROOT / "results" / d) for d in ISSUE40])
     fills |= representation_tables()
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
@@ -90,9 +99,15 @@ def main() -> None:
                 continue
             sys.exit(f"BENCHMARKS.md: marker {marker} not found")
         text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
+    if "--check" in argv:
+        if text != path.read_text():
+            print("BENCHMARKS.md's tables are stale: run python scripts/fill_benchmarks.py", file=sys.stderr)
+            return 1
+        return 0
     path.write_text(text)
     print("filled", ", ".join(fills))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(sys.argv[1:]))

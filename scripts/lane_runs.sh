@@ -22,7 +22,10 @@ for item in $runs; do
   mkdir -p "$main/results/$dir/$name" && cp "$rel" "$main/$rel"
   (cd "$main" && for _ in 1 2 3 4 5; do
      paths=("$rel")  # the README's results come from results/: rebuilt with the run when nobody is editing it
-     if git diff --quiet -- README.md && .venv/bin/python scripts/readme_results.py; then paths+=(README.md); fi
+     if git diff --quiet -- README.md BENCHMARKS.md && .venv/bin/python scripts/readme_results.py &&
+        .venv/bin/python scripts/fill_benchmarks.py >/dev/null; then
+       paths+=(README.md BENCHMARKS.md)
+     fi
      git add -f "${paths[@]}" && git commit -q -m "lane: $dir, $stem $traj, PPO seed $seed" -- "${paths[@]}" && break
      sleep 7
    done)

@@ -1,9 +1,10 @@
-"""The README's "Results at a glance", built from the JSON in results/ (never typed by hand):
+"""The "Results at a glance" of README.md and BENCHMARKS.md, built from the JSON in results/ (never typed
+by hand):
 
-    python scripts/readme_results.py          # rewrite the block between <!-- RESULTS --> markers
-    python scripts/readme_results.py --check  # exit 1 when the README's block is not what results/ gives
+    python scripts/readme_results.py          # rewrite the block between <!-- RESULTS --> markers in both
+    python scripts/readme_results.py --check  # exit 1 when a file's block is not what results/ gives
 
-tests/test_readme.py runs the check, so a result that changes without the README fails the tests.
+tests/test_readme.py runs the check, so a result that changes without the two files fails the tests.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SWEEP = "demos-advance=furthest"
 DATASETS = (("panda", "data/panda.h5"), ("panda-fig5", "data/panda-fig5.h5"),
             ("panda-heldout", "data/panda-heldout.h5, held out"))  # fmt: skip
-MARK = re.compile(r"(<!-- RESULTS -->\n).*?(\n<!-- /RESULTS -->)", re.S)
+MARK = re.compile(r"<!-- RESULTS -->\n.*?<!-- /RESULTS -->", re.S)
 
 
 def _read(name: str) -> Any:
@@ -59,35 +60,59 @@ def sweep() -> list[str]:
     return lines
 
 
-def table3() -> list[str]:
-    rows = {r["slug"]: r for r in _read("table3.json")["rows"]}
+def table3(name: str = "table3.json", env: str = "Panda") -> list[str]:
+    rows = {r["slug"]: r for r in _read(name)["rows"]}
     ours, tcn = rows["ours-tpv-progress-w64"], rows["tcn-multi-tpv-progress-w64"]
     paper = f"{rows['ours-tpv']['paper'][0]:.2f} / {rows['tcn-multi-tpv']['paper'][0]:.2f}"
+    std = f" +- {ours['success_std']:.2f}" if "success_std" in ours else ""
     return [
-        f"| Table III, Panda, third-person ({len(ours['success_per_seed'])} PPO seeds, the superseded "
-        f"`progress` reward) | {ours['success_mean']:.2f} +- {ours['success_std']:.2f} | "
-        f"{tcn['success_mean']:.2f} | {paper} | `results/table3.json` |"
+        f"| Table III, {env}, third-person ({len(ours['success_per_seed'])} PPO seeds, the superseded "
+        f"`progress` reward) | {ours['success_mean']:.2f}{std} | "
+        f"{tcn['success_mean']:.2f} | {paper} | `results/{name}` |"
     ]
+
+
+def fig5() -> list[str]:
+    points = _read("fig5.json")["points"]
+    counts = ", ".join(str(p["train_trajectories"]) for p in points)
+    successes = ", ".join(f"{p['success_mean']:.2f}" for p in points)
+    reward = _read("fig5.json")["reward"]
+    return [f"| Fig. 5, Panda: success at {counts} training trajectories (the `{reward}` reward of its "
+            f"time, superseded) | {successes} | - | 0.33 at 8 | `results/fig5.json` |"]  # fmt: skip
+
+
+def demo_spread() -> list[str]:
+    runs = sorted((ROOT / "results" / "demo-spread").glob("seed-*/imitate.json"))
+    xs = [float(json.loads(f.read_text())["success_rate"]) for f in runs]
+    if not xs:
+        return []
+    return [f"| `tpil demo`'s PPO step over {len(xs)} PPO seed(s): success, lowest to highest | "
+            f"{min(xs):.2f} to {max(xs):.2f} | - | - | `results/demo-spread/` |"]  # fmt: skip
 
 
 def block() -> str:
     head = ["| result | ours 8-d v | multi-view TCN | paper (ours / TCN) | from |", "|---|---|---|---|---|"]
-    return "\n".join(head + table1() + sweep() + table3())
+    rows = table1() + sweep() + demo_spread() + table3() + table3("blockworld/table3.json", "block world")
+    return "\n".join(head + rows + fig5())
 
 
 def main(argv: list[str]) -> int:
-    path = ROOT / "README.md"
-    text = path.read_text()
-    if not MARK.search(text):
-        print("README.md: no <!-- RESULTS --> block", file=sys.stderr)
-        return 2
-    new = MARK.sub(lambda m: m.group(1) + block() + m.group(2), text)
-    if "--check" in argv:
+    table, stale = block(), []
+    for name in ("README.md", "BENCHMARKS.md"):
+        path = ROOT / name
+        text = path.read_text()
+        if not MARK.search(text):
+            print(f"{name}: no <!-- RESULTS --> block", file=sys.stderr)
+            return 2
+        new = MARK.sub(lambda m: f"<!-- RESULTS -->\n{table}\n<!-- /RESULTS -->", text)
         if new != text:
-            print("README.md's results are stale: run python scripts/readme_results.py", file=sys.stderr)
-            return 1
-        return 0
-    path.write_text(new)
+            stale.append(name)
+            if "--check" not in argv:
+                path.write_text(new)
+    if "--check" in argv and stale:
+        names = ", ".join(stale)
+        print(f"{names}: the results are stale: run python scripts/readme_results.py", file=sys.stderr)
+        return 1
     return 0
 
 

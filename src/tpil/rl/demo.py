@@ -20,7 +20,7 @@ from tpil.rl.rewards import Reward, build_reward, cosine, cosine_matrix, unit
 
 class Encoders:
     """The frozen encoders of a run, batched, eval mode, no_grad, in the channels-last memory format
-    (faster on oneDNN's CPU kernels, the same codes to 1e-5: BENCHMARKS.md, "Imitation speed")."""
+    (faster on oneDNN's CPU kernels, the same codes to 1e-5: docs/history.md, "Imitation speed")."""
 
     def __init__(self, run: str, device: str = "cpu") -> None:
         self.run = run

@@ -31,7 +31,7 @@ def exploit_bound(check: dict[str, Any] | None) -> float | None:
 def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[str, Any] | None:
     """Whether PPO's policy scored far above the expert on its own learned reward (``policy_return``: the
     best evaluation's learned return): past :func:`exploit_bound`. A policy that beats the demonstrator at
-    looking like the demonstration has most likely found frames the reward overpays (BENCHMARKS.md,
+    looking like the demonstration has most likely found frames the reward overpays (docs/history.md,
     "Imitation from any demonstration"): no oracle is needed to see it."""
     bound = exploit_bound(check)
     if check is None or bound is None:
