@@ -16,7 +16,12 @@ from pathlib import Path
 
 from compare_recipes import markdown as recipes_table
 
-from tpil.reproduce.markdown import format_imitation_table, format_markdown
+from tpil.reproduce.markdown import (
+    REWARD_CHECK_HEAD,
+    format_imitation_table,
+    format_markdown,
+    reward_check_rows,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,22 +30,21 @@ REPS = {"ours": "ours 8-d v", "tcn-multi": "multi-view TCN", "tcn-single": "sing
 
 
 def reward_table(env_prefix: str = "panda") -> str:
-    head = "| representation | demo | reward | expert | 30% random | 60% random | random | ordered |"
-    lines = [head + " AUC (success) | Spearman (env return) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    """REWARD_TABLE / BW_REWARD_TABLE: every reward check of results/reward-check/ENV-REP-DEMO, one row per
+    reward (:func:`tpil.reproduce.markdown.reward_check_rows`)."""
+    head = ["representation", "demo", *REWARD_CHECK_HEAD]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     found = []
     for f in (ROOT / "results" / "reward-check").glob("*/reward_check.json"):
         env, _, rest = f.parent.name.partition("-")
-        if env != env_prefix:
-            continue
         rep, _, demo = rest.rpartition("-")
+        if env != env_prefix or rep not in REPS:
+            continue
         found.append(
             (list(REPS).index(rep), demo != "tpv", REPS[rep], demo.upper(), json.loads(f.read_text()))
         )
     for *_, rep, demo, s in sorted(found, key=lambda x: (x[0], x[1])):
-        for kind, r in s["rewards"].items():
-            means = " | ".join(f"{b['learned_return_mean']:.1f}" for b in r["behaviours"].values())
-            lines.append(f"| {rep} | {demo} | {kind} | {means} | {'yes' if r['ordered'] else 'NO'} | "
-                         f"{r['auc_success']:.3f} | {r['spearman_env_return']:.3f} |")  # fmt: skip
+        lines += ["| " + " | ".join([rep, demo, *cells]) + " |" for cells in reward_check_rows(s)]
     return "\n".join(lines)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.outputs import Claim, disk_error
+from tpil.reproduce.markdown import REWARD_CHECK_HEAD, reward_check_rows
 from tpil.viz.common import pyplot
 
 
@@ -148,13 +149,9 @@ def demos_section(t: dict[str, Any]) -> str:
 
 
 def reward_check_section(checks: dict[str, dict[str, Any]]) -> str:
-    rows = []
-    for name, c in sorted(checks.items()):
-        for kind, r in c.get("rewards", {}).items():
-            rows.append([name, kind, r.get("ordered", "-"), f"{r.get('auc_success', float('nan')):.3f}",
-                         f"{r.get('spearman_env_return', float('nan')):.3f}"])  # fmt: skip
-    return "<h2>Reward check (no PPO)</h2>" + _table(
-        ["run", "reward", "expert > noisy > random", "AUC (success)", "Spearman (env return)"], rows
+    rows = [[name, *cells] for name, c in sorted(checks.items()) for cells in reward_check_rows(c)]
+    return "<h2>Reward check (no PPO): learned return of each behaviour</h2>" + _table(
+        ["run", *REWARD_CHECK_HEAD], rows
     )
 
 

@@ -6,6 +6,22 @@ from typing import Any
 
 from tpil.rl.config import PRESETS
 
+# the reward check's table (BENCHMARKS.md's and the report's): one row per reward of a check
+CHECK_BEHAVIOURS = ("expert", "expert, 30% random actions", "expert, 60% random actions", "random")
+REWARD_CHECK_HEAD = ("reward", "expert", "30% random", "60% random", "random", "ordered",
+                     "AUC (success)", "Spearman (env return)")  # fmt: skip
+
+
+def reward_check_rows(summary: dict[str, Any]) -> list[list[str]]:
+    """The cells of :data:`REWARD_CHECK_HEAD` for every reward of a ``reward_check.json``: the learned
+    return of the four behaviours, whether their order holds, the AUC and the Spearman correlation."""
+    rows = []
+    for kind, r in summary["rewards"].items():
+        means = [f"{r['behaviours'][b]['learned_return_mean']:.1f}" for b in CHECK_BEHAVIOURS]
+        rows.append([kind, *means, "yes" if r["ordered"] else "NO", f"{r['auc_success']:.3f}",
+                     f"{r['spearman_env_return']:.3f}"])  # fmt: skip
+    return rows
+
 
 def format_markdown(summary: dict[str, Any]) -> str:
     n = len(summary["seeds"])
