@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/imitate.py
 	$(BIN)/python bench/stream.py
 	$(BIN)/python bench/render.py
+	$(BIN)/python bench/metaworld_step.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache .mypy_cache .ruff_cache
