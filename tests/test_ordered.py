@@ -414,3 +414,37 @@ def test_imitate_help_has_every_setting_in_one_group() -> None:
     assert titles[-len(ImitateConfig.HELP_GROUPS) :] == list(ImitateConfig.HELP_GROUPS)
     section = next(g for g in sub._action_groups if g.title.startswith("reward"))
     assert {a.dest for a in section._group_actions} >= {"reward", "advance", "off_gate", "tau", "xi_r"}
+
+
+def test_the_reward_check_before_ppo_gets_every_reward_setting(monkeypatch: pytest.MonkeyPatch) -> None:
+    """imitate's check is built from one reward spec (registry.REWARD_FIELDS), so no setting is dropped
+    on the way (the --xi-quantile of --gate per-frame was, once)."""
+    from dataclasses import fields
+
+    import tpil.rl.imitate as im
+    from tpil.rl.registry import REWARD_FIELDS, REWARD_SPECS
+
+    options = {o for s in REWARD_SPECS for o in s.options}
+    for cls in (ImitateConfig, RewardCheckConfig):
+        assert options | set(REWARD_FIELDS) <= {f.name for f in fields(cls)}, cls.__name__
+    seen: list[RewardCheckConfig] = []
+
+    def fake_check(rc: RewardCheckConfig, enc: object, demo: object) -> dict[str, object]:
+        seen.append(rc)
+        raise StopIteration
+
+    monkeypatch.setattr(im, "reward_check", fake_check)
+    cfg = ImitateConfig(run="r", reward="ordered", gate="per-frame", xi_quantile=0.35, window=5,
+                        advance="nearest", off_gate="hold")  # fmt: skip
+    with pytest.raises(StopIteration):
+        im.check_reward(cfg, None, {"name": "traj_0001"}, 0.61)  # type: ignore[arg-type]
+    rc = seen[0]
+    assert (rc.reward, rc.gate, rc.xi_quantile, rc.window, rc.advance, rc.off_gate, rc.xi_r) == (
+        "ordered",
+        "per-frame",
+        0.35,
+        5,
+        "nearest",
+        "hold",
+        0.61,
+    )

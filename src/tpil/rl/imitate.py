@@ -25,7 +25,7 @@ from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
-from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED
+from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED, reward_settings
 from tpil.rl.reward_check import reward_check, verdict
 from tpil.rl.rewards import Reward
 from tpil.rl.stops import Stops, gate_attempts, reward_exploit, selected_step, stopped_line
@@ -77,13 +77,12 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
     reward check's own episode seeds), printed in one line; None for the env reward or 0 episodes."""
     if cfg.reward not in LEARNED_REWARDS or not cfg.check_episodes:
         return None
+    spec: dict[str, Any] = reward_settings(cfg)
+    spec |= {"xi_r": xi_r, "xi_quantile": gate_attempts(cfg.xi_quantile)[0]}  # the attempt's own gate
     rc = RewardCheckConfig(
-        run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, reward=cfg.reward,
-        data=cfg.data, episodes=cfg.check_episodes, xi_r=xi_r, window=cfg.window, gate=cfg.gate,
-        xi_quantile=float(cfg.xi_quantile) if cfg.xi_quantile != "auto" else gate_attempts("auto")[0],
-        advance=cfg.advance, off_gate=cfg.off_gate, tau=cfg.tau,
-        episode_length=cfg.episode_length, terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma,
-        device=cfg.device,
+        run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, data=cfg.data,
+        episodes=cfg.check_episodes, episode_length=cfg.episode_length,
+        terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma, device=cfg.device, **spec,
     )  # fmt: skip
     s = reward_check(rc, enc, demo)
     ok, line = verdict(s, cfg.reward)

@@ -126,6 +126,16 @@ def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, o
     object.__setattr__(cfg, "tau", tau)
 
 
+# the reward's settings, the same fields in every config that builds a reward (ImitateConfig,
+# RewardCheckConfig): copied between them as one spec (:func:`reward_settings`), never field by field
+REWARD_FIELDS = ("reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau")
+
+
+def reward_settings(cfg: Any) -> dict[str, Any]:
+    """The reward's spec of a config (:data:`REWARD_FIELDS`), to build another config's from."""
+    return {name: getattr(cfg, name) for name in REWARD_FIELDS}
+
+
 def reward_options(cfg: Any) -> dict[str, Any]:
     """The keyword arguments of :func:`tpil.rl.rewards.make_reward` a resolved config gives (the window,
     the ordered reward's rules, orca's temperature), for every place that builds a reward from one."""
