@@ -37,6 +37,7 @@ from tpil.reproduce.rows import (
 )
 from tpil.rl.config import ImitateConfig
 from tpil.rl.imitate import imitate
+from tpil.rl.registry import ORDERED_RULES
 from tpil.rl.stops import selected_step
 from tpil.train import TrainConfig, train
 
@@ -206,10 +207,7 @@ def rules_of(config: dict[str, Any]) -> dict[str, Any]:
     ``advance`` and ``off_gate`` (a run made before they existed had the first rules: nearest, penalty),
     orca's ``tau``; nothing for the other rewards."""
     if config.get("reward") == "ordered":
-        return {
-            "advance": config.get("advance") or "nearest",
-            "off_gate": config.get("off_gate") or "penalty",
-        }
+        return {name: config.get(name) or first for name, first in ORDERED_RULES.items()}
     if config.get("reward") == "orca":
         return {"tau": config.get("tau")}
     return {}
