@@ -15,6 +15,15 @@ from pathlib import Path
 from typing import Any
 
 Records = dict[tuple[str, str], dict[str, Any]]
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def flags_today() -> dict[str, dict[str, Any]]:
+    """Each recorded run's exploit flag under today's rule (scripts/exploit_flags.py), by run folder."""
+    f = ROOT / "results" / "exploit_flags.json"
+    if not f.exists():
+        return {}
+    return {r["run"]: {"suspected": r["flag_now"]} for r in json.loads(f.read_text())["runs"]}
 
 
 def record(best: float, last: float, exploit: dict[str, Any] | None) -> dict[str, Any]:
@@ -33,12 +42,17 @@ def from_json(path: Path) -> Records:
 
 
 def from_folder(path: Path, seed: int) -> Records:
-    out = {}
+    """A folder's runs; a run recorded before today's exploit rule takes its flag from
+    results/exploit_flags.json."""
+    out, today = {}, flags_today()
     for f in sorted(path.glob(f"ours-tpv-*-s{seed}/imitate.json")):
         r = json.loads(f.read_text())
         data = Path(r["config"]["run"]).name.removeprefix("ours-").rsplit("-", 1)[0]
         last = r["selections"]["last"]["success_rate"]
-        out[(data, r["demo_traj"])] = record(r["success_rate"], last, r.get("reward_exploit"))
+        ex = r.get("reward_exploit") or {}
+        if ex.get("demonstration_return") is None:  # flagged by the rule of its time
+            ex = today.get(str(f.parent.resolve().relative_to(ROOT)), ex)
+        out[(data, r["demo_traj"])] = record(r["success_rate"], last, ex)
     return out
 
 

@@ -448,3 +448,32 @@ def test_the_reward_check_before_ppo_gets_every_reward_setting(monkeypatch: pyte
         "hold",
         0.61,
     )
+
+
+def test_the_demonstration_itself_is_scored_as_an_episode_that_ends_on_success() -> None:
+    """The reward check's ``demonstration_return``: the demonstration's own frames, reset frame first, paid
+    up to its first success and then the absorbing tail of its final frame (hand-computed)."""
+    from tpil.rl.reward_check import demonstration_return
+
+    r = make_reward("ordered", DEMO, xi_r=TIGHT)  # the agent's frames are the demonstration's: one a step
+    # frames 1..4 pay 1/10 - 1 .. 4/10 - 1 = -3.0; success at frame 4 ends the episode, and its frame
+    # repeated until the horizon 6 keeps the pointer at 4: 0.5 * -0.6 + 0.25 * -0.6 = -0.45
+    assert demonstration_return(r, DEMO, 4, 6, 0.5, terminate_on_success=True) == pytest.approx(-3.45)
+    # episodes that do not end on success: its first 6 steps, -0.9 .. -0.4
+    assert demonstration_return(r, DEMO, 4, 6, 0.5, terminate_on_success=False) == pytest.approx(-3.9)
+    assert demonstration_return(r, DEMO, None, 6, 0.5, terminate_on_success=True) == pytest.approx(-3.9)
+
+
+def test_the_exploit_bound_starts_from_what_doing_the_task_earns() -> None:
+    from tpil.rl.stops import exploit_bound, reward_exploit
+
+    check = {"learned_return": {"expert": -20.0, "random": -40.0}}
+    assert exploit_bound(check) == pytest.approx(-10.0)  # a check without the demonstration: expert + 0.5 gap
+    # the demonstration itself earns more than the check's experts: -12 + 0.3 * 20
+    check["learned_return"]["demonstration"] = -12.0
+    assert exploit_bound(check) == pytest.approx(-6.0)
+    assert not reward_exploit(check, -9.3)["suspected"]  # type: ignore[index]
+    assert reward_exploit(check, -4.1)["suspected"]  # type: ignore[index]
+    # a demonstration that earns less than the experts: the experts' return is the reference
+    check["learned_return"]["demonstration"] = -27.5
+    assert exploit_bound(check) == pytest.approx(-14.0)

@@ -128,7 +128,7 @@ def test_imitate_smoke(tiny_dataset: Path, tmp_path: Path, demo: str) -> None:
         four = ["expert", "expert, 30% random actions", "expert, 60% random actions", "random"]
         off = {"off path: hand 4 cm beside the expert's", "off path: expert stops halfway",
                "off path: empty gripper at the lift point"}  # fmt: skip
-        assert check["episodes"] == 2 and set(check["learned_return"]) == set(four) | off
+        assert check["episodes"] == 2 and set(check["learned_return"]) == set(four) | off | {"demonstration"}
         means = [check["learned_return"][k] for k in four]
         assert check["exploitable"] == any(check["learned_return"][k] > means[1] for k in off)
         assert check["ordered"] == all(a > b for a, b in zip(means, means[1:], strict=False))

@@ -78,9 +78,10 @@ class ImitateConfig:
         ``auto``: start at 0.2 and, when an evaluation's learned return passes the exploit bound (see
         ``--stop-on-exploit``), start again at the next stricter gate of 0.5 and 0.8 (the last runs its
         whole budget). Every attempt is recorded in ``imitate.json``; no oracle is used.
-    :param stop_on_exploit: stop at the first evaluation whose learned return passes the exploit bound (the
-        expert's return in the reward check plus half its gap to random's: the agent beats the
-        demonstrator at looking like the demonstration), keep what was evaluated, and say so.
+    :param stop_on_exploit: stop at the first evaluation whose learned return passes the exploit bound (what
+        doing the task earns, the better of the reward check's expert and the demonstration's own frames,
+        plus 0.3 of the expert-to-random gap: the agent beats the demonstrator at looking like the
+        demonstration), keep what was evaluated, and say so.
     :param stop_on_plateau: K > 0: stop once K evaluations in a row have not raised the learned return by
         more than 2% of the reward check's expert-to-random gap; 0 (default, and in ``--preset paper``):
         never. Off by default because on the ordered sweep no K saved more than 0.4 of one run of ten

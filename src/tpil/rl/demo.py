@@ -84,7 +84,18 @@ def load_demo(
             demo_h = enc.fpv(frames)
         others = [np.asarray(ds[n].fpv) for n in test if n != name] or [np.asarray(traj.fpv)]
         env_id = ds.env_id
-    return {"name": name, "h": demo_h, "frames": frames, "held_out_fpv": others, "env_id": env_id}
+        fpv, success_frame = np.asarray(traj.fpv), first_success(traj)
+    return {"name": name, "h": demo_h, "frames": frames, "held_out_fpv": others, "env_id": env_id,
+            "fpv": fpv, "success_frame": success_frame}  # fmt: skip
+
+
+def first_success(traj: Any) -> int | None:
+    """The index of a trajectory's first frame whose state is a success (None where it records none)."""
+    try:
+        hit = np.flatnonzero(np.asarray(traj.state("is_success"), dtype=bool))
+    except TpilError:  # a trajectory without the per-frame success (imported recordings)
+        return None
+    return int(hit[0]) if len(hit) else None
 
 
 def _tpv_demo(enc: Encoders, traj: Any, view: str, data: str) -> tuple[np.ndarray, np.ndarray]:

@@ -92,7 +92,9 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
             "gap_expert_30": r["gap_expert_30"], "expert_path_spearman": r["expert_path_spearman"],
             "spearman_env_return": r["spearman_env_return"], "exploitable": r.get("exploitable"),
             "exploited_by": r.get("exploited_by", []),
-            "learned_return": {k: b["learned_return_mean"] for k, b in r["behaviours"].items()}}  # fmt: skip
+            "learned_return": {k: b["learned_return_mean"] for k, b in r["behaviours"].items()}
+                              | ({"demonstration": r["demonstration_return"]}
+                                 if "demonstration_return" in r else {})}  # fmt: skip
 
 
 def imitate(
@@ -178,6 +180,7 @@ def run_imitate(cfg: ImitateConfig) -> None:
           f"{result['env_steps_per_s']:.0f} env steps/s")  # fmt: skip
     ex = result.get("reward_exploit")
     if ex and ex["suspected"]:
-        print(f"warning: PPO's learned return reached {ex['policy_return']:.1f}, far above the expert's "
-              f"{ex['expert_return']:.1f}: it likely exploits the reward rather than doing the task; try "
-              "--xi-quantile auto (a stricter gate each time), or another demonstration")  # fmt: skip
+        print(f"warning: PPO's learned return reached {ex['policy_return']:.1f}, past the exploit bound "
+              f"{ex['bound']:.1f} (far above what the expert and the demonstration itself earn): it likely "
+              "exploits the reward rather than doing the task; try --xi-quantile auto (a stricter gate each "
+              "time), or another demonstration")  # fmt: skip

@@ -124,7 +124,31 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
         env.close()
     summary = summarise(cfg, episodes, traces, xi_r, demo["name"], env_id)
     summary["probe_r2_relative_target"] = linear_probe_r2(*probe)
+    if demo.get("fpv") is not None:  # what the demonstration itself earns, seen from the agent's camera
+        h, gamma = enc.fpv(demo["fpv"]), env_gamma(env_id, cfg.gamma)
+        for k, reward in rewards.items():
+            summary["rewards"][k]["demonstration_return"] = demonstration_return(
+                reward, h, demo.get("success_frame"), T, gamma, cfg.terminate_on_success
+            )
     return summary
+
+
+def demonstration_return(reward: Reward, h: np.ndarray, success_frame: int | None, horizon: int, gamma: float,
+                         terminate_on_success: bool) -> float:  # fmt: skip
+    """The learned return of the demonstration's own first-person frames (codes ``h`` (T + 1, D), reset
+    frame first), scored as an episode of the agent would be: up to its first success (``success_frame``)
+    and then, where success ends an episode, its absorbing tail until ``horizon``; its whole length
+    (at most ``horizon`` steps) otherwise. What doing exactly this demonstration earns."""
+    end = min(len(h) - 1, horizon)
+    ends_early = terminate_on_success and success_frame is not None and 1 <= success_frame <= end
+    if ends_early:
+        assert success_frame is not None
+        end = success_frame
+    rewards, states = reward.state_path(h[: end + 1])
+    total = float(rewards.sum())
+    if ends_early:
+        total += reward.absorbing(h[end], states[-1], float(rewards[-1]), end, horizon, gamma)
+    return total
 
 
 Scored = tuple[list[dict[str, Any]], dict[str, Any], tuple[np.ndarray, ...]]
@@ -238,6 +262,8 @@ def format_reward_check(s: dict[str, Any]) -> str:
         for name, b in r["behaviours"].items():
             ret = f"{b['learned_return_mean']:.2f} +- {b['learned_return_std']:.2f}"
             lines.append(f"  {name:<28}{ret:>18}{b['success_rate']:>9.2f}{b['env_return_mean']:>12.1f}")
+        if "demonstration_return" in r:  # one episode: the demonstration's own first-person frames
+            lines.append(f"  {'the demonstration itself':<28}{r['demonstration_return']:>18.2f}")
         order = "yes" if r["ordered"] else "NO"
         lines.append(
             f"  expert > 30% > 60% > random: {order}   AUC(success) {r['auc_success']:.3f}   "
@@ -260,6 +286,8 @@ def verdict(s: dict[str, Any], kind: str) -> tuple[bool, str]:
     returns = " > ".join(f"{m:.1f}" for m in means) if r["ordered"] else " / ".join(f"{m:.1f}" for m in means)
     line = (f"reward check ({kind}, {s['config']['episodes']} episodes each): expert / 30% / 60% / random "
             f"{returns}, AUC {r['auc_success']:.3f}, expert - 30% {r['gap_expert_30']:.1f}")  # fmt: skip
+    if "demonstration_return" in r:
+        line += f", the demonstration itself {r['demonstration_return']:.1f}"
     if r.get("exploitable"):
         line += f"; exploitable: {', '.join(r['exploited_by'])} outscore the 30% noisy expert"
     if not r["ordered"]:

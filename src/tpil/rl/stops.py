@@ -17,27 +17,40 @@ from typing import Any
 from tpil.rl.registry import AUTO_GATE
 
 PLATEAU_SHARE = 0.02  # of the expert-to-random gap: the ordered sweep's runs gain 0.1-0.5 an evaluation
+# how far above what doing the demonstration earns a policy's learned return may go, in shares of the reward
+# check's expert-to-random gap: on the two tuning datasets the policies that did the task stayed within
+# 0.24 of it and the exploits of the progress sweep went 0.38-0.86 past it (BENCHMARKS.md, "The exploit flag")
+EXPLOIT_MARGIN = 0.3
+EXPLOIT_MARGIN_EXPERT = 0.5  # a check without the demonstration's own return: half the gap past the expert
 
 
 def exploit_bound(check: dict[str, Any] | None) -> float | None:
-    """The learned return past which a policy is suspected of exploiting the reward: the expert's return
-    in the reward check plus half its gap to the random policy's (None without a check)."""
+    """The learned return past which a policy is suspected of exploiting the reward: what doing the task
+    earns (the better of the reward check's expert and the demonstration's own first-person frames,
+    ``learned_return["demonstration"]``) plus :data:`EXPLOIT_MARGIN` of the expert-to-random gap. A check
+    recorded before the demonstration's return was (no ``demonstration``): the expert's return plus
+    :data:`EXPLOIT_MARGIN_EXPERT` of the gap. None without a check."""
     if check is None:
         return None
-    expert, random = check["learned_return"]["expert"], check["learned_return"]["random"]
-    return float(expert + 0.5 * abs(expert - random))
+    lr = check["learned_return"]
+    expert, random, demo = float(lr["expert"]), float(lr["random"]), lr.get("demonstration")
+    gap = abs(expert - random)
+    if demo is None:
+        return expert + EXPLOIT_MARGIN_EXPERT * gap
+    return max(expert, float(demo)) + EXPLOIT_MARGIN * gap
 
 
 def reward_exploit(check: dict[str, Any] | None, policy_return: float) -> dict[str, Any] | None:
-    """Whether PPO's policy scored far above the expert on its own learned reward (``policy_return``: the
-    best evaluation's learned return): past :func:`exploit_bound`. A policy that beats the demonstrator at
-    looking like the demonstration has most likely found frames the reward overpays (docs/history.md,
-    "Imitation from any demonstration"): no oracle is needed to see it."""
+    """Whether PPO's policy scored far above what doing the task earns on its own learned reward
+    (``policy_return``: the best evaluation's learned return): past :func:`exploit_bound`. A policy that
+    beats the demonstration itself at looking like the demonstration has most likely found frames the
+    reward overpays (docs/history.md, "Imitation from any demonstration"): no oracle is needed to see it."""
     bound = exploit_bound(check)
     if check is None or bound is None:
         return None
-    expert = check["learned_return"]["expert"]
-    return {"policy_return": policy_return, "expert_return": expert, "bound": bound,
+    lr = check["learned_return"]
+    return {"policy_return": policy_return, "expert_return": lr["expert"],
+            "demonstration_return": lr.get("demonstration"), "bound": bound,
             "suspected": bool(policy_return > bound)}  # fmt: skip
 
 
