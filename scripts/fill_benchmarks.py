@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from compare_recipes import markdown as recipes_table
+from exploit_flags import table as exploit_table
 
 from tpil.reproduce.markdown import (
     REWARD_CHECK_HEAD,
@@ -85,6 +86,9 @@ def main(argv: list[str]) -> int:
     text = path.read_text()
     fills = {"REWARD_TABLE": reward_table(), "BW_REWARD_TABLE": reward_table("blockworld")}
     fills["ISSUE40_TABLE"] = recipes_table([str(ROOT / "results" / d) for d in ISSUE40])
+    flags = ROOT / "results" / "exploit_flags.json"
+    if flags.exists():
+        fills["EXPLOIT_TABLE"] = exploit_table(json.loads(flags.read_text())["runs"])
     fills |= representation_tables()
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
