@@ -23,6 +23,8 @@ from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.outputs import Claim, disk_error
 from tpil.reproduce.markdown import REWARD_CHECK_HEAD, reward_check_rows
+from tpil.rl.config import PRESETS
+from tpil.rl.registry import ORDERED_RULES
 from tpil.viz.common import pyplot
 
 
@@ -122,6 +124,13 @@ def demo_section(headline: list[list[str]]) -> str:
     return "<h2>Demo: headline numbers</h2>" + _table(["", ""], headline)
 
 
+def is_default_recipe(recipe: dict[str, Any] | None) -> bool:
+    """Whether a demos table's recipe is today's default (``--preset default``, the ordered reward's rules
+    filled in)."""
+    default = {**ORDERED_RULES, **PRESETS["default"]}
+    return recipe is not None and all(recipe.get(k) == v for k, v in default.items())
+
+
 def demos_section(t: dict[str, Any]) -> str:
     """Imitation from many demonstrations: per row its spread over demonstrations, then each one."""
     rows = []
@@ -141,9 +150,8 @@ def demos_section(t: dict[str, Any]) -> str:
     extra = [f"{k}={v}" for k, v in sorted(recipe.items())]
     if extra:
         cmd += "".join(f" --imitate-set {x}" for x in extra)
-    title = (
-        f"Imitation from many demonstrations (one PPO seed each; {html.escape(tag or 'the default recipe')})"
-    )
+    which = "today's default recipe" if is_default_recipe(recipe) else "not today's default"
+    title = f"Imitation from many demonstrations (one PPO seed each; {html.escape(tag or '-')}: {which})"
     return (f"<h2>{title}</h2>"
             + _table(head, rows) + f"<p class=note>Command: <code>{html.escape(cmd)}</code></p>")  # fmt: skip
 
@@ -202,6 +210,14 @@ def machine_section() -> str:
     return "<h2>Machine and versions</h2>" + _table(["", ""], machine + versions)
 
 
+def own_traces(res: Path) -> list[Path]:
+    """The reward traces of each representation's own check (``reward-check/ENV-REP-DEMO``); a sweep's
+    checks, one demonstration each, are rows of the reward check's table, not a page of plots."""
+    sweeps = ("demos", "fig5", "ordered")
+    return [p for p in sorted(res.glob("reward-check/*/reward_trace.png"))
+            if "traj_" not in p.parent.name and not p.parent.name.startswith(sweeps)]  # fmt: skip
+
+
 def build_report(cfg: ReportConfig) -> dict[str, Any]:
     """Write the report; returns what it holds (sections, images)."""
     res = Path(cfg.results)
@@ -213,12 +229,8 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         p.parent.name: json.loads(p.read_text()) for p in sorted(res.glob("reward-check/*/reward_check.json"))
     }
     figures = sorted(res.glob("figures/**/*.png"))
-    if (
-        not tables
-        and fig5 is None
-        and not figures
-        and not (res / "demo.json").exists()
-        and not list(res.glob("demos*.json"))
+    if not (
+        tables or fig5 is not None or figures or (res / "demo.json").exists() or list(res.glob("demos*.json"))
     ):
         raise TpilError(
             f"{res}: holds no table*.json, fig5.json or figures/*.png; make them with `tpil reproduce --all "
@@ -245,8 +257,9 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
         if name in tables:
             parts.append(imitation_section(tables[name]))
             sections.append(name)
-    for f in sorted(res.glob("demos*.json")):  # the default recipe's table and every --imitate-set one
-        parts.append(demos_section(json.loads(f.read_text())))
+    demos = {f: json.loads(f.read_text()) for f in sorted(res.glob("demos*.json"))}  # every recipe's table
+    for f, t in sorted(demos.items(), key=lambda kv: not is_default_recipe(kv[1].get("recipe"))):
+        parts.append(demos_section(t))  # today's default recipe first
         sections.append(f.stem)
     if fig5 is not None:
         png = (res / "fig5.png").read_bytes() if (res / "fig5.png").exists() else None
@@ -255,7 +268,7 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
     if checks:
         parts.append(reward_check_section(checks))
         sections.append("reward-check")
-    for p in figures + sorted(res.glob("reward-check/*/reward_trace.png")):
+    for p in figures + own_traces(res):
         parts.append(f"<h3>{html.escape(str(p.relative_to(res)))}</h3>" + _img(p.read_bytes(), p.stem))
     parts.append(machine_section())
     page = (f"<!doctype html><html><head><meta charset=utf-8><title>tpil report</title><style>{CSS}</style>"
