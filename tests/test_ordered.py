@@ -399,19 +399,23 @@ def test_every_reward_is_in_the_help_and_the_docs_table_from_one_registry() -> N
     assert {s.name for s in REWARD_SPECS} <= table, {s.name for s in REWARD_SPECS} - table
 
 
-def test_imitate_help_has_every_setting_in_one_group() -> None:
-    """tpil imitate --help shows its settings in sections (demonstration, reward, policy, environment,
-    learner, evaluation and stopping, run): every field but the positional run is in exactly one."""
+@pytest.mark.parametrize(
+    ("command", "cls"), [("imitate", ImitateConfig), ("reward-check", RewardCheckConfig)]
+)
+def test_help_has_every_setting_in_one_group(command: str, cls: type) -> None:
+    """tpil imitate --help and tpil reward-check --help show their settings in sections (demonstration,
+    reward, ..., run): every field but the positional run is in exactly one, and the reward's are together."""
     import dataclasses
 
     from tpil.cli import build_parser
 
-    grouped = [n for names in ImitateConfig.HELP_GROUPS.values() for n in names]
-    assert sorted(grouped) == sorted(f.name for f in dataclasses.fields(ImitateConfig) if f.name != "run")
-    parser = build_parser("imitate")
-    sub = next(a for a in parser._actions if a.choices and "imitate" in a.choices).choices["imitate"]
+    groups = cls.HELP_GROUPS  # type: ignore[attr-defined]
+    grouped = [n for names in groups.values() for n in names]
+    assert sorted(grouped) == sorted(f.name for f in dataclasses.fields(cls) if f.name != "run")
+    parser = build_parser(command)
+    sub = next(a for a in parser._actions if a.choices and command in a.choices).choices[command]
     titles = [g.title for g in sub._action_groups]
-    assert titles[-len(ImitateConfig.HELP_GROUPS) :] == list(ImitateConfig.HELP_GROUPS)
+    assert titles[-len(groups) :] == list(groups)
     section = next(g for g in sub._action_groups if g.title.startswith("reward"))
     assert {a.dest for a in section._group_actions} >= {"reward", "advance", "off_gate", "tau", "xi_r"}
 

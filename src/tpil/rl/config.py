@@ -325,11 +325,20 @@ class RewardCheckConfig:
     :param overwrite: replace an output written by tpil (never an input).
     """
 
+    HELP_GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {
+        "demonstration": ("demo", "demo_traj", "demo_view", "data"),
+        "reward (the same settings as tpil imitate's)": (
+            "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
+        ),
+        "episodes": ("episodes", "seed", "episode_length", "terminate_on_success", "gamma"),
+        "run": ("out", "device", "overwrite"),
+    }  # fmt: skip
+
     run: str
     demo: str = "tpv"
     demo_traj: str | None = None
     demo_view: str = "0"
-    reward: str = field(default="all", metadata={"help": reward_help("all", learned_only=True)})
+    reward: str = field(default="all", metadata={"help": reward_help(None, True) + " Or all of them"})
     data: str | None = None
     episodes: int = 10
     seed: int = 10_000

@@ -77,10 +77,11 @@ EPISODIC = tuple(s.name for s in REWARD_SPECS if s.episodic)
 THRESHOLDED = tuple(s.name for s in REWARD_SPECS if s.gated)
 
 
-def reward_help(default: str, learned_only: bool = False) -> str:
-    """``--reward``'s help, from :data:`REWARD_SPECS`: every reward with its line."""
+def reward_help(default: str | None, learned_only: bool = False) -> str:
+    """``--reward``'s help, from :data:`REWARD_SPECS`: every reward with its line (and ``default`` in
+    words, where the flag's own default does not say it)."""
     specs = [s for s in REWARD_SPECS if not (learned_only and s.name == "env")]
-    return "; ".join(f"{s.name}: {s.summary}" for s in specs) + f". Default: {default}"
+    return "; ".join(f"{s.name}: {s.summary}" for s in specs) + (f". Default: {default}" if default else ".")
 
 
 ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation.md, "The ordered reward")
