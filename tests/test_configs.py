@@ -40,7 +40,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
         {"run": "r"},
         {"steps": 0, "demo_view": -1, "xi_r": 1.5, "xi_quantile": 2.0, "policy_width": -1,
          "log_std_init": NAN, "n_envs": 0, "eval_every": 0, "eval_episodes": 0, "final_episodes": 0,
-         "seed": -1, "threads": -1,
+         "seed": -1, "threads": -1, "frame_stack": 0,
          "n_steps": 0, "batch_size": 0, "n_epochs": 0, "learning_rate": 0.0, "gamma": 1.5, "ent_coef": -1.0,
          "episode_length": 0, "check_episodes": 1, "learning_starts": -1, "gradient_steps": 0, "window": 0,
          "stop_on_plateau": -1, "tau": 0.0},

@@ -637,3 +637,30 @@ def test_a_setting_that_changes_nothing_is_refused(kwargs: dict[str, object], me
         ImitateConfig(run="r", reward="progress", xi_r=0.5)
     else:
         ImitateConfig(run="r", algo="sac", **kwargs)  # type: ignore[arg-type]
+
+
+def test_frame_stack_shows_the_policy_its_last_observations(tiny_dataset: Path, tmp_path: Path) -> None:
+    """--frame-stack 3: the policy's input is the last 3 observations side by side (h and the ordered
+    reward's pointer fraction, 17 numbers each), in training, in the saved policy and in a replay."""
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.imitate import imitate
+    from tpil.rl.replay import replay_episode
+    from tpil.train import TrainConfig, train
+
+    run = tmp_path / "rep"
+    small = {"steps": 2, "k": 4, "xi": 2, "groups": 2, "h_groups": 2, "h_views": 2, "width": 4}
+    train(TrainConfig(data=str(tiny_dataset), out=str(run), **small), progress=False)  # type: ignore[arg-type]
+    cfg = ImitateConfig(run=str(run), steps=128, n_envs=2, vec="dummy", eval_every=128, eval_episodes=2,
+                        final_episodes=2, n_steps=64, batch_size=64, check_episodes=0, frame_stack=3,
+                        out=str(tmp_path / "im"))  # fmt: skip
+    imitate(cfg, progress=False)
+    from safetensors.numpy import load_file
+
+    policy = load_file(str(tmp_path / "im" / "policy.safetensors"))
+    assert policy["obs_rms.mean"].shape == (3 * 17,)
+    rc = json.loads((tmp_path / "im" / "reward_config.json").read_text())
+    assert rc["policy"]["obs_dim"] == 51
+    ep = replay_episode(tmp_path / "im")
+    assert 1 <= len(ep["learned"]) <= 40 and ep["reward"] == "ordered"
+    with pytest.raises(TpilError, match=r"--frame-stack must be in \[1, 16\]"):
+        ImitateConfig(run="r", frame_stack=17)

@@ -46,6 +46,7 @@ def _check_gamma(gamma: float | None) -> None:
         raise TpilError(f"--gamma is out of range: {gamma} (a discount in (0, 1])")
 
 
+MAX_FRAME_STACK = 16  # --frame-stack: the most observations side by side
 # the settings only one learner reads: refused with the other (--algo)
 LEARNER_ONLY = {"ppo": ("n_steps", "n_epochs", "ent_coef"), "sac": ("learning_starts", "gradient_steps")}
 
@@ -98,6 +99,9 @@ class ImitateConfig:
     :param tau: the ``orca`` reward's temperature: ``p = exp(-(1 - cos) / tau)`` (default 1, ORCA's).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
         default: the preset's.
+    :param frame_stack: K > 1: the policy sees its last K observations side by side (SB3's
+        ``VecFrameStack``; zeros before an episode's first frame), a memory for tasks whose target leaves
+        the first-person frame (the block world's pillar); 1 (default, the paper's): the current one.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
     :param log_std_init: initial log standard deviation of the Gaussian policy (continuous actions).
     :param terminate_on_success: end an episode when the task is solved (privileged, the same for every
@@ -143,7 +147,7 @@ class ImitateConfig:
         "reward (--preset sets the reward and the policy's width)": (
             "preset", "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
         ),
-        "policy and observation": ("obs", "policy_width", "normalize", "log_std_init"),
+        "policy and observation": ("obs", "frame_stack", "policy_width", "normalize", "log_std_init"),
         "environment": ("terminate_on_success", "auto_grasp", "episode_length", "n_envs", "vec", "encode"),
         "learner": ("algo", "steps", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma",
                     "ent_coef", "learning_starts", "gradient_steps", "seed"),
@@ -172,6 +176,7 @@ class ImitateConfig:
     off_gate: str | None = None
     tau: float | None = None
     policy_width: int | None = None
+    frame_stack: int = 1
     normalize: bool = True
     log_std_init: float = -1.0
     terminate_on_success: bool = True
@@ -235,6 +240,9 @@ class ImitateConfig:
             raise TpilError(f"--obs must be one of {', '.join(OBSERVATIONS)}, got {self.obs!r}")
         if self.obs == "state" and self.reward != "env":
             raise TpilError("--obs state has no images to score: use it with --reward env (the ceiling)")
+        if not 1 <= self.frame_stack <= MAX_FRAME_STACK:
+            raise TpilError(f"--frame-stack must be in [1, {MAX_FRAME_STACK}] (observations the policy "
+                            f"sees), got {self.frame_stack}")  # fmt: skip
         if self.policy_width is None or self.policy_width < 0:
             raise TpilError(f"--policy-width must be 0 (the input's width) or more, got {self.policy_width}")
         if not math.isfinite(self.log_std_init):

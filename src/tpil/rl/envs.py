@@ -11,7 +11,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecFrameStack, VecNormalize
 
 from tpil.envs import adapter_of, default_max_steps, register
 from tpil.errors import TpilError
@@ -229,6 +229,8 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
             venv = EmbeddingReward(
                 venv, encoder, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
             )
+        if cfg.frame_stack > 1:  # the last K observations side by side (terminal ones stacked too)
+            venv = VecFrameStack(venv, n_stack=cfg.frame_stack)
         if cfg.normalize:
             # SAC's Q-targets need a reward whose scale does not drift: only PPO's is normalised
             # nor an episodic reward's, relabelled after the rollout in its own scale (tpil.rl.learn)

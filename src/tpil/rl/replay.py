@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from safetensors.numpy import load_file
+from stable_baselines3.common.vec_env import VecFrameStack
 
 from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
@@ -31,7 +32,9 @@ def replay_episode(out: str | Path, seed: int = 30_000) -> dict[str, Any]:
     kw = env_kwargs(rc["env_id"], cfg)
     T = int(rc["episode_length"])
     base = make_vec_env(rc["env_id"], enc.size, T, 1, seed, "dummy", kw)
-    venv = EmbeddingReward(base, enc.fpv, pol.reward, demo_h, proprio=cfg.obs == "h+proprio")
+    venv: Any = EmbeddingReward(base, enc.fpv, pol.reward, demo_h, proprio=cfg.obs == "h+proprio")
+    if cfg.frame_stack > 1:  # as the policy saw its observations in training
+        venv = VecFrameStack(venv, n_stack=cfg.frame_stack)
     try:
         obs: Any = venv.reset()
         steps: dict[str, list[float]] = {"learned": [], "cosine": [], "env": []}
