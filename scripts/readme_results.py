@@ -21,6 +21,22 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SWEEP = "demos-advance=furthest"
 DATASETS = (("panda", "data/panda.h5"), ("panda-fig5", "data/panda-fig5.h5"),
             ("panda-heldout", "data/panda-heldout.h5, held out"))  # fmt: skip
+# the BENCHMARKS.md section of each row (GitHub's anchors of its headings; tests/test_readme.py checks them)
+SECTIONS = {
+    "table1": "tables-i-and-ii-on-the-data-of-the-imitation-issue-issue-11",
+    "sweep": "imitation-from-demonstrations-nobody-tuned-on-issue-40-panda-third-person",
+    "demo": "the-demos-spread",
+    "table3": "table-iii-panda-3-ppo-seeds-for-every-row-but-the-extra-cosine-row",
+    "blockworld/table3": "imitation-issue-9-block-world-the-ladder-the-reward-check-table-iii",
+    "fig5": "fig-5-panda-success-against-the-number-of-training-trajectories",
+}
+
+
+def source(key: str, path: str) -> str:
+    """The row's last cell: its results file and its BENCHMARKS.md section."""
+    return f"`results/{path}`, [BENCHMARKS](BENCHMARKS.md#{SECTIONS[key]})"
+
+
 MARK = re.compile(r"<!-- RESULTS -->\n.*?<!-- /RESULTS -->", re.S)
 
 
@@ -35,9 +51,9 @@ def table1() -> list[str]:
     return [
         f"| alignment error, Panda, training rig (Table I, {n} seeds; lower is better) | "
         f"{ours['alignment_error_mean']:.4f} | {tcn['alignment_error_mean']:.4f} | "
-        f"{ours['paper']:.3f} / {tcn['paper']:.3f} | `results/table1.json` |",
+        f"{ours['paper']:.3f} / {tcn['paper']:.3f} | {source('table1', 'table1.json')} |",
         f"| alignment error, 9 cameras the training never saw | {ours['unseen_alignment_error_mean']:.4f} | "
-        f"{tcn['unseen_alignment_error_mean']:.4f} | - | `results/table1.json` |",
+        f"{tcn['unseen_alignment_error_mean']:.4f} | - | {source('table1', 'table1.json')} |",
     ]
 
 
@@ -55,7 +71,7 @@ def sweep() -> list[str]:
             lines.append(
                 f"| imitation from one third-person demonstration, `{label}` (PPO seed {seed}): success, "
                 f"mean over {len(xs)} demonstrations ({sum(x >= 0.5 for x in xs)} reach 0.5) | "
-                f"{statistics.fmean(xs):.2f} | - | - | `results/{DEFAULT_SWEEP}/` |"
+                f"{statistics.fmean(xs):.2f} | - | - | {source('sweep', DEFAULT_SWEEP + '/')} |"
             )
     return lines
 
@@ -68,7 +84,7 @@ def table3(name: str = "table3.json", env: str = "Panda") -> list[str]:
     return [
         f"| Table III, {env}, third-person ({len(ours['success_per_seed'])} PPO seeds, the superseded "
         f"`progress` reward) | {ours['success_mean']:.2f}{std} | "
-        f"{tcn['success_mean']:.2f} | {paper} | `results/{name}` |"
+        f"{tcn['success_mean']:.2f} | {paper} | {source(name.removesuffix('.json'), name)} |"
     ]
 
 
@@ -78,7 +94,7 @@ def fig5() -> list[str]:
     successes = ", ".join(f"{p['success_mean']:.2f}" for p in points)
     reward = _read("fig5.json")["reward"]
     return [f"| Fig. 5, Panda: success at {counts} training trajectories (the `{reward}` reward of its "
-            f"time, superseded) | {successes} | - | 0.33 at 8 | `results/fig5.json` |"]  # fmt: skip
+            f"time, superseded) | {successes} | - | 0.33 at 8 | {source('fig5', 'fig5.json')} |"]  # fmt: skip
 
 
 def demo_spread() -> list[str]:
@@ -87,7 +103,7 @@ def demo_spread() -> list[str]:
     if not xs:
         return []
     return [f"| `tpil demo`'s PPO step over {len(xs)} PPO seed(s): success, lowest to highest | "
-            f"{min(xs):.2f} to {max(xs):.2f} | - | - | `results/demo-spread/` |"]  # fmt: skip
+            f"{min(xs):.2f} to {max(xs):.2f} | - | - | {source('demo', 'demo-spread/')} |"]  # fmt: skip
 
 
 def block() -> str:
