@@ -35,3 +35,15 @@ def test_every_link_into_benchmarks_names_a_section() -> None:
     links = re.findall(r"BENCHMARKS\.md#([\w-]+)", (ROOT / "README.md").read_text() + text)
     links += re.findall(r"\]\(#([\w-]+)\)", text)
     assert links and not sorted(set(links) - headings)
+
+
+def test_no_document_links_to_a_file_the_repository_does_not_have() -> None:
+    """Every relative markdown link of README.md, BENCHMARKS.md and docs/ (``[text](path)``) names a file
+    or folder that exists."""
+    missing = []
+    for doc in [ROOT / "README.md", ROOT / "BENCHMARKS.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", doc.read_text()):
+            outside = target.startswith(("http://", "https://", "mailto:"))
+            if not outside and not (doc.parent / target).exists():
+                missing.append(f"{doc.relative_to(ROOT)}: {target}")
+    assert not missing, missing

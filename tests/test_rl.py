@@ -620,6 +620,9 @@ def test_sac_refuses_discrete_actions_and_bad_sac_flags() -> None:
         ),  # fmt: skip
         ({"reward": "orca", "xi_r": 0.5}, "--reward orca has none"),
         ({"reward": "ordered", "gate": "per-frame", "xi_r": 0.5}, "--gate per-frame gives each frame"),
+        ({"reward": "cosine", "xi_quantile": 0.5}, "--xi-quantile calibrates the gate"),
+        ({"reward": "env", "stop_on_exploit": True}, "--stop-on-exploit reads the learned reward's check"),
+        ({"demo": "fpv", "demo_view": "3"}, "--demo-view picks a third-person camera; --demo fpv has one"),
     ],
 )
 def test_a_setting_that_changes_nothing_is_refused(kwargs: dict[str, object], message: str) -> None:
@@ -630,6 +633,10 @@ def test_a_setting_that_changes_nothing_is_refused(kwargs: dict[str, object], me
     # the same settings where they are read are taken
     if "algo" in kwargs:
         ImitateConfig(run="r", **{k: v for k, v in kwargs.items() if k != "algo"})  # type: ignore[arg-type]
+    elif "xi_quantile" in kwargs or "stop_on_exploit" in kwargs:
+        ImitateConfig(run="r", reward="ordered", **{k: v for k, v in kwargs.items() if k != "reward"})  # type: ignore[arg-type]
+    elif "demo_view" in kwargs:
+        ImitateConfig(run="r", demo="tpv", demo_view="3")
     elif kwargs.get("gate") == "per-frame":
         ImitateConfig(run="r", reward="ordered", gate="per-frame")
         ImitateConfig(run="r", reward="ordered", xi_r=0.5)

@@ -272,6 +272,14 @@ class ImitateConfig:
                 if self.algo != algo and getattr(self, name) != defaults[name]:
                     raise TpilError(f"--{name.replace('_', '-')} is a setting of --algo {algo}; --algo "
                                     f"{self.algo} has none: drop it")  # fmt: skip
+        if self.demo == "fpv" and self.demo_view != "0":
+            raise TpilError("--demo-view picks a third-person camera; --demo fpv has one view: drop it")
+        if self.reward is not None and self.reward not in LEARNED_REWARDS and self.stop_on_exploit:
+            raise TpilError(f"--stop-on-exploit reads the learned reward's check; --reward {self.reward} has "
+                            "none: drop it")  # fmt: skip
+        if self.reward not in THRESHOLDED and self.xi_quantile != defaults["xi_quantile"]:
+            raise TpilError(f"--xi-quantile calibrates the gate of the {', '.join(THRESHOLDED)} rewards; "
+                            f"--reward {self.reward} has none: drop it")  # fmt: skip
         if self.xi_r is None or self.reward is None:
             return
         if self.reward not in THRESHOLDED:
