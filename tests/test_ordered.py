@@ -481,3 +481,18 @@ def test_the_exploit_bound_starts_from_what_doing_the_task_earns() -> None:
     # a demonstration that earns less than the experts: the experts' return is the reference
     check["learned_return"]["demonstration"] = -27.5
     assert exploit_bound(check) == pytest.approx(-14.0)
+
+
+def test_a_run_recorded_before_the_ordered_rules_existed_reloads_with_the_first_ones(tmp_path: Any) -> None:
+    """A run's ``imitate.json`` without ``advance`` / ``off_gate`` (issue 32's) ran nearest and penalty,
+    whatever today's preset says; a run that recorded them keeps its own."""
+    import json
+
+    from tpil.rl.policy import recorded_config
+
+    (tmp_path / "imitate.json").write_text(json.dumps({"config": {"run": "r", "reward": "ordered"}}))
+    old = recorded_config(tmp_path)
+    assert (old.advance, old.off_gate) == ("nearest", "penalty")
+    new = {"run": "r", "reward": "ordered", "advance": "furthest", "off_gate": "hold"}
+    (tmp_path / "imitate.json").write_text(json.dumps({"config": new}))
+    assert (recorded_config(tmp_path).advance, recorded_config(tmp_path).off_gate) == ("furthest", "hold")

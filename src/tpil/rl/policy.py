@@ -18,6 +18,7 @@ from tpil.errors import TpilError
 from tpil.rl.algos import make_policy
 from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import greedy
+from tpil.rl.registry import ORDERED_RULES
 from tpil.rl.rewards import build_reward
 
 
@@ -57,6 +58,17 @@ class Snapshot:
         return t
 
 
+def recorded_config(out: str | Path) -> ImitateConfig:
+    """The config a finished run recorded in its ``imitate.json``. A run of the ordered reward recorded
+    before its rules were settings (no ``advance``, no ``off_gate``) ran the first rules, not today's
+    preset's."""
+    config = dict(ckpt.read_json(Path(out) / "imitate.json")["config"])
+    if config.get("reward") == "ordered":
+        for name, first in ORDERED_RULES.items():
+            config.setdefault(name, first)
+    return ImitateConfig(**config)
+
+
 class ImitationPolicy:
     """A trained imitation run read back from its files alone (no dataset, nothing unpickled): the reward
     it was trained with and its best policy, acting on the same observations (``h``, ``h+proprio`` or
@@ -68,7 +80,7 @@ class ImitationPolicy:
             if not (out / name).exists():
                 raise TpilError(f"{out}: not a finished imitation run (no {name}); run `tpil imitate` first")
         self.reward_config = ckpt.read_json(out / "reward_config.json")
-        cfg = ImitateConfig(**ckpt.read_json(out / "imitate.json")["config"])
+        cfg = recorded_config(out)
         demo_h = load_file(str(out / "demo.safetensors"))["demo_h"].numpy()
         gates = self.reward_config.get("frame_gates")
         gates = None if gates is None else np.asarray(gates)

@@ -9,12 +9,10 @@ from typing import Any
 from safetensors.numpy import load_file
 from stable_baselines3.common.vec_env import VecFrameStack
 
-from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
-from tpil.rl.config import ImitateConfig
 from tpil.rl.demo import Encoders
 from tpil.rl.envs import env_kwargs, make_vec_env
-from tpil.rl.policy import load_imitation
+from tpil.rl.policy import load_imitation, recorded_config
 from tpil.rl.wrapper import EmbeddingReward
 
 
@@ -23,7 +21,7 @@ def replay_episode(out: str | Path, seed: int = 30_000) -> dict[str, Any]:
     the cosine to the demonstration's frame of that step, the env's reward and success."""
     pol = load_imitation(out)
     rc = pol.reward_config
-    cfg = ImitateConfig(**ckpt.read_json(Path(out) / "imitate.json")["config"])
+    cfg = recorded_config(out)
     if cfg.obs == "state":
         raise TpilError(f"{out}: trained on the privileged state: there is no learned reward to replay")
 
