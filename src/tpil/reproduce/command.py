@@ -51,7 +51,8 @@ class ReproduceConfig:
         blockworld).
     :param best_reward: Table 3's non-paper reward rows (default: tpil imitate's default reward).
     :param policy_width: Table 3, fig5: policy width (0: the paper's, two layers of the input's width).
-    :param fig5_reward: fig5's reward (the paper's figure uses its own reward).
+    :param fig5_reward: fig5's reward (default: tpil imitate's default reward; ``paper`` for the paper's
+        figure's own).
     :param rows: Tables 1, 2, 3, ladder, demos: only these row slugs, comma-separated (all when empty;
         Table 1's: multiview_TCN, ours_0d_v, ours_4d_v, ours_8d_v, ours_12d_v).
     :param unseen_data: Table 1: a dataset of cameras the training rig does not have (``tpil collect panda
@@ -91,7 +92,7 @@ class ReproduceConfig:
     ppo_steps: int | None = None
     best_reward: str = str(PRESETS["default"]["reward"])
     policy_width: int = 0
-    fig5_reward: str = "paper"
+    fig5_reward: str = str(PRESETS["default"]["reward"])
     rows: tuple[str, ...] = ()
     unseen_data: str | None = None
     force: bool = False
