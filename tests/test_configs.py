@@ -56,7 +56,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
         {"table": "3"},
         {"steps": 0, "imitation_steps": 0, "jobs": 0, "ppo_steps": 0, "policy_width": -1, "seeds": (-1,),
          "n_envs": 0, "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,), "demos": 0,
-         "eval_every": 0},
+         "eval_every": 0, "fig5_demos": 0},
         {},
     ),
     EvaluateConfig: ({"runs": ("r",)}, {"frames": 1}, {}),

@@ -184,8 +184,11 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
     assert (
         lines[2]
         == f"| 2 | {summary['points'][0]['success_mean']:.2f} | "
-        + f"{summary['points'][0]['success_per_seed'][0]:.2f} | {c:.1f} |"
+        + f"{summary['points'][0]['success_per_run'][0]:.2f} | {c:.1f} |"
     )
+    # one run a demonstration (the tiny set has one test trajectory), one PPO seed each, named for both
+    assert summary["points"][0]["demos"] == ["traj_0002"] and summary["points"][0]["seeds"] == [0]
+    assert (tmp_path / "fig5" / "ours-tpv-n2-ordered-traj_0002-s0" / "imitate.json").exists()
     with open_dataset(tiny_dataset) as full, open_dataset(tmp_path / "fig5" / "data" / "train2.h5") as sub:
         assert sub.split_names("train") == full.split_names("train")[:2]
         assert sub.split_names("test") == full.split_names("test")

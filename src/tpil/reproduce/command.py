@@ -65,6 +65,8 @@ class ReproduceConfig:
         report (resumable; env may be both).
     :param fig5_data: Fig. 5's dataset (Panda, 50 trajectories, 10 for test; collected when missing).
     :param fig5_trajectories: Fig. 5's training-trajectory counts.
+    :param fig5_demos: Fig. 5's demonstrations per count: the first of the test split, one PPO seed each
+        (the first of ``--seeds``).
     :param demo_data: demos: more datasets whose test trajectories are demonstrations too (each with its
         own representations), comma-separated.
     :param demos: demos: test trajectories per dataset.
@@ -100,6 +102,7 @@ class ReproduceConfig:
     all: bool = False
     fig5_data: str = "data/panda-fig5.h5"
     fig5_trajectories: tuple[int, ...] = (8, 16, 24, 40)
+    fig5_demos: int = 3
     demo_data: tuple[str, ...] = ()
     demos: int = 5
     shard: str = ""
@@ -144,6 +147,9 @@ class ReproduceConfig:
             raise TpilError(
                 f"--seeds: expected comma-separated integers >= 0 such as 0,1,2, got {self.seeds}"
             )
+        if self.fig5_demos < 1:
+            raise TpilError(f"--fig5-demos must be at least 1 (demonstrations a count), got "
+                            f"{self.fig5_demos}")  # fmt: skip
         if not self.fig5_trajectories or min(self.fig5_trajectories) < 1:
             raise TpilError(f"--fig5-trajectories: counts must be at least 1, got {self.fig5_trajectories}")
         for name in ("n_envs", "eval_episodes", "final_episodes", "demos", "eval_every"):

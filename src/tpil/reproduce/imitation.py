@@ -181,7 +181,7 @@ def _run(cfg: ReproduceConfig, row: Row, seed: int, out: Path, run: str | None) 
         return res
     assert run is not None, f"{row.slug} needs its representation"
     ic = ImitateConfig(
-        run=run, demo=row.demo, steps=cfg.ppo_budget, reward=row.reward, obs=row.obs,
+        run=run, demo=row.demo, demo_traj=row.demo_traj, steps=cfg.ppo_budget, reward=row.reward, obs=row.obs,
         policy_width=row.policy_width, seed=seed, out=str(out), n_envs=cfg.n_envs, vec=cfg.vec,
         eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
     )  # fmt: skip
@@ -208,20 +208,36 @@ def selected_rows(cfg: ReproduceConfig) -> tuple[list[Row], list[Row]]:
     return rows, all_rows
 
 
-def _fig5_row(cfg: ReproduceConfig, n: int) -> Row:
-    tag = ("" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}") + (
+def _fig5_tag(cfg: ReproduceConfig) -> str:
+    """What Fig. 5's run names add for a reward other than the paper's and a policy width."""
+    return ("" if cfg.fig5_reward == "paper" else f"-{cfg.fig5_reward}") + (
         f"-w{cfg.policy_width}" if cfg.policy_width else ""
     )
-    return Row(f"ours (third-person), {n} training trajectories", f"ours-tpv-n{n}{tag}", "ours",
-               reward=cfg.fig5_reward, policy_width=cfg.policy_width)  # fmt: skip
+
+
+def _fig5_row(cfg: ReproduceConfig, n: int, traj: str) -> Row:
+    slug = f"ours-tpv-n{n}{_fig5_tag(cfg)}-{traj}"
+    return Row(f"ours (third-person), {n} training trajectories, {traj}", slug, "ours",
+               reward=cfg.fig5_reward, policy_width=cfg.policy_width, demo_traj=traj)  # fmt: skip
+
+
+def _fig5_demos(cfg: ReproduceConfig) -> list[str]:
+    """Fig. 5's demonstrations: the first ``--fig5-demos`` of the test split (every count keeps it)."""
+    with open_dataset(cfg.data_path) as ds:
+        return ds.split_names("test")[: cfg.fig5_demos]
+
+
+def _fig5_rows(cfg: ReproduceConfig) -> list[tuple[int, Row]]:
+    """(training trajectories, row) of every Fig. 5 run: each count with each demonstration."""
+    return [(n, _fig5_row(cfg, n, traj)) for n in cfg.fig5_trajectories for traj in _fig5_demos(cfg)]
 
 
 def pending_rows(cfg: ReproduceConfig) -> list[tuple[str, int]]:
     """The (row slug, PPO seed)s that :func:`reproduce_imitation` would run now (``--plan``)."""
-    if cfg.table == "fig5":
-        folder, rows = Path(cfg.out_dir) / "fig5", [_fig5_row(cfg, n) for n in cfg.fig5_trajectories]
-    else:
-        folder, rows = Path(cfg.out_dir) / f"table{cfg.table}", selected_rows(cfg)[0]
+    if cfg.table == "fig5":  # one PPO seed a demonstration
+        folder, seed = Path(cfg.out_dir) / "fig5", cfg.seeds[0]
+        return [(r.slug, seed) for _, r in _fig5_rows(cfg) if not _done(cfg, r, seed, folder)]
+    folder, rows = Path(cfg.out_dir) / f"table{cfg.table}", selected_rows(cfg)[0]
     return [(r.slug, s) for r in rows for s in cfg.seeds if not _done(cfg, r, s, folder)]
 
 
@@ -295,25 +311,26 @@ def _summary(
 
 def _fig5(cfg: ReproduceConfig, env: str, on_row: Callable[[bool], None] | None = None) -> dict[str, Any]:
     """Ours (third-person) against the number of training trajectories: the dataset's first N training
-    trajectories (a subset file per N), the same test split and demonstration. ``fig5.json`` holds every
-    count whose runs exist in the folder, whichever call made them (one count per call resumes)."""
+    trajectories (a subset file per N, a representation each), the same test split, and PPO (the first of
+    ``--seeds``) from each of its first ``--fig5-demos`` demonstrations. ``fig5.json`` holds every count
+    whose runs exist in the folder, whichever call made them (one count per call resumes)."""
     folder = Path(cfg.out_dir) / "fig5"
     t0 = time.perf_counter()
-    tag = _fig5_row(cfg, 0).slug.removeprefix("ours-tpv-n0")
+    tag, seed = _fig5_tag(cfg), cfg.seeds[0]
     summary: dict[str, Any] = {}
     for n in cfg.fig5_trajectories:
         data = folder / "data" / f"train{n}.h5"
         if not data.exists():
             write_subset(cfg.data_path, data, n)
         run = representation(cfg, "ours", str(data), tag=f"-n{n}", out=folder)
-        row = _fig5_row(cfg, n)
-        for s in cfg.seeds:  # each seed's result is kept as soon as it exists
-            skipped = _done(cfg, row, s, folder)
-            res = _run_row(cfg, row, s, folder, run)
+        for row in (r for count, r in _fig5_rows(cfg) if count == n):  # kept as soon as each exists
+            skipped = _done(cfg, row, seed, folder)
+            res = _run_row(cfg, row, seed, folder, run)
             if on_row:
                 on_row(skipped)
             if res is not None:
-                print(f"  {n} training trajectories, seed {s}: success {res['success_rate']:.2f}", flush=True)
+                print(f"  {n} training trajectories, {row.demo_traj}: success {res['success_rate']:.2f}",
+                      flush=True)  # fmt: skip
         summary = {
             "table": "fig5",
             "env": env,
@@ -330,18 +347,19 @@ def _fig5(cfg: ReproduceConfig, env: str, on_row: Callable[[bool], None] | None 
 
 def _fig5_points(folder: Path, tag: str) -> list[dict[str, Any]]:
     """One point per training-trajectory count with a finished run in ``folder``: success and continuous
-    reward per seed."""
-    found: dict[int, dict[int, dict[str, Any]]] = {}
-    for slug, seed, result in _seed_runs(folder, f"ours-tpv-n*{tag}", "imitate.json"):
-        n = slug.removeprefix("ours-tpv-n").removesuffix(tag)
-        if n.isdigit():
-            found.setdefault(int(n), {})[seed] = result
+    reward per run (one a demonstration)."""
+    found: dict[int, dict[tuple[str, int], dict[str, Any]]] = {}
+    for slug, seed, result in _seed_runs(folder, f"ours-tpv-n*{tag}-traj_*", "imitate.json"):
+        m = re.fullmatch(rf"ours-tpv-n(\d+){re.escape(tag)}-(traj_\w+)", slug)
+        if m:
+            found.setdefault(int(m.group(1)), {})[(m.group(2), seed)] = result
     points = []
     for count, per in sorted(found.items()):
-        runs = [per[k] for k in sorted(per)]
-        succ = [r["success_rate"] for r in runs]
-        reward = float(np.mean([r["continuous_reward_mean"] for r in runs]))
-        points.append({"train_trajectories": count, "seeds": sorted(per),
-                       "success_mean": float(np.mean(succ)), "success_per_seed": succ,
+        keys = sorted(per)
+        succ = [per[k]["success_rate"] for k in keys]
+        reward = float(np.mean([per[k]["continuous_reward_mean"] for k in keys]))
+        points.append({"train_trajectories": count, "demos": [t for t, _ in keys],
+                       "seeds": sorted({s for _, s in keys}), "success_mean": float(np.mean(succ)),
+                       "success_per_run": succ,
                        "continuous_reward_mean": reward})  # fmt: skip
     return points

@@ -75,14 +75,21 @@ def _cell(x: float, digits: int = 3) -> str:
     return "-" if x != x else f"{x:.{digits}f}"  # nan: the model has no v (or no decoder)
 
 
+def fig5_runs(point: dict[str, Any]) -> list[float]:
+    """A Fig. 5 point's success per run: one a demonstration (``success_per_run``), or one a PPO seed in
+    tables made before Fig. 5 took several demonstrations (``success_per_seed``)."""
+    return list(point.get("success_per_run", point.get("success_per_seed", [])))
+
+
 def format_imitation_table(summary: dict[str, Any]) -> str:
     if summary["table"] == "fig5":
-        head = "| training trajectories | success (mean over seeds) | per seed | continuous reward |"
+        head = "| training trajectories | success (mean) | per run | continuous reward |"
         lines = [head, "|---|---|---|---|"]
         for p in summary["points"]:
             reward = p.get("continuous_reward_mean")
+            runs = fig5_runs(p)
             lines.append(f"| {p['train_trajectories']} | {p['success_mean']:.2f} | "
-                         f"{', '.join(f'{s:.2f}' for s in p['success_per_seed'])} | "
+                         f"{', '.join(f'{s:.2f}' for s in runs)} | "
                          f"{'-' if reward is None else f'{reward:.1f}'} |")  # fmt: skip
         return "\n".join(lines)
     if summary["table"] == "ladder":

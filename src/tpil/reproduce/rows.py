@@ -83,6 +83,7 @@ class Row:
     obs: str = "h"
     policy_width: int = 0
     same_as: str = ""  # a ladder row with the identical settings: its runs are this row's results
+    demo_traj: str | None = None  # the demonstration (default: the test split's first)
 
 
 def ladder_rows() -> list[Row]:

@@ -35,7 +35,7 @@ def plot_reward_traces(summary: dict[str, Any], path: str | os.PathLike[str]) ->
 
 def plot_fig5(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     """The paper's Fig. 5: third-person imitation success against the number of training trajectories,
-    the mean over PPO seeds with each seed as a dot."""
+    the mean with each run (a demonstration; a PPO seed in tables made before) as a dot."""
     plt = pyplot()
 
     pts = summary["points"]
@@ -43,7 +43,8 @@ def plot_fig5(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
     ax.plot(xs, [p["success_mean"] for p in pts], "o-", label="ours (third-person), mean")
     for p in pts:
-        ax.scatter([p["train_trajectories"]] * len(p["success_per_seed"]), p["success_per_seed"], s=10, c="k")
+        runs = p.get("success_per_run", p.get("success_per_seed", []))
+        ax.scatter([p["train_trajectories"]] * len(runs), runs, s=10, c="k")
     ax.set_xlabel("training trajectories")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.02, 1.02)
