@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -100,6 +101,12 @@ def test_demo_runs_the_pipeline(tmp_path: Path) -> None:
         assert needle in r.stdout
     assert (tmp_path / "runs" / "imitate-tpv" / "imitate.json").exists()
     assert "training dual-ae-v8 for 2 steps" in r.stdout  # 5 trajectories: not the kept one's data
+    # nor its demonstration: the test split of 5 has no traj_0021, so the demo says what it imitates instead
+    demo_traj = json.loads((tmp_path / "runs" / "imitate-tpv" / "imitate.json").read_text())["demo_traj"]
+    assert f"has no test trajectory traj_0021: imitating {demo_traj}" in r.stdout and demo_traj != "traj_0021"
+    seconds = json.loads((tmp_path / "runs" / "demo.json").read_text())["seconds"]
+    assert set(seconds) == {"collect", "representations", "imitation", "random policy", "figures and report"}
+    assert "done in " in r.stdout and all(s > 0 for s in seconds.values())
     report = tmp_path / "runs" / "report.html"
     assert f"report: {report}" in r.stdout and "success ours" in r.stdout
     page = report.read_text()

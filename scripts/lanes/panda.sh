@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The Panda lane of issues 40 and 41: the demo's spread over PPO seeds 2-4, then Table III's rows under the
+# The Panda lane of issues 40 and 41: the demo's spread over PPO seeds 0-4, then Table III's rows under the
 # default reward and policy (ordered, 64-64), 3 PPO seeds each, ours first.  scripts/lanes/panda.sh WT MAIN
 set -u
 wt=$1; main=$2
-bash "$main/scripts/demo_spread.sh" "$wt" "$main" "2 3 4"
+bash "$main/scripts/demo_spread.sh" "$wt" "$main" "0 1 2 3 4"
 # Table III's ours is the representation the package ships (the same recipe: dual-ae 8-d v, 1500 steps, seed
 # 0, fp32, on data/panda.h5; test alignment 0.0421, Table III's own); the TCNs are trained there once
 mkdir -p "$wt/results/reps/ours-1500"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
@@ -30,6 +31,8 @@ class DemoConfig:
     """``tpil demo``. :param out: where the demo dataset goes. :param runs: where the demo's runs go.
     :param trajectories: Panda trajectories to collect (30: the kept representation's dataset).
     :param steps: training steps of each representation trained here. :param ppo_steps: PPO steps.
+    :param demo_traj: the test trajectory imitated (the test split's first when the data has no such
+        trajectory): of the sweep's five on this data, the one that learns soonest on every PPO seed.
     :param kept: a representation to use instead of training ours, when its fingerprint matches the
         collected data ("" trains it here): the package ships the 1500-step one of the demonstration
         sweep, which the demo's 10 minutes could not train.
@@ -42,7 +45,8 @@ class DemoConfig:
     runs: str = "runs/demo"
     trajectories: int = 30
     steps: int = 300
-    ppo_steps: int = 80_000
+    ppo_steps: int = 60_000
+    demo_traj: str = "traj_0021"
     kept: str = KEPT
     reward: str | None = None
     policy_width: int | None = None
@@ -109,16 +113,20 @@ def run_demo(args: DemoConfig) -> None:
     take the kept dual AE (8-d v) or train one, evaluate its alignment against multi-view TCN, imitate one
     third-person demonstration with PPO, and compare with a random policy on the same episodes."""
     data, runs = args.out, Path(args.runs)
+    clock = _Clock()
     print(f"[demo 1/5] collecting {args.trajectories} Panda trajectories (1 FPV + 9 TPV, 64x64) into {data}")
     summary = collect(CollectConfig(env="panda", trajectories=args.trajectories, views=9, size=64, out=data,
                                     overwrite=True))  # fmt: skip
     print(format_summary(summary))
+    clock.lap("collect")
     ours, rows = _representations(args, data, runs)
+    clock.lap("representations")
     print("[demo 3/5] test-split alignment error (lower is better)")
     print(format_table(rows))
     icfg = ImitateConfig(
         run=ours,
         demo="tpv",
+        demo_traj=_demonstration(data, args.demo_traj),
         data=data,
         out=str(runs / "imitate-tpv"),
         reward=args.reward,
@@ -131,9 +139,11 @@ def run_demo(args: DemoConfig) -> None:
         seed=args.seed,
     )
     print(
-        f"[demo 4/5] PPO from one third-person demonstration ({icfg.reward} reward), {args.ppo_steps} steps"
+        f"[demo 4/5] PPO from one third-person demonstration ({icfg.demo_traj}, {icfg.reward} reward), "
+        f"{args.ppo_steps} steps"
     )
     result = imitate(icfg, overwrite=True)
+    clock.lap("imitation")
     print("[demo 5/5] the random policy on the same env and episodes")
     env_id = "tpil/PandaPick-v0"
     rand = evaluate_random(env_id, 64, episode_length(env_id), icfg.final_episodes, icfg.seed + 20_000, icfg)
@@ -141,15 +151,50 @@ def run_demo(args: DemoConfig) -> None:
     width = f", {icfg.policy_width}-{icfg.policy_width} policy" if icfg.policy_width else ""
     label = f"ours (third-person, {icfg.reward}{width})"
     print(format_result(label, result))
-    report = _demo_report(runs, data, ours, rows, [("random policy", rand), (label, result)])
-    print(f"done: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")
+    clock.lap("random policy")
+    report = _demo_report(runs, data, ours, rows, [("random policy", rand), (label, result)], clock)
+    print(f"done in {clock}: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")
     print(f"report: {report} (alignment ours {rows[0][1]['alignment_error']:.3f} vs TCN "
           f"{rows[-1][1]['alignment_error']:.3f}; success ours {result['success_rate']:.2f} vs random "
           f"{rand['success_rate']:.2f})")  # fmt: skip
 
 
+def _demonstration(data: str, wanted: str) -> str:
+    """``wanted`` when ``data``'s test split holds it, else that split's first trajectory (said so)."""
+    from tpil.data.dataset import open_dataset
+
+    with open_dataset(data) as ds:
+        test = ds.split_names("test")
+    if wanted in test:
+        return wanted
+    print(f"[demo 4/5] {data} has no test trajectory {wanted}: imitating {test[0]}, the test split's first")
+    return test[0]
+
+
+class _Clock:
+    """The demo's wall time, phase by phase: ``lap(name)`` books the seconds since the last lap."""
+
+    def __init__(self) -> None:
+        self.start = self.last = time.perf_counter()
+        self.seconds: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = round(now - self.last, 1)
+        self.last = now
+
+    def __str__(self) -> str:
+        parts = ", ".join(f"{name} {_duration(s)}" for name, s in self.seconds.items())
+        return f"{_duration(time.perf_counter() - self.start)} ({parts})"
+
+
+def _duration(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    return f"{m} min {s} s" if m else f"{s} s"
+
+
 def _demo_report(runs: Path, data: str, ours: str, rows: list[tuple[str, dict[str, Any]]],
-                 imitation: list[tuple[str, dict[str, Any]]]) -> str:  # fmt: skip
+                 imitation: list[tuple[str, dict[str, Any]]], clock: _Clock) -> str:  # fmt: skip
     """The demo's figures (t-SNE of both models, permutations, the replayed imitation episode) and its
     headline numbers in one HTML page, runs/demo/report.html."""
     figures = str(runs / "figures" / "representation")
@@ -159,5 +204,8 @@ def _demo_report(runs: Path, data: str, ours: str, rows: list[tuple[str, dict[st
     headline += [
         [f"{name}: success", f"{r['success_rate']:.2f} ({r['episodes']} episodes)"] for name, r in imitation
     ]
-    ckpt.write_json(runs / "demo.json", {"headline": headline})
-    return str(build_report(ReportConfig(str(runs), data=data))["path"])
+    ckpt.write_json(runs / "demo.json", {"headline": headline})  # the report's headline
+    path = str(build_report(ReportConfig(str(runs), data=data))["path"])
+    clock.lap("figures and report")
+    ckpt.write_json(runs / "demo.json", {"headline": headline, "seconds": clock.seconds})
+    return path
