@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_harness import assert_refused, cli
 
 
 def tpil(*args: str) -> subprocess.CompletedProcess[str]:
@@ -50,15 +51,21 @@ def test_collect_info_export(tmp_path: Path) -> None:
     ],
 )
 def test_bad_input_one_line_exit_2(tmp_path: Path, args: list[str], needle: str) -> None:
+    """In this process (``tpil.cli.main``): the interpreter's own start is the next test's."""
     (tmp_path / "exists.h5").write_text("keep")
     before = sorted(p.name for p in tmp_path.iterdir())
-    r = tpil(*[a.format(tmp=tmp_path) for a in args])
-    assert r.returncode == 2, (r.stdout, r.stderr)
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], r.stderr
-    assert "Traceback" not in r.stderr
+    assert_refused(cli(*[a.format(tmp=tmp_path) for a in args]), needle)
     assert sorted(p.name for p in tmp_path.iterdir()) == before
     assert (tmp_path / "exists.h5").read_text() == "keep"
+
+
+def test_bad_input_from_the_installed_command_is_one_line_exit_2(tmp_path: Path) -> None:
+    """The same promise through a real interpreter (``python -m tpil.cli``): its hooks and its exit code."""
+    r = subprocess.run([sys.executable, "-m", "tpil.cli", "imitate", "r", "--gamma", "2"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "--gamma" in r.stderr and "Traceback" not in r.stderr
+    assert not list(tmp_path.iterdir())  # nothing written
 
 
 def test_export_video_unknown_trajectory(tiny_dataset: Path, tmp_path: Path) -> None:

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import subprocess
-import sys
 import typing
 from typing import Any
 
 import pytest
+from cli_harness import assert_refused, cli
 
 from tpil.cli import build_parser
 from tpil.cliconfig import parse_override
@@ -56,7 +55,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
         {"table": "3"},
         {"steps": 0, "imitation_steps": 0, "jobs": 0, "ppo_steps": 0, "policy_width": -1, "seeds": (-1,),
          "n_envs": 0, "eval_episodes": 0, "final_episodes": 0, "fig5_trajectories": (0,), "demos": 0,
-         "eval_every": 0, "fig5_demos": 0},
+         "eval_every": 0, "fig5_demos": 0, "check_episodes": 1},
         {},
     ),
     EvaluateConfig: ({"runs": ("r",)}, {"frames": 1}, {}),
@@ -157,12 +156,10 @@ def test_the_cli_flags_are_the_config_fields() -> None:
         ["reproduce", "--table", "3", "--seeds", "0,x"],
     ],
 )
-def test_bad_flags_exit_2_with_one_line(args: list[str], tmp_path: Any) -> None:
-    r = subprocess.run(
-        [sys.executable, "-m", "tpil.cli", *args], capture_output=True, text=True, cwd=tmp_path
-    )
-    assert r.returncode == 2, r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
+def test_bad_flags_exit_2_with_one_line(args: list[str], tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+                                        ) -> None:  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    assert_refused(cli(*args))
     assert not list(tmp_path.iterdir())  # nothing written
 
 

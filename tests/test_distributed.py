@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_harness import assert_refused, cli
 
 ARGS = ["--steps", "20", "--k", "4", "--xi", "2", "--groups", "2", "--h-groups", "2", "--h-views", "2",
         "--width", "4", "--eval-every", "10", "--ckpt-every", "10", "--threads", "1", "--quiet",
@@ -57,6 +58,5 @@ def test_bad_process_counts(tiny_dataset: Path, tmp_path: Path) -> None:
         (["--nproc", "0"], "--nproc"),
         (["--groups", "3", "--nproc", "2"], "multiples of 2"),
     ):
-        r = tpil("train", "--data", str(tiny_dataset), "--out", str(tmp_path / "x"), *ARGS, *extra)
-        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert_refused(cli("train", "--data", tiny_dataset, "--out", tmp_path / "x", *ARGS, *extra), needle)
         assert not (tmp_path / "x").exists()

@@ -65,8 +65,7 @@ def test_a_damaged_dataset_is_one_line(tiny_dataset: Path, tmp_path: Path, case:
         damage(f)
     with pytest.raises(DatasetError, match=needle):
         open_dataset(bad)
-    r = tpil("train", "--data", str(bad), "--out", str(tmp_path / "run"))
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert_refused(cli("train", "--data", bad, "--out", tmp_path / "run"))
     assert not (tmp_path / "run").exists()
 
 
@@ -75,10 +74,10 @@ def test_a_damaged_dataset_is_one_line(tiny_dataset: Path, tmp_path: Path, case:
     [(["--out", "/proc/tpil-x.h5"], "cannot write"), (["--size", "100000", "--out", "x.h5"], "--size")],
 )
 def test_collect_to_an_unwritable_place_or_an_absurd_size(
-    tmp_path: Path, args: list[str], needle: str
+    tmp_path: Path, args: list[str], needle: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    r = tpil("collect", "panda", "--trajectories", "1", *args, cwd=tmp_path)
-    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    monkeypatch.chdir(tmp_path)
+    assert_refused(cli("collect", "panda", "--trajectories", "1", *args), needle)
 
 
 def _start_collect(out: Path) -> subprocess.Popen[str]:
@@ -181,8 +180,7 @@ def test_a_damaged_run_config_is_one_line(
     shutil.copytree(tiny_run, run)
     config = json.loads((run / "config.json").read_text())
     (run / "config.json").write_text(json.dumps(edit(config)))
-    r = tpil("evaluate", str(run), "--no-probes")
-    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert_refused(cli("evaluate", run, "--no-probes"), needle)
 
 
 def test_weights_are_readable_by_others_and_runs_stay_with_their_env(tiny_run: Path, tmp_path: Path) -> None:
@@ -194,8 +192,7 @@ def test_weights_are_readable_by_others_and_runs_stay_with_their_env(tiny_run: P
     other = tmp_path / "bw.h5"
     collect(CollectConfig(env="blockworld", trajectories=2, views=2, size=32, out=str(other), workers=1,
                           env_kwargs={"max_steps": 6}), progress=False)  # fmt: skip
-    r = tpil("evaluate", str(tiny_run), "--data", str(other), "--no-probes")
-    assert r.returncode == 2 and "trained on tpil/PandaPick-v0" in r.stderr
+    assert_refused(cli("evaluate", tiny_run, "--data", other, "--no-probes"), "trained on tpil/PandaPick-v0")
     assert not list(tiny_run.glob("eval-*bw*.json"))
 
 

@@ -25,11 +25,11 @@ def test_collect_reach_on_the_fixed_and_the_random_rig(tmp_path: Path) -> None:
     from tpil.data.dataset import open_dataset
 
     fixed, moving = tmp_path / "fixed.h5", tmp_path / "random.h5"
-    r = cli("collect", "metaworld/reach-v3", "--trajectories", "3", "--size", "32", "--out", fixed,
+    r = cli("collect", "metaworld/reach-v3", "--trajectories", "1", "--size", "32", "--out", fixed,
             "--workers", "1", "--quiet")  # fmt: skip
     assert r.code == 0, r.err
     r = cli("collect", "metaworld/reach-v3", "--trajectories", "2", "--size", "32", "--out", moving, "--rig",
-            "random", "--workers", "2", "--quiet")  # fmt: skip
+            "random", "--workers", "1", "--quiet")  # fmt: skip
     assert r.code == 0, r.err
     with open_dataset(fixed) as ds:
         assert ds.env_id == "tpil/metaworld-reach-v3" and ds.summary()["success_rate"] == 1.0

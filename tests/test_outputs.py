@@ -3,19 +3,13 @@
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from cli_harness import cli as in_process
+from cli_harness import cli
 
 from tpil.errors import TpilError
 from tpil.outputs import MARKER, check_output_dir, prepare_output_dir
-
-
-def cli(*a: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "tpil.cli", *a], capture_output=True, text=True, timeout=300)
 
 
 def test_helper_rules(tmp_path: Path) -> None:
@@ -53,17 +47,17 @@ def test_train_never_deletes_its_dataset_or_a_run_on_a_bad_flag(tiny_dataset: Pa
     base = ["train", "--data", str(data), "--steps", "1", "--k", "4", "--xi", "2", "--groups", "1"]
     base += ["--v-dim", "0", "--width", "4", "--quiet"]
     r = cli(*base, "--out", str(d), "--overwrite")  # the real command line once
-    assert r.returncode == 2 and "an input of this command" in r.stderr, r.stderr
+    assert r.code == 2 and "an input of this command" in r.err, r.err
     # the rest in this process (tests/cli_harness.py: the same main, no interpreter start a case)
     assert data.exists()
     run = tmp_path / "run"
-    assert in_process(*base, "--out", str(run)).code == 0
+    assert cli(*base, "--out", str(run)).code == 0
     weights = (run / "model.safetensors").read_bytes()
     for bad in (["--threads", "-1"], ["--lr", "nan"], ["--width", "0"], ["--eval-every", "0"]):
-        q = in_process(*base, "--out", str(run), "--overwrite", *bad)
+        q = cli(*base, "--out", str(run), "--overwrite", *bad)
         assert q.code == 2 and bad[0] in q.err and "Traceback" not in q.err, q.err
         assert (run / "model.safetensors").read_bytes() == weights
-    q = in_process(*base, "--out", str(data))
+    q = cli(*base, "--out", str(data))
     assert q.code == 2 and "is a file" in q.err
 
 
@@ -79,22 +73,22 @@ def test_imitate_never_deletes_the_run(tiny_dataset: Path, tmp_path: Path) -> No
     )
     before = sorted(p.name for p in run.iterdir())
     r = cli("imitate", str(run), "--out", str(run), "--overwrite", "--steps", "8", "--vec", "dummy")
-    assert r.returncode == 2 and "an input of this command" in r.stderr, r.stderr
+    assert r.code == 2 and "an input of this command" in r.err, r.err
     assert sorted(p.name for p in run.iterdir()) == before
     r = cli("imitate", str(run), "--out", str(tmp_path), "--overwrite", "--steps", "8")
-    assert r.returncode == 2 and "an input of this command" in r.stderr
+    assert r.code == 2 and "an input of this command" in r.err
     r = cli("imitate", str(run), "--eval-episodes", "0", "--out", str(tmp_path / "im"))
-    assert r.returncode == 2 and "--eval-episodes" in r.stderr and not (tmp_path / "im").exists()
+    assert r.code == 2 and "--eval-episodes" in r.err and not (tmp_path / "im").exists()
 
 
 def test_collect_overwrite_only_replaces_a_tpil_dataset(tmp_path: Path) -> None:
     foreign = tmp_path / "x.h5"
     foreign.write_text("not mine to delete")
     r = cli("collect", "panda", "--trajectories", "1", "--views", "1", "--size", "16", "--out", str(foreign))
-    assert r.returncode == 2 and "--overwrite" in r.stderr
+    assert r.code == 2 and "--overwrite" in r.err
     r = cli(
         "collect", "panda", "--trajectories", "1", "--views", "1", "--size", "16", "--out", str(foreign),
         "--overwrite",
     )  # fmt: skip
-    assert r.returncode == 2 and "not a tpil dataset" in r.stderr
+    assert r.code == 2 and "not a tpil dataset" in r.err
     assert foreign.read_text() == "not mine to delete"

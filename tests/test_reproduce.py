@@ -78,7 +78,7 @@ def test_imitation_tables_resume_row_by_row(tiny_dataset: Path, tmp_path: Path) 
     cfg = ReproduceConfig(
         table="3", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, ppo_steps=64, seeds=(0, 1),
         rows=("random", "ours-tpv"), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
-        set=TINY,
+        check_episodes=2, set=TINY,
     )  # fmt: skip
     summary = reproduce_imitation(cfg)
     rows = {r["slug"]: r for r in summary["rows"]}
@@ -112,7 +112,7 @@ def test_imitation_table_keeps_seeds_whose_run_folders_are_gone(tiny_dataset: Pa
     cfg = ReproduceConfig(
         table="3", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, ppo_steps=64, seeds=(0,),
         rows=("random", "ours-tpv"), n_envs=2, vec="dummy", eval_every=64, eval_episodes=2, final_episodes=4,
-        set=TINY,
+        check_episodes=2, set=TINY,
     )  # fmt: skip
     first = {r["slug"]: r for r in reproduce_imitation(cfg)["rows"]}
     seed0 = first["ours-tpv"]["seed_results"]["0"]
@@ -171,7 +171,7 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
     cfg = ReproduceConfig(
         table="fig5", data=str(tiny_dataset), out=str(tmp_path), imitation_steps=1, ppo_steps=32,
         seeds=(0,), fig5_trajectories=(2, 4), n_envs=2, vec="dummy", eval_every=32, eval_episodes=2,
-        final_episodes=2, set=TINY,
+        final_episodes=2, check_episodes=2, set=TINY,
     )  # fmt: skip
     first = reproduce_imitation(replace(cfg, fig5_trajectories=(4,)))
     assert [p["train_trajectories"] for p in first["points"]] == [4]

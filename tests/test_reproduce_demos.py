@@ -104,7 +104,7 @@ def test_demos_table_end_to_end(tiny_dataset: Path, tmp_path: Path) -> None:
 
     cfg = ReproduceConfig(table="demos", data=str(tiny_dataset), out=str(tmp_path), demos=1,
                           imitation_steps=2, ppo_steps=64, seeds=(0,), rows=("ours-tpv",), n_envs=2,
-                          eval_episodes=2, final_episodes=2,
+                          eval_episodes=2, final_episodes=2, check_episodes=2,
                           set=("k=4", "xi=2", "groups=1", "h_groups=1", "h_views=2", "width=4"))  # fmt: skip
     s = reproduce_demos(cfg)
     (row,) = s["rows"]
@@ -160,7 +160,7 @@ def test_a_recipe_of_imitate_set_has_its_own_folder_and_shares_the_representatio
 
     cfg = ReproduceConfig(table="demos", data=str(tiny_dataset), out=str(tmp_path), demos=1,
                           imitation_steps=2, ppo_steps=64, seeds=(0,), rows=("ours-tpv",), n_envs=2,
-                          eval_episodes=2, final_episodes=2, vec="dummy",
+                          eval_episodes=2, final_episodes=2, check_episodes=2, vec="dummy",
                           imitate_set=("algo=sac", "learning_starts=16", "batch_size=16", "policy_width=8"),
                           set=("k=4", "xi=2", "groups=1", "h_groups=1", "h_views=2", "width=4"))  # fmt: skip
     s = reproduce_demos(cfg)

@@ -27,7 +27,7 @@ VECS = VEC_ENVS
 OWN_IMITATE_FIELDS = {"run": "", "demo": "", "demo_traj": "", "out": "", "seed": "", "overwrite": "",
                       "quiet": "", "steps": "ppo-steps", "n_envs": "n-envs", "vec": "vec",
                       "eval_every": "eval-every", "eval_episodes": "eval-episodes",
-                      "final_episodes": "final-episodes"}  # fmt: skip
+                      "final_episodes": "final-episodes", "check_episodes": "check-episodes"}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,8 @@ class ReproduceConfig:
         never mix in one table.
     :param n_envs: PPO's parallel envs per imitation row. :param eval_episodes: episodes per evaluation
         during PPO. :param final_episodes: episodes of each row's final evaluation.
+    :param check_episodes: Table 3, ladder, fig5, demos: episodes per behaviour of each run's reward check
+        before PPO (0: none; the exploit flag needs it).
     :param eval_every: Table 3, ladder, fig5, demos: PPO env steps between evaluations.
     :param vec: Table 3, ladder, fig5, demos: PPO's vector envs, grouped (a process a core, several envs
         each, encoded there; the default), subproc (one process each) or dummy (in this process)."""
@@ -111,6 +113,7 @@ class ReproduceConfig:
     n_envs: int = 8
     eval_episodes: int = 40
     final_episodes: int = 100
+    check_episodes: int = 6
     eval_every: int = 10_000
     vec: str = "grouped"
 
@@ -155,6 +158,8 @@ class ReproduceConfig:
         for name in ("n_envs", "eval_episodes", "final_episodes", "demos", "eval_every"):
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.check_episodes < 0 or self.check_episodes == 1:
+            raise TpilError(f"--check-episodes must be 0 (no check) or at least 2, got {self.check_episodes}")
         if self.vec not in VECS:
             raise TpilError(f"--vec must be one of {', '.join(VECS)}, got {self.vec!r}")
         parse_shard(self.shard)

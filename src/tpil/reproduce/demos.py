@@ -285,6 +285,7 @@ def reproduce_demos(cfg: ReproduceConfig) -> dict[str, Any]:
                 run=run, demo=row.demo, demo_traj=traj, steps=cfg.ppo_budget, seed=cfg.demos_seed,
                 out=str(run_dir(cfg, row, data, traj)), n_envs=cfg.n_envs, vec=cfg.vec,
                 eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
+                check_episodes=cfg.check_episodes,
                 **recipe,
             )  # fmt: skip
             res = imitate(ic, overwrite=True, progress=False)

@@ -184,6 +184,7 @@ def _run(cfg: ReproduceConfig, row: Row, seed: int, out: Path, run: str | None) 
         run=run, demo=row.demo, demo_traj=row.demo_traj, steps=cfg.ppo_budget, reward=row.reward, obs=row.obs,
         policy_width=row.policy_width, seed=seed, out=str(out), n_envs=cfg.n_envs, vec=cfg.vec,
         eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, final_episodes=cfg.final_episodes,
+        check_episodes=cfg.check_episodes,
     )  # fmt: skip
     return imitate(ic, overwrite=True, progress=False)
 
