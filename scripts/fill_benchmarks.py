@@ -81,6 +81,29 @@ def representation_tables() -> dict[str, str]:
 ISSUE40 = ("demos-reward=ordered", "demos-advance=furthest", "demos-advance=furthest,off_gate=hold")
 
 
+# the settings a runs table names, where a run sets them away from tpil imitate's defaults
+RUN_SETTINGS = {"obs": "h", "frame_stack": 1, "steps": 100_000, "learning_rate": 3e-4, "n_steps": 256,
+                "policy_width": 64, "demo_traj": None}  # fmt: skip
+
+
+def runs_table(folder: Path, pattern: str = "*/imitate.json") -> str:
+    """One row per imitate.json under ``folder``: its settings, the kept policy's success (the last one's
+    beside it), the evaluations' curve, its speed (BW_LADDER2_TABLE, DEMO_SPREAD_TABLE)."""
+    head = ("| run | settings | success (kept / last policy) | evaluations (step: success) | env steps/s |\n"
+            "|---|---|---|---|---|")  # fmt: skip
+    rows = [head]
+    for f in sorted(folder.glob(pattern)):
+        r = json.loads(f.read_text())
+        c = r["config"]
+        settings = ", ".join(f"{k} {c[k]}" for k, v in RUN_SETTINGS.items() if c.get(k) is not None
+                             and (v is None or c[k] != v)) or "-"  # fmt: skip
+        last = r.get("selections", {}).get("last", {}).get("success_rate", r["success_rate"])
+        curve = " ".join(f"{h['step'] // 1000}k: {h['success_rate']:.2f}" for h in r["history"])
+        rows.append(f"| {f.parent.name} | {settings} | {r['success_rate']:.2f} / {last:.2f} | {curve} | "
+                    f"{r['env_steps_per_s']:.0f} |")  # fmt: skip
+    return "\n".join(rows)
+
+
 def main(argv: list[str]) -> int:
     path = ROOT / "BENCHMARKS.md"
     text = path.read_text()
@@ -90,6 +113,8 @@ def main(argv: list[str]) -> int:
     if flags.exists():
         fills["EXPLOIT_TABLE"] = exploit_table(json.loads(flags.read_text())["runs"])
     fills |= representation_tables()
+    fills["BW_LADDER2_TABLE"] = runs_table(ROOT / "results" / "blockworld" / "ladder2")
+    fills["DEMO_SPREAD_TABLE"] = runs_table(ROOT / "results" / "demo-spread", "seed-*/imitate.json")
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
         ("TABLE3_TABLE", "table3.json"),

@@ -102,7 +102,7 @@ def demo_spread() -> list[str]:
     xs = [float(json.loads(f.read_text())["success_rate"]) for f in runs]
     if not xs:
         return []
-    return [f"| `tpil demo`'s PPO step over {len(xs)} PPO seed(s): success, lowest to highest | "
+    return [f"| `tpil demo` over {len(xs)} PPO seed(s): ours' success, lowest to highest | "
             f"{min(xs):.2f} to {max(xs):.2f} | - | - | {source('demo', 'demo-spread/')} |"]  # fmt: skip
 
 
