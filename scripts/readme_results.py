@@ -17,8 +17,20 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-# the sweep of the default imitation recipe: its runs' folder (one imitate.json per demonstration and seed)
-DEFAULT_SWEEP = "demos-advance=furthest"
+
+
+def default_sweep() -> str:
+    """The folder of the demonstration sweep whose recipe is today's default (the report's own test), one
+    imitate.json per demonstration and seed."""
+    from tpil.report import is_default_recipe
+
+    for f in sorted((ROOT / "results").glob("demos*.json")):
+        if is_default_recipe(json.loads(f.read_text()).get("recipe")):
+            return f.stem
+    raise SystemExit("results/: no demos table of the default recipe")
+
+
+DEFAULT_SWEEP = default_sweep()
 DATASETS = (("panda", "data/panda.h5"), ("panda-fig5", "data/panda-fig5.h5"),
             ("panda-heldout", "data/panda-heldout.h5, held out"))  # fmt: skip
 # the BENCHMARKS.md section of each row (GitHub's anchors of its headings; tests/test_readme.py checks them)

@@ -230,7 +230,8 @@ def _fig5_demos(cfg: ReproduceConfig) -> list[str]:
 
 def _fig5_rows(cfg: ReproduceConfig) -> list[tuple[int, Row]]:
     """(training trajectories, row) of every Fig. 5 run: each count with each demonstration."""
-    return [(n, _fig5_row(cfg, n, traj)) for n in cfg.fig5_trajectories for traj in _fig5_demos(cfg)]
+    demos = _fig5_demos(cfg)  # the dataset read once, not once a count
+    return [(n, _fig5_row(cfg, n, traj)) for n in cfg.fig5_trajectories for traj in demos]
 
 
 def pending_rows(cfg: ReproduceConfig) -> list[tuple[str, int]]:
