@@ -2,8 +2,6 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -396,13 +394,9 @@ def test_reward_check_cli_on_a_tiny_run(tiny_dataset: Path, tmp_path: Path) -> N
         ),
         progress=False,
     )
-    r = subprocess.run(
-        [sys.executable, "-m", "tpil.cli", "reward-check", str(run), "--episodes", "2",
-         "--episode-length", "30"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
-    lines = r.stdout.splitlines()
+    r = cli("reward-check", str(run), "--episodes", "2", "--episode-length", "30")
+    assert r.code == 0, r.err[-2000:]
+    lines = r.out.splitlines()
     # every reward kind, the behaviours in their order, each with its learned return
     heads = [i for i, line in enumerate(lines) if line.startswith("reward ")]
     assert [lines[i].split()[1] for i in heads] == [
