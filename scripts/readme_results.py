@@ -88,15 +88,38 @@ def sweep() -> list[str]:
     return lines
 
 
+def _success(row: dict[str, Any] | None) -> str:
+    if row is None:
+        return "-"
+    std = f" +- {row['success_std']:.2f}" if len(row["success_per_seed"]) > 1 else ""
+    return f"{row['success_mean']:.2f}{std}"
+
+
 def table3(name: str = "table3.json", env: str = "Panda") -> list[str]:
+    """Table III's rows under today's default reward and policy (where recorded), then the superseded
+    ``progress`` ones."""
+    from tpil.rl.presets import PRESETS
+
     rows = {r["slug"]: r for r in _read(name)["rows"]}
+    default = f"{PRESETS['default']['reward']}-w{PRESETS['default']['policy_width']}"
+    lines = []
+    for view, ours_slug, tcn_slug in (
+        ("third", "ours-tpv", "tcn-multi-tpv"),
+        ("first", "ours-fpv", "tcn-single-fpv"),
+    ):
+        ours, tcn = rows.get(f"{ours_slug}-{default}"), rows.get(f"{tcn_slug}-{default}")
+        if ours is None:
+            continue
+        paper = f"{rows[ours_slug]['paper'][0]:.2f} / {rows[tcn_slug]['paper'][0]:.2f}"
+        lines.append(f"| Table III, {env}, {view}-person ({len(ours['success_per_seed'])} PPO seed(s), the "
+                     f"default reward) | {_success(ours)} | {_success(tcn)} | {paper} | "
+                     f"{source(name.removesuffix('.json'), name)} |")  # fmt: skip
     ours, tcn = rows["ours-tpv-progress-w64"], rows["tcn-multi-tpv-progress-w64"]
     paper = f"{rows['ours-tpv']['paper'][0]:.2f} / {rows['tcn-multi-tpv']['paper'][0]:.2f}"
-    std = f" +- {ours['success_std']:.2f}" if "success_std" in ours else ""
-    return [
+    return lines + [
         f"| Table III, {env}, third-person ({len(ours['success_per_seed'])} PPO seeds, the superseded "
-        f"`progress` reward) | {ours['success_mean']:.2f}{std} | "
-        f"{tcn['success_mean']:.2f} | {paper} | {source(name.removesuffix('.json'), name)} |"
+        f"`progress` reward) | {_success(ours)} | {_success(tcn)} | {paper} | "
+        f"{source(name.removesuffix('.json'), name)} |"
     ]
 
 
