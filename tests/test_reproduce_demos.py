@@ -243,15 +243,21 @@ def test_the_demo_takes_a_kept_representation_only_for_the_data_it_was_made_from
     assert kept_representation("", str(a)) is None
 
 
-def test_the_demo_uses_the_representation_shipped_with_the_package() -> None:
-    """`tpil demo` outside the repository finds the kept representation in the installed package, made
-    from the data the demo collects (30 Panda trajectories, seed 0)."""
-    from tpil.demo import KEPT, DemoConfig
+def test_the_demo_uses_the_representations_shipped_with_the_package() -> None:
+    """`tpil demo` outside the repository finds the kept representations (ours and multi-view TCN) in the
+    installed package, made from the data the demo collects (30 Panda trajectories, seed 0), 1500 steps
+    each, and its demonstration is in that data's test split."""
+    from tpil.demo import KEPT, KEPT_TCN, DemoConfig
 
-    kept = Path(KEPT)
-    assert kept.is_absolute() and (kept / "model.safetensors").stat().st_size > 1_000_000
-    fp = json.loads((kept / "fingerprint.json").read_text())["data"]
-    assert (fp["trajectories"], fp["seed"], fp["views"], fp["size"]) == (DemoConfig().trajectories, 0, 9, 64)
+    for path, model in ((KEPT, "dual-ae"), (KEPT_TCN, "tcn-multi")):
+        kept = Path(path)
+        assert kept.is_absolute() and (kept / "model.safetensors").stat().st_size > 500_000
+        fp = json.loads((kept / "fingerprint.json").read_text())
+        data = fp["data"]
+        assert (data["trajectories"], data["seed"], data["views"], data["size"]) == (30, 0, 9, 64)
+        assert (fp["train"]["model"], fp["train"]["steps"]) == (model, 1500)
+        assert DemoConfig().demo_traj in data["test"]
+    assert DemoConfig().trajectories == 30
 
 
 def test_a_fingerprint_names_off_path_siblings_only_where_a_dataset_has_them(tmp_path: Path) -> None:

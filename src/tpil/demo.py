@@ -21,9 +21,11 @@ from tpil.rl.registry import REWARDS
 from tpil.train import TrainConfig, train
 from tpil.viz.figures import FiguresConfig, make_figures
 
-# ours 8-d v, 1500 steps on the demo's 30 trajectories: shipped with the package (package data), so that
-# `tpil demo` uses it from any folder; the repository's results/demos/reps/ours-panda-1500 links to it
+# ours 8-d v and multi-view TCN, 1500 steps each on the demo's 30 trajectories: shipped with the package
+# (package data), so that `tpil demo` uses them from any folder; the repository's
+# results/demos/reps/ours-panda-1500 links to ours
 KEPT = str(files("tpil") / "assets" / "ours-panda-1500")
+KEPT_TCN = str(files("tpil") / "assets" / "tcn-multi-panda-1500")
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,8 @@ class DemoConfig:
     :param kept: a representation to use instead of training ours, when its fingerprint matches the
         collected data ("" trains it here): the package ships the 1500-step one of the demonstration
         sweep, which the demo's 10 minutes could not train.
+    :param kept_tcn: the same for the multi-view TCN it is compared with (the package ships Table III's,
+        1500 steps on the same data).
     :param reward: imitation reward (default: tpil imitate's). :param policy_width: policy width (0: the
         paper's 16-16; default: tpil imitate's). :param episodes: final evaluation episodes, each policy.
     :param check_episodes: episodes per behaviour of the reward check before PPO.
@@ -48,6 +52,7 @@ class DemoConfig:
     ppo_steps: int = 60_000
     demo_traj: str = "traj_0021"
     kept: str = KEPT
+    kept_tcn: str = KEPT_TCN
     reward: str | None = None
     policy_width: int | None = None
     episodes: int = 40
@@ -85,27 +90,32 @@ def kept_representation(kept: str, data: str) -> str | None:
     return kept if fingerprint(data, TrainConfig(data=data, out=kept))["data"] == have["data"] else None
 
 
-def _representations(args: DemoConfig, data: str, runs: Path) -> tuple[str, list[tuple[str, dict[str, Any]]]]:
-    """Ours (the kept one when it fits, else trained here) and multi-view TCN (trained here), with their
-    test alignment."""
+def _representations(args: DemoConfig, data: str, runs: Path
+                     ) -> tuple[tuple[str, str], list[tuple[str, dict[str, Any]]]]:  # fmt: skip
+    """Ours and multi-view TCN (each the kept one when it fits, else trained here), with their test
+    alignment; the runs' paths (ours, TCN) first."""
     from tpil.evaluate import evaluate_run
 
     rows: list[tuple[str, dict[str, Any]]] = []
-    ours = kept_representation(args.kept, data)
-    if ours is not None:
-        steps = ckpt.read_json(Path(ours) / "fingerprint.json")["train"]["steps"]
-        print(f"[demo 2/5] ours (dual-ae-v8): the kept representation {ours} ({steps} steps on this data)")
-        rows.append((f"dual-ae-v8 ({steps} steps, kept)", evaluate_run(ours, data, out=str(runs / "eval"))))
-    todo = [("dual-ae-v8", "dual-ae", 8)] if ours is None else []
-    todo.append(("tcn-multi", "tcn-multi", 0))
-    for name, model, v_dim in todo:
-        print(f"[demo 2/5] training {name} for {args.steps} steps")
-        cfg = TrainConfig(  # fp32 NCHW: the same numbers on any CPU; what imitation was measured on
-            data=data, out=str(runs / name), model=model, v_dim=v_dim, steps=args.steps,
-            eval_every=args.steps, precision="fp32", channels_last="off",
-        )  # fmt: skip
-        rows.append((f"{name} ({args.steps} steps)", train(cfg, overwrite=True)))
-    return ours or str(runs / "dual-ae-v8"), rows
+    paths = []
+    for name, model, v_dim, kept in (("dual-ae-v8", "dual-ae", 8, args.kept), ("tcn-multi", "tcn-multi", 0,
+                                                                              args.kept_tcn)):  # fmt: skip
+        run = kept_representation(kept, data)
+        if run is not None:
+            steps = ckpt.read_json(Path(run) / "fingerprint.json")["train"]["steps"]
+            print(f"[demo 2/5] {name}: the kept representation {run} ({steps} steps on this data)")
+            result = evaluate_run(run, data, out=str(runs / "eval" / name))
+            rows.append((f"{name} ({steps} steps, kept)", result))
+        else:
+            run = str(runs / name)
+            print(f"[demo 2/5] training {name} for {args.steps} steps")
+            cfg = TrainConfig(  # fp32 NCHW: the same numbers on any CPU; what imitation was measured on
+                data=data, out=run, model=model, v_dim=v_dim, steps=args.steps, eval_every=args.steps,
+                precision="fp32", channels_last="off",
+            )  # fmt: skip
+            rows.append((f"{name} ({args.steps} steps)", train(cfg, overwrite=True)))
+        paths.append(run)
+    return (paths[0], paths[1]), rows
 
 
 def run_demo(args: DemoConfig) -> None:
@@ -119,7 +129,7 @@ def run_demo(args: DemoConfig) -> None:
                                     overwrite=True))  # fmt: skip
     print(format_summary(summary))
     clock.lap("collect")
-    ours, rows = _representations(args, data, runs)
+    (ours, tcn), rows = _representations(args, data, runs)
     clock.lap("representations")
     print("[demo 3/5] test-split alignment error (lower is better)")
     print(format_table(rows))
@@ -152,7 +162,7 @@ def run_demo(args: DemoConfig) -> None:
     label = f"ours (third-person, {icfg.reward}{width})"
     print(format_result(label, result))
     clock.lap("random policy")
-    report = _demo_report(runs, data, ours, rows, [("random policy", rand), (label, result)], clock)
+    report = _demo_report(runs, data, (ours, tcn), rows, [("random policy", rand), (label, result)], clock)
     print(f"done in {clock}: dataset {data}, runs in {runs}/ (TensorBoard: tensorboard --logdir {runs})")
     print(f"report: {report} (alignment ours {rows[0][1]['alignment_error']:.3f} vs TCN "
           f"{rows[-1][1]['alignment_error']:.3f}; success ours {result['success_rate']:.2f} vs random "
@@ -193,12 +203,12 @@ def _duration(seconds: float) -> str:
     return f"{m} min {s} s" if m else f"{s} s"
 
 
-def _demo_report(runs: Path, data: str, ours: str, rows: list[tuple[str, dict[str, Any]]],
+def _demo_report(runs: Path, data: str, reps: tuple[str, str], rows: list[tuple[str, dict[str, Any]]],
                  imitation: list[tuple[str, dict[str, Any]]], clock: _Clock) -> str:  # fmt: skip
     """The demo's figures (t-SNE of both models, permutations, the replayed imitation episode) and its
     headline numbers in one HTML page, runs/demo/report.html."""
     figures = str(runs / "figures" / "representation")
-    make_figures(FiguresConfig(ours, figures, compare=str(runs / "tcn-multi"), data=data))
+    make_figures(FiguresConfig(reps[0], figures, compare=reps[1], data=data))
     make_figures(FiguresConfig(str(runs / "imitate-tpv"), str(runs / "figures" / "imitation")))
     headline = [[f"{name}: test alignment error", f"{r['alignment_error']:.4f}"] for name, r in rows]
     headline += [
