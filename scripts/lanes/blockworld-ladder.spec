@@ -9,3 +9,4 @@ results/blockworld/ladder2/hp-fs4-1e5-s0   results/blockworld/reps/ours-1000 --r
 results/blockworld/ladder2/hp-1e5-s0       results/blockworld/reps/ours-1000 --reward env --obs h+proprio --policy-width 64 --steps 100000 --eval-episodes 40 --seed 0
 results/blockworld/ladder2/hp-lr1e3-s0     results/blockworld/reps/ours-1000 --reward env --obs h+proprio --policy-width 64 --steps 50000 --learning-rate 0.001 --eval-episodes 40 --seed 0
 results/blockworld/ladder2/h-s0            results/blockworld/reps/ours-1000 --reward env --obs h --policy-width 64 --steps 50000 --eval-episodes 40 --seed 0
+results/blockworld/ladder2/hp-2e5-s0         results/blockworld/reps/ours-1000 --reward env --obs h+proprio --policy-width 64 --steps 200000 --eval-episodes 40 --seed 0
