@@ -33,8 +33,8 @@ class DemoConfig:
     """``tpil demo``. :param out: where the demo dataset goes. :param runs: where the demo's runs go.
     :param trajectories: Panda trajectories to collect (30: the kept representation's dataset).
     :param steps: training steps of each representation trained here.
-    :param ppo_steps: PPO steps (on every measured seed the success came in the last quarter of the 60k:
-        fewer steps print less).
+    :param ppo_steps: PPO steps (on every measured seed the success rose most between 45k and 60k: fewer
+        steps print less).
     :param demo_traj: the test trajectory imitated (the test split's first when the data has no such
         trajectory): of the sweep's five on this data, the one that learns soonest on every PPO seed.
     :param kept: a representation to use instead of training ours, when its fingerprint matches the
