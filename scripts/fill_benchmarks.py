@@ -81,9 +81,20 @@ def representation_tables() -> dict[str, str]:
 ISSUE40 = ("demos-reward=ordered", "demos-advance=furthest", "demos-advance=furthest,off_gate=hold")
 
 
-# the settings a runs table names, where a run sets them away from tpil imitate's defaults
-RUN_SETTINGS = {"obs": "h", "frame_stack": 1, "steps": 100_000, "learning_rate": 3e-4, "n_steps": 256,
-                "policy_width": 64, "demo_traj": None}  # fmt: skip
+def _run_settings() -> dict[str, object]:
+    """The settings a runs table names, with tpil imitate's defaults (the default preset's where it sets
+    them): a run shows those it sets away from them, and its demonstration whenever it names one."""
+    from dataclasses import fields
+
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.presets import PRESETS
+
+    defaults = {f.name: f.default for f in fields(ImitateConfig)} | PRESETS["default"]
+    names = ("obs", "frame_stack", "steps", "learning_rate", "n_steps", "policy_width", "demo_traj")
+    return {k: defaults[k] for k in names}
+
+
+RUN_SETTINGS = _run_settings()
 
 
 def runs_table(folder: Path, pattern: str = "*/imitate.json") -> str:
