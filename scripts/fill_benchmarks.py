@@ -131,7 +131,8 @@ def main(argv: list[str]) -> int:
         ("TABLE3_TABLE", "table3.json"),
         ("BW_LADDER_TABLE", "blockworld/tableladder.json"),
         ("BW_TABLE3_TABLE", "blockworld/table3.json"),
-        ("FIG5_TABLE", "fig5.json"),
+        ("FIG5_TABLE", "fig5-progress.json"),  # superseded: the progress reward of its time
+        ("FIG5_DEFAULT_TABLE", "fig5.json"),
     ):
         f = ROOT / "results" / name
         if f.exists() and {"rows", "points"} & set(json.loads(f.read_text())):

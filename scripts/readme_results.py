@@ -124,12 +124,23 @@ def table3(name: str = "table3.json", env: str = "Panda") -> list[str]:
 
 
 def fig5() -> list[str]:
-    points = _read("fig5.json")["points"]
-    counts = ", ".join(str(p["train_trajectories"]) for p in points)
-    successes = ", ".join(f"{p['success_mean']:.2f}" for p in points)
-    reward = _read("fig5.json")["reward"]
-    return [f"| Fig. 5, Panda: success at {counts} training trajectories (the `{reward}` reward of its "
-            f"time, superseded) | {successes} | - | 0.33 at 8 | {source('fig5', 'fig5.json')} |"]  # fmt: skip
+    """Fig. 5 under today's default reward (``fig5.json``, where recorded), then the superseded records
+    (``fig5-REWARD.json``)."""
+    from tpil.rl.presets import PRESETS
+
+    lines = []
+    for f in sorted((ROOT / "results").glob("fig5*.json"), key=lambda p: p.stem != "fig5"):
+        t = json.loads(f.read_text())
+        points, reward = t["points"], t["reward"]
+        counts = ", ".join(str(p["train_trajectories"]) for p in points)
+        successes = ", ".join(f"{p['success_mean']:.2f}" for p in points)
+        runs = sorted({len(p["success_per_run"]) for p in points}) if f.stem == "fig5" else []
+        per = f", {'/'.join(map(str, runs))} demonstration(s) each" if runs else ""
+        what = ("the default reward" if f.stem == "fig5" and reward == PRESETS["default"]["reward"]
+                else f"the `{reward}` reward of its time, superseded")  # fmt: skip
+        lines.append(f"| Fig. 5, Panda: success at {counts} training trajectories ({what}{per}) | "
+                     f"{successes} | - | 0.33 at 8 | {source('fig5', f.name)} |")  # fmt: skip
+    return lines
 
 
 def demo_spread() -> list[str]:

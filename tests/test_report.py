@@ -49,6 +49,18 @@ def test_report_holds_the_tables_figures_and_dataset(tiny_dataset: Path, tmp_pat
     assert "http://" not in page and "https://" not in page  # self-contained
 
 
+def test_report_shows_a_superseded_fig5_after_todays(tiny_dataset: Path, tmp_path: Path) -> None:
+    res = results(tmp_path, tiny_dataset)
+    old = [{"train_trajectories": 8, "success_mean": 0.0, "success_per_seed": [0.0]}]
+    kept = {"table": "fig5", "reward": "progress", "points": old}
+    (res / "fig5-progress.json").write_text(json.dumps(kept))
+    r = build_report(ReportConfig(str(res)))
+    page = Path(r["path"]).read_text()
+    assert r["sections"] == ["dataset", "table1", "fig5", "fig5-progress"]
+    today = page.index("Fig. 5: success against training trajectories</h2>")
+    assert today < page.index("trajectories (superseded: the progress reward of its time)</h2>")
+
+
 def test_report_bad_input(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     for args in (["report", str(tmp_path / "empty")], ["report", str(tmp_path / "missing")]):

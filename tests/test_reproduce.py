@@ -195,6 +195,18 @@ def test_fig5_subsets_keep_the_test_split(tiny_dataset: Path, tmp_path: Path) ->
     assert plot_fig5(summary, tmp_path / "fig5.png").stat().st_size > 5000
     with pytest.raises(TpilError, match="cannot take 9"):
         reproduce_imitation(replace(cfg, fig5_trajectories=(9,)))
+    # each count's representation is kept with its fingerprint, which names how many trajectories it saw;
+    # one kept under another count's name is refused, not imitated from
+    reps = tmp_path / "fig5" / "reps"
+    for n in (2, 4):
+        fp = json.loads((reps / f"ours-n{n}-1" / "fingerprint.json").read_text())
+        assert fp["data"]["train_trajectories"] == n and fp["train"]["steps"] == 1
+    wrong = (reps / "ours-n4-1" / "fingerprint.json").read_bytes()
+    (reps / "ours-n2-1" / "fingerprint.json").write_bytes(wrong)
+    for f in (tmp_path / "fig5").glob("ours-tpv-n2-*/imitate.json"):
+        f.unlink()  # the count's run must be made again, from the (now wrong) kept representation
+    with pytest.raises(TpilError, match="train_trajectories: 4 there, 2 here"):
+        reproduce_imitation(replace(cfg, fig5_trajectories=(2,)))
 
 
 def test_progress_line_counts_only_the_rows_this_call_ran(capsys: pytest.CaptureFixture[str]) -> None:

@@ -82,14 +82,15 @@ class DemoConfig:
 def kept_representation(kept: str, data: str) -> str | None:
     """``kept`` when it holds a representation made from data collected as ``data`` was (its fingerprint's
     collect settings and test trajectories), else None."""
-    from tpil.reproduce.demos import FINGERPRINT, fingerprint
+    from tpil.reproduce.fingerprints import FINGERPRINT, data_mismatch, fingerprint
     from tpil.train import TrainConfig
 
     f = Path(kept) / FINGERPRINT
     if not kept or not f.exists() or not (Path(kept) / "model.safetensors").exists():
         return None
     have = ckpt.read_json(f)
-    return kept if fingerprint(data, TrainConfig(data=data, out=kept))["data"] == have["data"] else None
+    want = fingerprint(data, TrainConfig(data=data, out=kept))["data"]
+    return kept if data_mismatch(have["data"], want) is None else None
 
 
 def _representations(args: DemoConfig, data: str, runs: Path

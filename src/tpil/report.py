@@ -110,12 +110,15 @@ def imitation_section(t: dict[str, Any]) -> str:
             + f"<p class=note>{note} Command: <code>{html.escape(cmd)}</code></p>")  # fmt: skip
 
 
-def fig5_section(t: dict[str, Any], png: bytes | None) -> str:
+def fig5_section(t: dict[str, Any], png: bytes | None, superseded: bool = False) -> str:
+    """Fig. 5's points; ``superseded``: a record kept from an earlier reward (``fig5-REWARD.json``)."""
     rows = [
         [p["train_trajectories"], f"{p['success_mean']:.2f}", _seeds(p["success_per_seed"], 2)]
         for p in t["points"]
     ]
-    return ("<h2>Fig. 5: success against training trajectories</h2>"
+    reward = html.escape(str(t.get("reward", "?")))
+    what = f" (superseded: the {reward} reward of its time)" if superseded else ""
+    return (f"<h2>Fig. 5: success against training trajectories{what}</h2>"
             + _table(["training trajectories", "success", "per seed"], rows)
             + (_img(png, "Fig. 5") if png else ""))  # fmt: skip
 
@@ -224,14 +227,13 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
     if not res.is_dir():
         raise TpilError(f"{res}: no such results folder; make one with `tpil reproduce --all --out {res}`")
     tables = {p.stem: json.loads(p.read_text()) for p in sorted(res.glob("table*.json"))}
-    fig5 = json.loads((res / "fig5.json").read_text()) if (res / "fig5.json").exists() else None
+    # fig5.json is what `tpil reproduce --table fig5` writes; fig5-REWARD.json are records kept from earlier
+    fig5s = {p.stem: json.loads(p.read_text()) for p in sorted(res.glob("fig5*.json"))}
     checks = {
         p.parent.name: json.loads(p.read_text()) for p in sorted(res.glob("reward-check/*/reward_check.json"))
     }
     figures = sorted(res.glob("figures/**/*.png"))
-    if not (
-        tables or fig5 is not None or figures or (res / "demo.json").exists() or list(res.glob("demos*.json"))
-    ):
+    if not (tables or fig5s or figures or (res / "demo.json").exists() or list(res.glob("demos*.json"))):
         raise TpilError(
             f"{res}: holds no table*.json, fig5.json or figures/*.png; make them with `tpil reproduce --all "
             f"--out {res}` (or one table: `tpil reproduce --table 1 --out {res}`)"
@@ -261,10 +263,10 @@ def build_report(cfg: ReportConfig) -> dict[str, Any]:
     for f, t in sorted(demos.items(), key=lambda kv: not is_default_recipe(kv[1].get("recipe"))):
         parts.append(demos_section(t))  # today's default recipe first
         sections.append(f.stem)
-    if fig5 is not None:
-        png = (res / "fig5.png").read_bytes() if (res / "fig5.png").exists() else None
-        parts.append(fig5_section(fig5, png))
-        sections.append("fig5")
+    for stem, fig5 in sorted(fig5s.items(), key=lambda kv: kv[0] != "fig5"):  # today's first
+        png = (res / f"{stem}.png").read_bytes() if (res / f"{stem}.png").exists() else None
+        parts.append(fig5_section(fig5, png, superseded=stem != "fig5"))
+        sections.append(stem)
     if checks:
         parts.append(reward_check_section(checks))
         sections.append("reward-check")

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +26,7 @@ from tpil import checkpoint as ckpt
 from tpil.data.dataset import open_dataset
 from tpil.errors import TpilError
 from tpil.reproduce.command import ReproduceConfig
+from tpil.reproduce.fingerprints import DATA_FINGERPRINT, FINGERPRINT, check_fingerprint, fingerprint
 from tpil.reproduce.ledger import Ledger, Records, bare, shard_of
 from tpil.reproduce.rows import (
     DEMO_ROWS,
@@ -86,48 +86,6 @@ def _demonstrations(cfg: ReproduceConfig) -> list[tuple[str, str]]:
 
 def run_dir(cfg: ReproduceConfig, row: Row, data: str, traj: str) -> Path:
     return demos_dir(cfg) / f"{row.slug}-{Path(data).stem}-{traj}-s{cfg.demos_seed}"
-
-
-# what a representation's fingerprint keeps of its dataset's collect config, and leaves out of its train
-# config (paths and run-time settings that do not change the weights)
-DATA_FINGERPRINT = ("env", "trajectories", "views", "size", "seed", "test_fraction", "rig", "rig_param",
-                    "expert_noise", "off_path", "after_success", "env_kwargs")  # fmt: skip
-TRAIN_RUNTIME = ("data", "out", "device", "threads", "eval_every", "ckpt_every", "stream", "val_data")
-FINGERPRINT = "fingerprint.json"
-TRAIN_DEFAULTS = {f.name: f.default for f in fields(TrainConfig) if f.default is not MISSING}
-
-
-def fingerprint(data: str, tc: TrainConfig) -> dict[str, Any]:
-    """What a representation of the table is made from: its dataset (how it was collected, its env and
-    test trajectories) and its training settings."""
-    from dataclasses import asdict
-
-    with open_dataset(data) as ds:
-        made = ds.config
-        data_fp = {k: made.get(k) for k in DATA_FINGERPRINT}
-        if not data_fp.get("off_path"):  # none: as datasets made before --off-path existed say it
-            data_fp.pop("off_path")
-        data_fp |= {"env_id": ds.env_id, "image_size": ds.image_size, "test": ds.split_names("test")}
-    train_fp = {k: v for k, v in asdict(tc).items() if k not in TRAIN_RUNTIME}
-    return json.loads(json.dumps({"data": data_fp, "train": train_fp}))
-
-
-def check_fingerprint(path: Path, want: dict[str, Any]) -> None:
-    """Refuse, in one line, a kept representation made from other data or settings than asked."""
-    f = path / FINGERPRINT
-    if not f.exists():
-        return  # trained here before fingerprints were kept: nothing to compare
-    have = json.loads(f.read_text())
-    for part in ("data", "train"):
-        for key in sorted(set(have.get(part, {})) | set(want[part])):
-            a, b = have.get(part, {}).get(key), want[part].get(key)
-            if key not in have.get(part, {}) and part == "train" and b == TRAIN_DEFAULTS.get(key):
-                continue  # a setting added since, at its default: the weights are what it would make
-            if a != b:
-                what = "data" if part == "data" else "settings"
-                raise TpilError(f"{path}: made from other {what} than this table asks ({part} {key}: {a!r} "
-                                f"there, {b!r} here); delete it to train it again, or give the data it was "
-                                "made from")  # fmt: skip
 
 
 def collect_from_fingerprint(cfg: ReproduceConfig, data: str) -> None:

@@ -29,6 +29,7 @@ from tpil.data.subset import write_subset
 from tpil.envs import ENV_IDS
 from tpil.errors import TpilError
 from tpil.reproduce.command import ReproduceConfig
+from tpil.reproduce.fingerprints import FINGERPRINT, check_fingerprint, fingerprint
 from tpil.reproduce.ledger import Ledger, Record, Records, shard_of
 from tpil.reproduce.rows import (
     PAPER_TABLE3,
@@ -46,19 +47,24 @@ from tpil.train import TrainConfig, train
 
 def representation(cfg: ReproduceConfig, name: str, data: str | None = None, tag: str = "",
                    out: str | Path | None = None) -> str:  # fmt: skip
-    """The run of representation ``name`` (trained here once when missing) in ``OUT/reps``, ``out`` the
-    results folder unless given (Fig. 5 keeps its own in ``out/fig5``)."""
+    """The run of representation ``name`` (trained here once when missing, its fingerprint beside it) in
+    ``OUT/reps``, ``out`` the results folder unless given (Fig. 5 keeps its own in ``out/fig5``); a kept one
+    whose fingerprint says it was made otherwise is refused."""
     model, v_dim = REPRESENTATIONS[name]
     steps = cfg.imitation_rep_steps
     path = Path(out if out is not None else cfg.out_dir) / "reps" / f"{name}{tag}-{steps}"
-    if not (path / "model.safetensors").exists() or not (path / "train_summary.json").exists():
-        compute = {"precision": "fp32", "channels_last": "off"}  # what Table III was measured with, any CPU
-        tc = TrainConfig(
-            data=data or cfg.data_path, out=str(path), model=model, v_dim=v_dim, steps=steps, seed=0,
-            eval_every=steps, **{**compute, **dict(cfg.overrides())},
-        )  # fmt: skip
-        print(f"  training representation {name}{tag} ({steps} steps) -> {path}", flush=True)
-        train(tc, overwrite=True, progress=False)
+    compute = {"precision": "fp32", "channels_last": "off"}  # what Table III was measured with, any CPU
+    tc = TrainConfig(
+        data=data or cfg.data_path, out=str(path), model=model, v_dim=v_dim, steps=steps, seed=0,
+        eval_every=steps, **{**compute, **dict(cfg.overrides())},
+    )  # fmt: skip
+    want = fingerprint(tc.data, tc)
+    if (path / "model.safetensors").exists() and (path / "train_summary.json").exists():
+        check_fingerprint(path, want)  # a kept one made from other data or settings is refused
+        return str(path)
+    print(f"  training representation {name}{tag} ({steps} steps) -> {path}", flush=True)
+    train(tc, overwrite=True, progress=False)
+    ckpt.write_json(path / FINGERPRINT, want)
     return str(path)
 
 
