@@ -95,13 +95,15 @@ def _success(row: dict[str, Any] | None) -> str:
     return f"{row['success_mean']:.2f}{std}"
 
 
-def table3(name: str = "table3.json", env: str = "Panda") -> list[str]:
-    """Table III's rows under today's default reward and policy (where recorded), then the superseded
-    ``progress`` ones."""
+def table3(name: str = "table3.json", env: str = "Panda", key: str = "panda") -> list[str]:
+    """Table III's rows under today's default reward, policy and observation (where recorded), then the
+    superseded ``progress`` ones."""
+    from tpil.reproduce.rows import OBS_SLUG, default_obs
     from tpil.rl.presets import PRESETS
 
     rows = {r["slug"]: r for r in _read(name)["rows"]}
-    default = f"{PRESETS['default']['reward']}-w{PRESETS['default']['policy_width']}"
+    preset = PRESETS["default"]
+    default = f"{preset['reward']}{OBS_SLUG[default_obs(key)]}-w{preset['policy_width']}"
     lines = []
     for view, ours_slug, tcn_slug in (
         ("third", "ours-tpv", "tcn-multi-tpv"),
@@ -154,7 +156,8 @@ def demo_spread() -> list[str]:
 
 def block() -> str:
     head = ["| result | ours 8-d v | multi-view TCN | paper (ours / TCN) | from |", "|---|---|---|---|---|"]
-    rows = table1() + sweep() + demo_spread() + table3() + table3("blockworld/table3.json", "block world")
+    bw = table3("blockworld/table3.json", "block world", "blockworld")
+    rows = table1() + sweep() + demo_spread() + table3() + bw
     return "\n".join(head + rows + fig5())
 
 

@@ -150,6 +150,10 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     r = imitate(cfg, progress=False)
     assert r["episodes"] == 2 and r["success_rate"] in (0.0, 0.5, 1.0)
     assert r["config"]["gamma"] == 0.99  # the block world's discount, not Panda's 0.95
+    # the block world's default observation: h, the player's position and heading (x, y, cos, sin), then
+    # the ordered reward's fraction of the demonstration
+    reward_config = json.loads((run / "imitate-tpv" / "reward_config.json").read_text())
+    assert r["config"]["obs"] == "h+proprio" and reward_config["policy"]["obs_dim"] == 16 + 4 + 1
     from safetensors.numpy import load_file
 
     policy = load_file(str(run / "imitate-tpv" / "policy.safetensors"))

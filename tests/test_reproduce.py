@@ -366,6 +366,25 @@ def test_wider_policy_rows_sit_beside_the_papers_row_of_the_same_name() -> None:
     assert panda["ours-tpv-w64"] == [0.44, 71.2, 7.01]
 
 
+def test_block_world_best_reward_rows_see_its_default_observation_and_keep_the_h_rows() -> None:
+    from tpil.reproduce.imitation import selected_rows
+
+    rows, shown = selected_rows(ReproduceConfig(table="3", env="blockworld", data="-", policy_width=64))
+    by_slug = {r.slug: r for r in rows}
+    ours = by_slug["ours-tpv-ordered-hp-w64"]  # the default reward's row sees h+proprio, and says so
+    assert (
+        ours.obs == "h+proprio"
+        and ours.name == "ours (third-person), ordered reward, h+proprio, 64-64 policy"
+    )
+    assert by_slug["ours-tpv-w64"].obs == "h" and by_slug["tcn-single-fpv-w64"].obs == "h"  # the paper's rows
+    assert "ours-tpv-ordered-w64" not in by_slug  # h with the default reward is not run again there ...
+    assert {"ours-tpv-progress-w64", "ours-tpv-ordered-w64"} <= {r.slug for r in shown}  # ... but still shown
+    panda, _ = selected_rows(ReproduceConfig(table="3", env="panda", data="-", policy_width=64))
+    assert {r.obs for r in panda if r.reward == "ordered"} == {"h"} and "ours-tpv-ordered-w64" in {
+        r.slug for r in panda
+    }
+
+
 def test_table1_adds_the_unseen_cameras_and_the_probes(
     tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -35,6 +35,7 @@ from tpil.reproduce.rows import (
     PAPER_TABLE3,
     REPRESENTATIONS,
     Row,
+    default_obs,
     ladder_rows,
     table3_rows,
 )
@@ -198,14 +199,16 @@ def _run(cfg: ReproduceConfig, row: Row, seed: int, out: Path, run: str | None) 
 def selected_rows(cfg: ReproduceConfig) -> tuple[list[Row], list[Row]]:
     """The rows this call runs (``--rows``), and the rows its table shows (Table III: every variant
     measured so far, both policies and both extra rewards)."""
-    rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width)
+    obs = default_obs(cfg.env)
+    rows = ladder_rows() if cfg.table == "ladder" else table3_rows(cfg.best_reward, cfg.policy_width, obs)
     all_rows = rows
     if cfg.table == "3":
         seen: dict[str, Row] = {}
         for w in (0, 64, cfg.policy_width):
             for best in (cfg.best_reward, "progress", "cosine"):
-                for r in table3_rows(best, w):
-                    seen.setdefault(r.slug, r)
+                for o in dict.fromkeys((obs, "h")):  # the env's default, and the paper's h recorded before
+                    for r in table3_rows(best, w, o):
+                        seen.setdefault(r.slug, r)
         all_rows = list(seen.values())
     if cfg.rows:
         unknown = sorted(set(cfg.rows) - {r.slug for r in rows})

@@ -28,6 +28,7 @@ from tpil.reproduce.imitation import (
 from tpil.reproduce.representation import pending, reproduce, table_rows
 from tpil.reproduce.rows import (
     PAPER_ROWS,
+    default_obs,
 )
 from tpil.viz.figures import FiguresConfig, make_figures
 from tpil.viz.reward import plot_fig5
@@ -75,7 +76,7 @@ def table3_plan(cmd: ReproduceConfig) -> list[tuple[int, tuple[str, ...]]]:
     """Table III as BENCHMARKS.md gives it: the paper's rows with the paper's policy (or ``--policy-width``),
     and the rows beyond the paper (the env-reward ceiling, the best reward for every representation) with
     the 64-64 policy the learnability ladder showed PPO needs."""
-    wide = [r.slug for r in table3_rows(cmd.best_reward, 64) if r.rep is not None and
+    wide = [r.slug for r in table3_rows(cmd.best_reward, 64, default_obs(cmd.env)) if r.rep is not None and
             (r.reward == "env" or r.reward == cmd.best_reward)]  # fmt: skip
     return [(cmd.policy_width, PAPER_ROWS), (64, tuple(wide))]
 
@@ -91,7 +92,7 @@ def stages(cmd: ReproduceConfig, env: str) -> list[Stage]:
     out: list[Stage] = [(f"table {t}", replace(one, table=t)) for t in "12"]
     base = replace(one, table="ladder", rows=())
     out.append(("ladder", base))
-    for width, rows in table3_plan(cmd):
+    for width, rows in table3_plan(one):
         policy = f"{width}-{width}" if width else "paper"
         out.append((f"table 3, {policy} policy", replace(base, table="3", policy_width=width, rows=rows)))
     if env == "panda":

@@ -6,7 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from tpil.rl.config import PRESETS
+from tpil.envs import ENV_IDS
+from tpil.rl.config import PRESETS, env_obs
 
 PAPER_TABLE1 = {  # alignment error, (Minecraft, Panda)
     "multi-view TCN": (0.2725, 0.2861),
@@ -80,7 +81,7 @@ class Row:
     rep: str | None
     demo: str = "tpv"
     reward: str = "paper"
-    obs: str = "h"
+    obs: str | None = "h"  # None: the env's default (tpil imitate's)
     policy_width: int = 0
     same_as: str = ""  # a ladder row with the identical settings: its runs are this row's results
     demo_traj: str | None = None  # the demonstration (default: the test split's first)
@@ -103,10 +104,21 @@ def ladder_rows() -> list[Row]:
     ]
 
 
-def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
+def default_obs(env: str) -> str:
+    """The observation ``tpil imitate`` gives ``env``'s policy by default: Table III's best-reward rows'."""
+    return env_obs(ENV_IDS.get(env, ""))
+
+
+# what a best-reward row's slug adds for an observation other than the paper's h (the env's default)
+OBS_SLUG = {"h": "", "h+proprio": "-hp"}
+
+
+def table3_rows(best_reward: str, policy_width: int, obs: str = "h") -> list[Row]:
     """Table III's rows; with a policy width other than the paper's, every row says so in its name and
-    slug (so the paper-policy rows and the wider ones never share a result)."""
-    w = policy_width
+    slug (so the paper-policy rows and the wider ones never share a result); the best-reward rows see
+    ``obs`` (the env's default observation), named where it is not the paper's ``h``."""
+    w, seen = policy_width, "" if obs == "h" else f", {obs}"
+    b = f"{best_reward}{OBS_SLUG[obs]}"
     rows = [
         Row("random policy", "random", None),
         Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", policy_width=w),
@@ -115,14 +127,14 @@ def table3_rows(best_reward: str, policy_width: int) -> list[Row]:
         Row("ours (third-person)", "ours-tpv", "ours", "tpv", policy_width=w),
         Row("ceiling: env's dense reward, ours' h", "ceiling-ours", "ours", reward="env", policy_width=w,
             same_as=f"b-ours-h-w{w or 16}"),
-        Row(f"single-view TCN (first-person), {best_reward} reward", f"tcn-single-fpv-{best_reward}",
-            "tcn-single", "fpv", best_reward, policy_width=w),
-        Row(f"ours (first-person), {best_reward} reward", f"ours-fpv-{best_reward}", "ours", "fpv",
-            best_reward, policy_width=w),
-        Row(f"multi-view TCN (third-person), {best_reward} reward", f"tcn-multi-tpv-{best_reward}",
-            "tcn-multi", "tpv", best_reward, policy_width=w),
-        Row(f"ours (third-person), {best_reward} reward", f"ours-tpv-{best_reward}", "ours", "tpv",
-            best_reward, policy_width=w),
+        Row(f"single-view TCN (first-person), {best_reward} reward{seen}", f"tcn-single-fpv-{b}",
+            "tcn-single", "fpv", best_reward, obs, policy_width=w),
+        Row(f"ours (first-person), {best_reward} reward{seen}", f"ours-fpv-{b}", "ours", "fpv",
+            best_reward, obs, policy_width=w),
+        Row(f"multi-view TCN (third-person), {best_reward} reward{seen}", f"tcn-multi-tpv-{b}",
+            "tcn-multi", "tpv", best_reward, obs, policy_width=w),
+        Row(f"ours (third-person), {best_reward} reward{seen}", f"ours-tpv-{b}", "ours", "tpv",
+            best_reward, obs, policy_width=w),
     ]  # fmt: skip
     if not w:
         return rows
@@ -139,11 +151,11 @@ PAPER_ROWS = ("random", "tcn-single-fpv", "ours-fpv", "tcn-multi-tpv", "ours-tpv
 RECIPE: dict[str, Any] = {k: PRESETS["default"][k] for k in ("reward", "policy_width")}
 
 
-DEMO_ROWS = [
-    Row("ours (third-person)", "ours-tpv", "ours", "tpv", **RECIPE),
-    Row("multi-view TCN (third-person)", "tcn-multi-tpv", "tcn-multi", "tpv", **RECIPE),
-    Row("ours (first-person)", "ours-fpv", "ours", "fpv", **RECIPE),
-    Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", **RECIPE),
+DEMO_ROWS = [  # obs None: the env's own (tpil imitate's default)
+    Row("ours (third-person)", "ours-tpv", "ours", "tpv", obs=None, **RECIPE),
+    Row("multi-view TCN (third-person)", "tcn-multi-tpv", "tcn-multi", "tpv", obs=None, **RECIPE),
+    Row("ours (first-person)", "ours-fpv", "ours", "fpv", obs=None, **RECIPE),
+    Row("single-view TCN (first-person)", "tcn-single-fpv", "tcn-single", "fpv", obs=None, **RECIPE),
 ]
 
 

@@ -9,7 +9,7 @@ from typing import ClassVar
 
 from tpil.errors import TpilError
 from tpil.models.registry import resolve_device
-from tpil.rl.presets import DEFAULT_GAMMA, ENV_GAMMA, PRESETS, env_gamma, preset_help
+from tpil.rl.presets import DEFAULT_GAMMA, ENV_GAMMA, ENV_OBS, PRESETS, env_gamma, env_obs, preset_help
 from tpil.rl.registry import (
     EPISODIC,
     LEARNED_REWARDS,
@@ -29,8 +29,8 @@ VEC_ENVS = ("subproc", "grouped", "dummy")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
 ALGOS = ("ppo", "sac")  # tpil.rl.algos
-__all__ = ["DEFAULT_GAMMA", "ENV_GAMMA", "PRESETS", "ImitateConfig", "RewardCheckConfig", "env_gamma",
-           "preset_help"]  # fmt: skip
+__all__ = ["DEFAULT_GAMMA", "ENV_GAMMA", "ENV_OBS", "PRESETS", "ImitateConfig", "RewardCheckConfig",
+           "env_gamma", "env_obs", "preset_help"]  # fmt: skip
 
 
 def check_demo_view(view: object) -> str:
@@ -71,8 +71,10 @@ class ImitateConfig:
         privileged dense reward: the ceiling, not imitation);
         default: the preset's.
     :param obs: the policy's observation: ``h`` (the frozen FPV state code, the paper's), ``h+proprio``
-        (plus the hand's position and gripper width) or ``state`` (the privileged object and hand state,
-        no images; only with ``--reward env``: the learnability ceiling of the task itself).
+        (plus the agent's own body state: Panda's hand position and gripper width, the block world's
+        position and heading) or ``state`` (the privileged object and hand state, no images; only with
+        ``--reward env``: the learnability ceiling of the task itself); default: the env's, ``h``, and
+        ``h+proprio`` on the block world, where one first-person frame does not say where the player is.
     :param xi_r: threshold of the ``paper`` reward and gate of ``progress`` and ``ordered``; default:
         calibrated, see :func:`calibrate_xi`.
     :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps), or
@@ -165,7 +167,7 @@ class ImitateConfig:
     data: str | None = None
     preset: str = field(default="default", metadata={"help": preset_help()})
     reward: str | None = field(default=None, metadata={"help": reward_help("the preset's")})
-    obs: str = "h"
+    obs: str | None = None
     xi_r: float | None = None
     xi_quantile: float | str = 0.2
     stop_on_exploit: bool = False
@@ -236,7 +238,7 @@ class ImitateConfig:
             raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {self.reward!r}")
         resolve_reward_options(self, (self.reward,), PRESETS[self.preset])
         self._check_no_effect()
-        if self.obs not in OBSERVATIONS:
+        if self.obs is not None and self.obs not in OBSERVATIONS:
             raise TpilError(f"--obs must be one of {', '.join(OBSERVATIONS)}, got {self.obs!r}")
         if self.obs == "state" and self.reward != "env":
             raise TpilError("--obs state has no images to score: use it with --reward env (the ceiling)")

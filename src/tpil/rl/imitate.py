@@ -20,7 +20,7 @@ from tpil import checkpoint as ckpt
 from tpil.errors import TpilError
 from tpil.evaluate import run_dataset
 from tpil.outputs import Claim, check_output_dir, staged_output_dir
-from tpil.rl.config import ImitateConfig, RewardCheckConfig, env_gamma
+from tpil.rl.config import ImitateConfig, RewardCheckConfig, env_gamma, env_obs
 from tpil.rl.demo import Encoders, load_demo, reward_of
 from tpil.rl.envs import build_envs, episode_length
 from tpil.rl.learn import train_policy
@@ -112,7 +112,8 @@ def imitate(
     overwrite = cfg.overwrite if overwrite is None else overwrite
     progress = not cfg.quiet if progress is None else progress
     enc, demo = _encoders_and_demo(cfg)
-    cfg = replace(cfg, gamma=env_gamma(demo["env_id"], cfg.gamma))  # the env's discount unless given
+    env_id = demo["env_id"]  # the env's discount and observation unless given
+    cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma), obs=env_obs(env_id, cfg.obs))
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, cfg.data or run_dataset(cfg.run, enc.config)]  # the data the demonstration comes from
     check_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json")

@@ -46,3 +46,16 @@ def env_gamma(env_id: str, requested: float | None = None) -> float:
         return float(requested)
     adapter = adapter_of(env_id)  # registers an adapted env not yet known to this process
     return adapter.gamma if adapter is not None else ENV_GAMMA.get(env_id, DEFAULT_GAMMA)
+
+
+# The policy's observation per env when ``--obs`` is not given. The block world adds the player's own
+# position and heading to ``h``: one first-person frame of a plain arena does not say where the player is
+# or faces, and with them the env-reward ceiling on ours' ``h`` rose from 0.39 +- 0.21 to 0.70 +- 0.07 (PPO,
+# 5e4 steps, 3 seeds) and to 0.74 at 1e5 steps (docs/blockworld.md). Panda keeps the paper's ``h``.
+ENV_OBS = {"tpil/BlockWorldReach-v0": "h+proprio"}
+DEFAULT_OBS = "h"
+
+
+def env_obs(env_id: str, requested: str | None = None) -> str:
+    """``requested`` when given, else the env's observation (:data:`ENV_OBS`, else ``h``)."""
+    return requested if requested is not None else ENV_OBS.get(env_id, DEFAULT_OBS)
