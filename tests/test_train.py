@@ -49,6 +49,33 @@ def test_sampler_respects_the_method(tiny_dataset: Path) -> None:
                 assert len(set(b.h_view[j].tolist())) == 3  # different TPVs at one timestep
 
 
+def test_sampler_finishes_on_trajectories_barely_longer_than_k() -> None:
+    """A 17-frame trajectory with k = 16 (the block world's shortest expert runs to the pillar): drawing 8
+    pairs (t, t + d <= 2) by rejection can leave free frames no pair fits; the sampler then fills with
+    free steps instead of drawing forever (it hung `tpil train` on such data)."""
+    import signal
+
+    length, k = 17, 16
+    fpv = [np.zeros((length, 4, 4, 3), np.uint8)]
+    store = FrameStore(["a"], fpv, [np.zeros((2, length, 4, 4, 3), np.uint8)], [[]], None)
+    sampler = MultiViewSampler(store, groups=1, k=k, xi=2, h_groups=0, seed=0)
+
+    def hung(*_: object) -> None:
+        raise AssertionError("the sampler did not return")
+
+    old = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(60)
+    try:
+        for _ in range(300):
+            t = sampler._timesteps(length)
+            assert len(set(t.tolist())) == k and t.min() >= 0 and t.max() < length  # distinct, in range
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    pairs = sampler._timesteps(40).reshape(-1, 2)  # a long one: every timestep comes with its positive
+    assert (np.abs(pairs[:, 0] - pairs[:, 1]) <= 2).all() and (pairs[:, 0] != pairs[:, 1]).all()
+
+
 def test_shift_image_by_hand() -> None:
     from tpil.data.samplers import shift_image
 

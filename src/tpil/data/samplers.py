@@ -191,6 +191,12 @@ def color_image(frames: np.ndarray, brightness: float, contrast: float, saturati
     return np.clip(np.rint(brightness * x), 0, 255).astype(np.uint8)
 
 
+def _free_pair(taken: set[int], length: int, window: int) -> bool:
+    """Whether two free steps of a ``length``-step trajectory lie at most ``window`` apart."""
+    steps = ((t, t + d) for t in range(length) for d in range(1, window + 1) if t + d < length)
+    return any(a not in taken and b not in taken for a, b in steps)
+
+
 class MultiViewSampler:
     """Draws :class:`Batch` es from a :class:`FrameStore` with its own seeded generator.
 
@@ -253,7 +259,8 @@ class MultiViewSampler:
         self.rng = np.random.default_rng(seed)
 
     def _timesteps(self, length: int) -> np.ndarray:
-        """k distinct timesteps as k/2 pairs (t, t + delta), 1 <= delta <= pos_window."""
+        """k distinct timesteps as k/2 pairs (t, t + delta), 1 <= delta <= pos_window; once no free pair is
+        left (a trajectory not much longer than k), the rest are distinct free steps."""
         chosen: list[int] = []
         taken: set[int] = set()
         while len(chosen) < self.k:
@@ -261,8 +268,8 @@ class MultiViewSampler:
             d = int(self.rng.integers(1, self.pos_window + 1))
             partner = t + d if t + d < length else t - d
             if t in taken or partner in taken or partner < 0:
-                if len(taken) >= length - 1:
-                    break
+                if not _free_pair(taken, length, self.pos_window):
+                    break  # every draw would miss from here on: 17 frames, k = 16, looped forever
                 continue
             chosen += [t, partner]
             taken |= {t, partner}
