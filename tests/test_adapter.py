@@ -136,10 +136,38 @@ def test_an_adapted_env_steps_renders_and_rewards_as_a_tpil_env() -> None:
         gym.make(env_id, image_size=16, rig="other")
 
 
+def test_an_action_repeat_steps_the_outside_env_k_times_and_renders_once() -> None:
+    env_id = register(TOY)
+    env = gym.make(env_id, image_size=16, action_repeat=3, max_steps=2).unwrapped
+    renders = []
+    fpv = env.cams.fpv
+    env.cams.fpv = lambda size: renders.append(size) or fpv(size)  # type: ignore[method-assign]
+    env.reset(seed=3)
+    start, target = env.inner.pos.copy(), env.inner.target.copy()
+    _, reward, term, trunc, info = env.step(np.array([0.0, 1.0], np.float32))  # up, 0.15 a repeat
+    ys = np.minimum(start[1] + 0.15 * np.arange(1, 4), 1.0)
+    by_hand = -sum(float(np.hypot(target[0] - start[0], target[1] - y)) for y in ys)
+    assert reward == pytest.approx(by_hand) and env.inner.pos[1] == pytest.approx(ys[-1])  # 3 steps, summed
+    assert len(renders) == 2 and not (term or trunc)  # the reset's frame and one a step, not one a repeat
+    _, _, term, trunc, _ = env.step(np.zeros(2, np.float32))
+    assert trunc and not term  # max_steps counts the policy's steps: 2 of them, 6 of the outside env's
+    env.reset(seed=3)
+    d = (env.inner.target - env.inner.pos) / 0.15
+    solving = gym.make(env_id, image_size=16, action_repeat=50, terminate_on_success=True).unwrapped
+    solving.reset(seed=3)
+    pos = solving.inner.pos.copy()
+    _, _, term, _, info = solving.step((d / np.abs(d).max()).astype(np.float32))
+    moved = np.linalg.norm(solving.inner.pos - pos) / 0.15
+    assert term and info["is_success"] and moved < 50  # the repeats stop at the success
+    with pytest.raises(ValueError, match="action_repeat must be at least 1"):
+        gym.make(env_id, image_size=16, action_repeat=0)
+
+
 def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_package(tmp_path: Path) -> None:
     from tpil.data.collect import CollectConfig, collect
     from tpil.data.dataset import open_dataset
-    from tpil.rl.config import ImitateConfig, RewardCheckConfig
+    from tpil.rl.check_config import RewardCheckConfig
+    from tpil.rl.config import ImitateConfig
     from tpil.rl.imitate import imitate
     from tpil.rl.reward_check import reward_check
     from tpil.train import TrainConfig, train
@@ -166,6 +194,12 @@ def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_pa
     r = imitate(cfg, progress=False)
     assert r["episodes"] == 2 and r["config"]["gamma"] == 0.9  # the adapter's discount
     assert json.loads((run / "imitate-tpv" / "imitate.json").read_text())["episodes"] == 2
+    repeat = ImitateConfig(run=str(run), steps=64, n_envs=2, vec="subproc", eval_every=32, eval_episodes=2,
+                           final_episodes=2, n_steps=32, batch_size=32, check_episodes=0, reward="env",
+                           action_repeat=2, out=str(tmp_path / "repeat"))  # fmt: skip
+    assert imitate(repeat, progress=False)["config"]["action_repeat"] == 2  # through the workers' envs
+    with pytest.raises(TpilError, match="--action-repeat runs with --reward env"):
+        ImitateConfig(run=str(run), action_repeat=2)  # the default, learned reward
 
 
 def test_unknown_names_and_bad_adapters_are_refused() -> None:

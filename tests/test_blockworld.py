@@ -154,6 +154,12 @@ def test_train_evaluate_imitate_unchanged_on_blockworld(tmp_path: Path) -> None:
     # the ordered reward's fraction of the demonstration
     reward_config = json.loads((run / "imitate-tpv" / "reward_config.json").read_text())
     assert r["config"]["obs"] == "h+proprio" and reward_config["policy"]["obs_dim"] == 16 + 4 + 1
+    from tpil.errors import TpilError
+
+    repeat = ImitateConfig(run=str(run), reward="env", action_repeat=2, out=str(tmp_path / "x"))
+    with pytest.raises(TpilError, match="tpil/BlockWorldReach-v0 steps one action a step"):
+        imitate(repeat, progress=False)  # refused before any env or output exists
+    assert not (tmp_path / "x").exists()
     from safetensors.numpy import load_file
 
     policy = load_file(str(run / "imitate-tpv" / "policy.safetensors"))

@@ -20,7 +20,8 @@ from tpil.errors import TpilError
 from tpil.evaluate import EvaluateConfig
 from tpil.models import ModelSpec
 from tpil.reproduce.command import ReproduceConfig
-from tpil.rl.config import ImitateConfig, RewardCheckConfig
+from tpil.rl.check_config import RewardCheckConfig
+from tpil.rl.config import ImitateConfig
 from tpil.train import TrainConfig
 from tpil.viz.video import ExportVideoConfig
 
@@ -42,7 +43,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
          "seed": -1, "threads": -1, "frame_stack": 0,
          "n_steps": 0, "batch_size": 0, "n_epochs": 0, "learning_rate": 0.0, "gamma": 1.5, "ent_coef": -1.0,
          "episode_length": 0, "check_episodes": 1, "learning_starts": -1, "gradient_steps": 0, "window": 0,
-         "stop_on_plateau": -1, "tau": 0.0},
+         "stop_on_plateau": -1, "tau": 0.0, "action_repeat": 0},
         {},
     ),
     RewardCheckConfig: (
@@ -217,7 +218,8 @@ def test_fuzzed_flags_give_a_config_or_one_clean_refusal(command: str) -> None:
 
 
 def test_ppo_discount_follows_the_envs_episode_length_unless_given() -> None:
-    from tpil.rl.config import ImitateConfig, RewardCheckConfig, env_gamma
+    from tpil.rl.check_config import RewardCheckConfig
+    from tpil.rl.config import ImitateConfig, env_gamma
 
     assert env_gamma("tpil/PandaPick-v0") == 0.95  # 40-step episodes
     assert env_gamma("tpil/BlockWorldReach-v0") == 0.99  # 100-step episodes

@@ -17,7 +17,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tpil.errors import TpilError
-from tpil.rl.config import ImitateConfig, RewardCheckConfig
+from tpil.rl.check_config import RewardCheckConfig
+from tpil.rl.config import ImitateConfig
 from tpil.rl.rewards import make_reward
 from tpil.rl.wrapper import EmbeddingReward
 

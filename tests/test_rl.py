@@ -344,7 +344,7 @@ def test_env_reward_and_proprio_observation() -> None:
 
 
 def test_reward_check_summary_by_hand() -> None:
-    from tpil.rl.config import RewardCheckConfig
+    from tpil.rl.check_config import RewardCheckConfig
     from tpil.rl.reward_check import BEHAVIOURS, summarise
 
     cfg = RewardCheckConfig(run="r", reward="cosine", episodes=2)

@@ -53,7 +53,7 @@ COMMANDS: dict[str, Command] = {
                         "alignment error of trained runs on the test split", ("runs",)),
     "imitate": Command("tpil.rl.config:ImitateConfig", "tpil.rl.imitate:run_imitate",
                        "PPO from one demonstration with the embedding reward", ("run",)),
-    "reward-check": Command("tpil.rl.config:RewardCheckConfig", "tpil.viz.reward:run_reward_check",
+    "reward-check": Command("tpil.rl.check_config:RewardCheckConfig", "tpil.viz.reward:run_reward_check",
                             "score expert, noisy and random rollouts with the learned reward", ("run",)),
     "reproduce": Command("tpil.reproduce.command:ReproduceConfig", "tpil.reproduce.run:run_reproduce",
                          "train and evaluate every row of a paper table"),

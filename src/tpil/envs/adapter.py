@@ -154,6 +154,8 @@ class AdaptedEnv(MultiViewEnv[Any]):
     :param terminate_on_success: end the episode at the first success.
     :param rig: one of the adapter's ``rigs``.
     :param observation: ``fpv`` or ``state``.
+    :param action_repeat: outside-env steps per step, the same action each, one render at the end (the
+        outside env's rewards summed; success if any of them succeeded); ``max_steps`` counts steps.
     """
 
     rigs: ClassVar[tuple[str, ...]] = ()  # per adapter: see ``adapter.rigs``
@@ -168,12 +170,16 @@ class AdaptedEnv(MultiViewEnv[Any]):
         render_size: int = 256,
         rig: str = "train",
         observation: str = "fpv",
+        action_repeat: int = 1,
     ) -> None:
         problem = adapter.check_rig(rig)
         if problem:
             raise ValueError(problem)
         if observation not in ("fpv", "state"):
             raise ValueError(f"observation must be 'fpv' or 'state', got {observation!r}")
+        if action_repeat < 1:
+            raise ValueError(f"action_repeat must be at least 1, got {action_repeat}")
+        self.action_repeat = int(action_repeat)
         self._init_common(image_size, max_steps or adapter.max_steps, terminate_on_success, render_mode,
                           render_size)  # fmt: skip
         self.adapter, self.rig_name, self.observation = adapter, rig, observation
@@ -204,14 +210,21 @@ class AdaptedEnv(MultiViewEnv[Any]):
         return self._observe(), self._info()
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        self._obs, reward, terminated, truncated, info = self.inner.step(action)
+        total, success, terminated, truncated = 0.0, False, False, False
+        for _ in range(self.action_repeat):  # the frame is rendered once, after the last repeat
+            self._obs, reward, term, trunc, info = self.inner.step(action)
+            total += float(reward)
+            success = success or bool(self.adapter.success(self.inner, info))
+            terminated, truncated = bool(term), bool(trunc)
+            if terminated or truncated or (success and self.terminate_on_success):
+                break
         self._steps += 1
-        self._success = bool(self.adapter.success(self.inner, info))
+        self._success = success
         self._distance = float(self.adapter.distance(self.inner))
         self._cont = self._progress(self._distance)
-        terminated = bool(terminated) or (self.terminate_on_success and self._success)
-        truncated = bool(truncated) or self._steps >= self.max_steps
-        return self._observe(), float(reward), terminated, truncated, self._info()
+        terminated = terminated or (self.terminate_on_success and self._success)
+        truncated = truncated or self._steps >= self.max_steps
+        return self._observe(), total, terminated, truncated, self._info()
 
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {"is_success": self._success, "continuous_reward": self._cont}

@@ -1,4 +1,5 @@
-"""The configs of ``tpil imitate`` and ``tpil reward-check``'s shared vocabulary. Light on imports: the
+"""The config of ``tpil imitate`` and the vocabulary it shares with ``tpil reward-check``'s
+(:mod:`tpil.rl.check_config`). Light on imports: the
 CLI builds its flags from these dataclasses without loading PyTorch or Stable-Baselines3."""
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ VEC_ENVS = ("subproc", "grouped", "dummy")
 OBSERVATIONS = ("h", "h+proprio", "state")
 SELECTIONS = ("best", "last", "learned-return")
 ALGOS = ("ppo", "sac")  # tpil.rl.algos
-__all__ = ["DEFAULT_GAMMA", "ENV_GAMMA", "ENV_OBS", "PRESETS", "ImitateConfig", "RewardCheckConfig",
-           "env_gamma", "env_obs", "preset_help"]  # fmt: skip
+__all__ = ["DEFAULT_GAMMA", "ENV_GAMMA", "ENV_OBS", "PRESETS", "ImitateConfig", "env_gamma", "env_obs",
+           "preset_help"]  # fmt: skip
 
 
 def check_demo_view(view: object) -> str:
@@ -41,7 +42,7 @@ def check_demo_view(view: object) -> str:
     return text if text == "all" else str(int(text))
 
 
-def _check_gamma(gamma: float | None) -> None:
+def check_gamma(gamma: float | None) -> None:
     if gamma is not None and not (math.isfinite(gamma) and 0 < gamma <= 1):
         raise TpilError(f"--gamma is out of range: {gamma} (a discount in (0, 1])")
 
@@ -136,6 +137,10 @@ class ImitateConfig:
     :param gamma: discount (default: the env's, see :data:`ENV_GAMMA`). :param ent_coef: entropy bonus.
     :param episode_length: PPO episode length (default: the env's own; past the demonstration's end the
         time-indexed rewards compare with its last frame).
+    :param action_repeat: K > 1: each policy action drives K steps of an adapted env (Meta-World), one
+        rendered frame and one encoding per K (the env's rewards summed); episodes count the policy's
+        steps. With ``--reward env`` only for now (a demonstration recorded at every step would need
+        resampling).
     :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
         ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
     :param device: where the frozen encoders run: auto (CUDA when torch sees a GPU), cpu or cuda (PPO's
@@ -150,7 +155,8 @@ class ImitateConfig:
             "preset", "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
         ),
         "policy and observation": ("obs", "frame_stack", "policy_width", "normalize", "log_std_init"),
-        "environment": ("terminate_on_success", "auto_grasp", "episode_length", "n_envs", "vec", "encode"),
+        "environment": ("terminate_on_success", "auto_grasp", "action_repeat", "episode_length", "n_envs",
+                        "vec", "encode"),
         "learner": ("algo", "steps", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma",
                     "ent_coef", "learning_starts", "gradient_steps", "seed"),
         "evaluation and stopping": ("eval_every", "eval_episodes", "final_episodes", "select",
@@ -202,6 +208,7 @@ class ImitateConfig:
     gamma: float | None = None
     ent_coef: float = 0.0
     auto_grasp: bool = True
+    action_repeat: int = 1
     device: str = "auto"
     episode_length: int | None = None
     overwrite: bool = False
@@ -221,7 +228,7 @@ class ImitateConfig:
         if self.check_episodes < 0 or self.check_episodes == 1:
             raise TpilError(f"--check-episodes must be 0 (no check) or at least 2, got {self.check_episodes}")
         for name in ("steps", "n_envs", "eval_every", "eval_episodes", "final_episodes", "n_steps",
-                     "batch_size", "n_epochs"):  # fmt: skip
+                     "batch_size", "n_epochs", "action_repeat"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.algo not in ALGOS:
@@ -255,7 +262,7 @@ class ImitateConfig:
             raise TpilError(f"--encode must be auto, workers or main, got {self.encode!r}")
         if not (math.isfinite(self.learning_rate) and 0 < self.learning_rate <= 10):
             raise TpilError(f"--learning-rate is out of range: {self.learning_rate}")
-        _check_gamma(self.gamma)
+        check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
         if self.stop_on_plateau < 0:
@@ -274,6 +281,9 @@ class ImitateConfig:
                 if self.algo != algo and getattr(self, name) != defaults[name]:
                     raise TpilError(f"--{name.replace('_', '-')} is a setting of --algo {algo}; --algo "
                                     f"{self.algo} has none: drop it")  # fmt: skip
+        if self.action_repeat > 1 and self.reward != "env":
+            raise TpilError("--action-repeat runs with --reward env (the ceiling) only: a learned reward "
+                            "compares each frame with a demonstration recorded at every step")  # fmt: skip
         if self.demo == "fpv" and self.demo_view != "0":
             raise TpilError("--demo-view picks a third-person camera; --demo fpv has one view: drop it")
         if self.reward is not None and self.reward not in LEARNED_REWARDS and self.stop_on_exploit:
@@ -311,90 +321,3 @@ class ImitateConfig:
             raise TpilError("--xi-quantile auto and --stop-on-exploit need the reward check's returns: "
                             "--check-episodes at least 2")  # fmt: skip
         check_gate_fields(self.window, self.gate, self.xi_r)
-
-
-@dataclass(frozen=True)
-class RewardCheckConfig:
-    """:param run: trained representation run directory.
-    :param demo: ``tpv`` (third-person demonstration) or ``fpv``.
-    :param demo_traj: test-split trajectory used as the demonstration (default: the first).
-    :param demo_view: TPV view of the demonstration: a camera index, or ``all`` (codes averaged over cameras).
-    :param reward: one learned reward (``paper``, ``cosine``, ``progress``, ``ordered``, ``orca``, ``ot``,
-        ``temporal-ot``, ``goal``) or ``all`` of them.
-    :param data: dataset to take the demonstration from (default: the run's; must be of the run's env).
-    :param episodes: episodes per behaviour.
-    :param seed: seed of the first episode; the rollouts use seeds seed, seed + 1, ... (the datasets use
-        0..29, so the default 10000 gives new object positions and layouts).
-    :param xi_r: threshold of the ``paper`` reward (default: calibrated as ``tpil imitate`` does).
-    :param xi_quantile: the calibration's quantile.
-    :param window: the ``ordered`` reward's window (demonstration frames its pointer may advance a step).
-    :param gate: the ``ordered`` reward's gate: ``global`` or ``per-frame``.
-    :param advance: the ``ordered`` reward's rule for a gated step: ``nearest`` or ``furthest`` (default:
-        ``tpil imitate``'s default preset's).
-    :param off_gate: the ``ordered`` reward's pay off the gate: ``penalty`` (-1) or ``hold`` (default: as
-        ``tpil imitate``'s default preset).
-    :param tau: the ``orca`` reward's temperature (default 1, ORCA's).
-    :param episode_length: steps per episode (default: the env's).
-    :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
-        there (as ``tpil imitate`` does by default): the returns are those PPO would see.
-    :param gamma: the discount of that absorbing payment (default: ``tpil imitate``'s for the env).
-    :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
-    :param device: where the encoders run: auto (CUDA when torch sees a GPU), cpu or cuda.
-    :param overwrite: replace an output written by tpil (never an input).
-    """
-
-    HELP_GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {
-        "demonstration": ("demo", "demo_traj", "demo_view", "data"),
-        "reward (the same settings as tpil imitate's)": (
-            "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
-        ),
-        "episodes": ("episodes", "seed", "episode_length", "terminate_on_success", "gamma"),
-        "run": ("out", "device", "overwrite"),
-    }  # fmt: skip
-
-    run: str
-    demo: str = "tpv"
-    demo_traj: str | None = None
-    demo_view: str = "0"
-    reward: str = field(default="all", metadata={"help": reward_help(None, True) + " Or all of them"})
-    data: str | None = None
-    episodes: int = 10
-    seed: int = 10_000
-    xi_r: float | None = None
-    xi_quantile: float = 0.2
-    window: int = ORDERED_WINDOW
-    gate: str = "global"
-    advance: str | None = None
-    off_gate: str | None = None
-    tau: float | None = None
-    episode_length: int | None = None
-    terminate_on_success: bool = True
-    gamma: float | None = None
-    out: str | None = None
-    device: str = "auto"
-    overwrite: bool = False
-
-    def __post_init__(self) -> None:
-        resolve_device(self.device)  # an unknown device, or cuda without a GPU, is refused here
-        if self.demo not in ("tpv", "fpv"):
-            raise TpilError(f"--demo must be tpv or fpv, got {self.demo!r}")
-        if self.reward not in (*LEARNED_REWARDS, "all"):
-            raise TpilError(
-                f"--reward must be one of {', '.join(LEARNED_REWARDS)} or all, got {self.reward!r}"
-            )
-        if self.episodes < 2:
-            raise TpilError(f"--episodes must be at least 2, got {self.episodes}")
-        if self.seed < 0:
-            raise TpilError(f"--seed must be 0 or more, got {self.seed}")
-        object.__setattr__(self, "demo_view", check_demo_view(self.demo_view))
-        if not 0.0 <= self.xi_quantile <= 1.0:
-            raise TpilError(f"--xi-quantile must be in [0, 1], got {self.xi_quantile}")
-        check_gate_fields(self.window, self.gate, self.xi_r)
-        resolve_reward_options(self, self.kinds, PRESETS["default"])
-        _check_gamma(self.gamma)
-        if self.episode_length is not None and self.episode_length < 1:
-            raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
-
-    @property
-    def kinds(self) -> tuple[str, ...]:
-        return LEARNED_REWARDS if self.reward == "all" else (self.reward,)

@@ -177,7 +177,8 @@ def run_episodes(venv: VecEnv, episodes: int, policy: Any | None, seed: int) -> 
 
 def env_kwargs(env_id: str, cfg: ImitateConfig | None = None, observation: str = "fpv") -> dict[str, Any]:
     """The env settings of every imitation row (and of the random baseline): auto-grasp on Panda, the
-    success-termination switch, and the privileged observation for ``--obs state``."""
+    success-termination switch, the privileged observation for ``--obs state``, an adapted env's action
+    repeat."""
     kw: dict[str, Any] = {}
     auto_grasp = True if cfg is None else cfg.auto_grasp
     if env_id == "tpil/PandaPick-v0":
@@ -186,6 +187,8 @@ def env_kwargs(env_id: str, cfg: ImitateConfig | None = None, observation: str =
         kw["observation"] = "state"
     if cfg is not None and cfg.terminate_on_success:
         kw["terminate_on_success"] = True
+    if cfg is not None and cfg.action_repeat > 1:
+        kw["action_repeat"] = cfg.action_repeat
     return kw
 
 

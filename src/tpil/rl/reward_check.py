@@ -19,7 +19,8 @@ import numpy as np
 from tpil import checkpoint as ckpt
 from tpil.envs import make, make_expert, make_off_path
 from tpil.outputs import Claim, check_output_dir, prepare_output_dir
-from tpil.rl.config import RewardCheckConfig, env_gamma
+from tpil.rl.check_config import RewardCheckConfig
+from tpil.rl.config import env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
 from tpil.rl.registry import THRESHOLDED

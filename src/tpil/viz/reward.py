@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from tpil.rl.config import RewardCheckConfig
+from tpil.rl.check_config import RewardCheckConfig
 from tpil.rl.reward_check import format_reward_check, staged_reward_check
 from tpil.viz.common import pyplot, save_figure
 
