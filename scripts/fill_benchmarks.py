@@ -83,7 +83,8 @@ ISSUE40 = ("demos-reward=ordered", "demos-advance=furthest", "demos-advance=furt
 
 def _run_settings() -> dict[str, object]:
     """The settings a runs table names, with tpil imitate's defaults (the default preset's where it sets
-    them): a run shows those it sets away from them, and its demonstration whenever it names one."""
+    them): a run shows those it sets away from them, its demonstration whenever it names one, and its
+    observation always (its default is the env's)."""
     from dataclasses import fields
 
     from tpil.rl.config import ImitateConfig

@@ -13,6 +13,7 @@ cd "$wt"
 for item in $runs; do
   row=${item%%:*}; seed=${item#*:}
   rel="$out/table$table/$row-s$seed/imitate.json"
+  [ "$row" = random ] && rel="$out/table$table/$row-s$seed/random.json"  # the random row has no PPO
   [ -f "$main/$rel" ] && continue
   PYTHONPATH="$wt/src" "$main/.venv/bin/python" -m tpil.cli reproduce --table "$table" --rows "$row" \
     --seeds "$seed" "$@" < /dev/null || continue

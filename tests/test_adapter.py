@@ -161,6 +161,22 @@ def test_an_action_repeat_steps_the_outside_env_k_times_and_renders_once() -> No
     assert term and info["is_success"] and moved < 50  # the repeats stop at the success
     with pytest.raises(ValueError, match="action_repeat must be at least 1"):
         gym.make(env_id, image_size=16, action_repeat=0)
+    # an outside env that ends its own episodes (Meta-World: 500 steps) bounds the repeats
+    from dataclasses import replace
+
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.envs import check_action_repeat
+
+    class Limited(PointEnv):
+        max_path_length = 20
+
+    limited = register(replace(TOY, name="toy-limited-v0", make=Limited))
+    gym.make(limited, image_size=16, action_repeat=1).close()  # 12 steps of 1: within 20
+    with pytest.raises(ValueError, match="12 steps of 2 pass the env's own episode limit of 20"):
+        gym.make(limited, image_size=16, action_repeat=2)
+    with pytest.raises(TpilError, match="--action-repeat 2: 12 steps of 2 pass .* repeat at most 1 times"):
+        check_action_repeat(limited, ImitateConfig(run="r", reward="env", action_repeat=2))
+    check_action_repeat(limited, ImitateConfig(run="r", reward="env", action_repeat=2, episode_length=10))
 
 
 def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_package(tmp_path: Path) -> None:

@@ -26,7 +26,7 @@ def results(tmp: Path, tiny_dataset: Path) -> Path:
              "per_seed": [0.19, 0.21], "paper": 0.2}]  # fmt: skip
     (res / "table1.json").write_text(json.dumps({"table": "1", "env": "panda", "data": str(tiny_dataset),
                                                  "steps": 10, "seeds": [0, 1], "rows": rows}))  # fmt: skip
-    points = [{"train_trajectories": 8, "success_mean": 0.5, "success_per_seed": [0.5]}]
+    points = [{"train_trajectories": 8, "success_mean": 0.5, "success_per_run": [0.25, 0.75]}]  # as now
     (res / "fig5.json").write_text(json.dumps({"table": "fig5", "points": points}))
     from tpil.viz.common import pyplot, save_figure
 
@@ -58,6 +58,7 @@ def test_report_shows_a_superseded_fig5_after_todays(tiny_dataset: Path, tmp_pat
     page = Path(r["path"]).read_text()
     assert r["sections"] == ["dataset", "table1", "fig5", "fig5-progress"]
     today = page.index("Fig. 5: success against training trajectories</h2>")
+    assert "0.25, 0.75" in page  # today's record, one run a demonstration
     assert today < page.index("trajectories (superseded: the progress reward of its time)</h2>")
 
 

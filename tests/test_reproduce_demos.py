@@ -226,7 +226,7 @@ def test_a_kept_representation_is_reused_checked_and_its_data_collected_again(tm
 def test_the_demo_takes_a_kept_representation_only_for_the_data_it_was_made_from(tmp_path: Path) -> None:
     from tpil.data.collect import CollectConfig, collect
     from tpil.demo import kept_representation
-    from tpil.reproduce.demos import FINGERPRINT, fingerprint
+    from tpil.reproduce.fingerprints import FINGERPRINT, fingerprint
     from tpil.train import TrainConfig
 
     how = dict(trajectories=5, views=2, size=32, workers=1, env_kwargs={"max_steps": 8})
@@ -264,7 +264,7 @@ def test_a_fingerprint_names_off_path_siblings_only_where_a_dataset_has_them(tmp
     """Datasets made before ``--off-path`` existed and datasets made without siblings fingerprint alike, so a
     kept representation stays usable on a freshly collected dataset; one with siblings differs."""
     from tpil.data.collect import CollectConfig, collect
-    from tpil.reproduce.demos import fingerprint
+    from tpil.reproduce.fingerprints import fingerprint
     from tpil.train import TrainConfig
 
     how = dict(trajectories=3, views=2, size=16, workers=1, env_kwargs={"max_steps": 8})

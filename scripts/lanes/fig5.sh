@@ -15,7 +15,7 @@ cd "$wt"
 tag=ordered-w64
 n40="results/fig5/reps/ours-n40-1500"
 mkdir -p "$n40"
-[ -f "$n40/model.safetensors" ] || cp "$main"/results/demos/reps/ours-panda-fig5-1500/* "$n40/"
+[ -f "$n40/model.safetensors" ] || cp -r "$main"/results/demos/reps/ours-panda-fig5-1500/. "$n40/"
 for t in traj_0001 traj_0005 traj_0012; do
   d="results/fig5/ours-tpv-n40-$tag-$t-s0"
   mkdir -p "$d"
@@ -27,7 +27,7 @@ for n in 8 16 24 40; do
       --policy-width 64 --fig5-trajectories "$n" --fig5-demos "$k" --seeds 0 --set threads=1 < /dev/null || continue
     (cd "$main" && mkdir -p results/fig5 && for _ in 1 2 3 4 5; do
        for f in "$wt"/results/fig5/ours-tpv-n$n-$tag-traj_*-s0/imitate.json \
-                "$wt"/results/fig5/reps/ours-n$n-1500/{model.safetensors,config.json,train_summary.json,fingerprint.json}; do
+                "$wt"/results/fig5/reps/ours-n$n-1500/{model.safetensors,config.json,train_summary.json,fingerprint.json,.tpil-output}; do
          rel=${f#"$wt"/}; mkdir -p "$(dirname "$rel")"; cp "$f" "$rel"; git add -f "$rel"
        done
        cp "$wt/results/fig5.json" results/fig5.json && git add -f results/fig5.json &&

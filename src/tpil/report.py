@@ -111,15 +111,16 @@ def imitation_section(t: dict[str, Any]) -> str:
 
 
 def fig5_section(t: dict[str, Any], png: bytes | None, superseded: bool = False) -> str:
-    """Fig. 5's points; ``superseded``: a record kept from an earlier reward (``fig5-REWARD.json``)."""
-    rows = [
-        [p["train_trajectories"], f"{p['success_mean']:.2f}", _seeds(p["success_per_seed"], 2)]
-        for p in t["points"]
-    ]
+    """Fig. 5's points, each run's success (one a demonstration; older records name them per seed);
+    ``superseded``: a record kept from an earlier reward (``fig5-REWARD.json``)."""
+    rows = []
+    for p in t["points"]:
+        runs = p.get("success_per_run", p.get("success_per_seed", []))
+        rows.append([p["train_trajectories"], f"{p['success_mean']:.2f}", _seeds(runs, 2)])
     reward = html.escape(str(t.get("reward", "?")))
     what = f" (superseded: the {reward} reward of its time)" if superseded else ""
     return (f"<h2>Fig. 5: success against training trajectories{what}</h2>"
-            + _table(["training trajectories", "success", "per seed"], rows)
+            + _table(["training trajectories", "success", "per run"], rows)
             + (_img(png, "Fig. 5") if png else ""))  # fmt: skip
 
 

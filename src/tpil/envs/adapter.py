@@ -187,6 +187,10 @@ class AdaptedEnv(MultiViewEnv[Any]):
         self.demo_after_success = adapter.demo_after_success  # type: ignore[misc]
         self.metadata = {**self.metadata, "render_fps": adapter.fps}
         self.inner = adapter.make(**adapter.make_kwargs)
+        problem = repeat_problem(self.inner, self.max_steps, self.action_repeat)
+        if problem:
+            self.inner.close()
+            raise ValueError(problem)
         self.cams = adapter.cameras(self.inner, rig)
         self.action_space = self.inner.action_space
         if observation == "state":
@@ -286,6 +290,16 @@ class AdaptedEnv(MultiViewEnv[Any]):
     def close(self) -> None:
         self.cams.close()
         self.inner.close()
+
+
+def repeat_problem(inner: Any, max_steps: int, action_repeat: int) -> str | None:
+    """Why ``max_steps`` steps of ``action_repeat`` outside steps each cannot run (None: they can): an
+    outside env that ends its episodes itself (Meta-World's ``max_path_length``, 500) would cut them."""
+    limit = getattr(inner, "max_path_length", None)
+    if isinstance(limit, int) and max_steps * action_repeat > limit:
+        return (f"{max_steps} steps of {action_repeat} pass the env's own episode limit of {limit} steps: "
+                f"repeat at most {max(limit // max_steps, 1)} times, or shorten the episodes")  # fmt: skip
+    return None
 
 
 def _matrices(cams: Cameras, key: str) -> np.ndarray:

@@ -14,6 +14,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecFrameStack, VecNormalize
 
 from tpil.envs import adapter_of, default_max_steps, register
+from tpil.envs.adapter import repeat_problem
 from tpil.errors import TpilError
 from tpil.models import resolve_device
 from tpil.rl.config import ImitateConfig
@@ -31,6 +32,24 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
             raise TpilError(f"--episode-length must be at least 1, got {requested}")
         return int(requested)
     return default_max_steps(env_id)
+
+
+def check_action_repeat(env_id: str, cfg: ImitateConfig) -> None:
+    """``--action-repeat``, refused in one line before any work: on an env that steps one action a step
+    (only adapted envs repeat), and past an outside env's own episode limit."""
+    if cfg.action_repeat == 1:
+        return
+    adapter = adapter_of(env_id)
+    if adapter is None:
+        raise TpilError(f"--action-repeat: {env_id} steps one action a step; adapted envs (Meta-World) "
+                        "repeat actions")  # fmt: skip
+    inner = adapter.make(**adapter.make_kwargs)
+    try:
+        problem = repeat_problem(inner, episode_length(env_id, cfg.episode_length), cfg.action_repeat)
+    finally:
+        inner.close()
+    if problem:
+        raise TpilError(f"--action-repeat {cfg.action_repeat}: {problem} (--episode-length)")
 
 
 class EncodedFrames(gym.ObservationWrapper):

@@ -17,14 +17,13 @@ from safetensors.torch import save_file
 from stable_baselines3.common.vec_env import VecEnv
 
 from tpil import checkpoint as ckpt
-from tpil.envs import adapter_of
 from tpil.errors import TpilError
 from tpil.evaluate import run_dataset
 from tpil.outputs import Claim, check_output_dir, staged_output_dir
 from tpil.rl.check_config import RewardCheckConfig
 from tpil.rl.config import ImitateConfig, env_gamma, env_obs
 from tpil.rl.demo import Encoders, load_demo, reward_of
-from tpil.rl.envs import build_envs, episode_length
+from tpil.rl.envs import build_envs, check_action_repeat, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
 from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED, reward_settings
@@ -115,9 +114,7 @@ def imitate(
     progress = not cfg.quiet if progress is None else progress
     enc, demo = _encoders_and_demo(cfg)
     env_id = demo["env_id"]  # the env's discount and observation unless given
-    if cfg.action_repeat > 1 and adapter_of(env_id) is None:
-        raise TpilError(f"--action-repeat: {env_id} steps one action a step; adapted envs (Meta-World) "
-                        "repeat actions")  # fmt: skip
+    check_action_repeat(env_id, cfg)
     cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma), obs=env_obs(env_id, cfg.obs))
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, cfg.data or run_dataset(cfg.run, enc.config)]  # the data the demonstration comes from
