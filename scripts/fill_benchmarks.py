@@ -126,6 +126,7 @@ def main(argv: list[str]) -> int:
         fills["EXPLOIT_TABLE"] = exploit_table(json.loads(flags.read_text())["runs"])
     fills |= representation_tables()
     fills["BW_LADDER2_TABLE"] = runs_table(ROOT / "results" / "blockworld" / "ladder2")
+    fills["BW_LADDER3_TABLE"] = runs_table(ROOT / "results" / "blockworld" / "ladder3")
     fills["DEMO_SPREAD_TABLE"] = runs_table(ROOT / "results" / "demo-spread", "seed-*/imitate.json")
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
