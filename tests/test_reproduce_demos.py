@@ -275,3 +275,17 @@ def test_a_fingerprint_names_off_path_siblings_only_where_a_dataset_has_them(tmp
     fb = fingerprint(str(b), TrainConfig(data=str(b), out="x"))["data"]
     assert "off_path" not in fa and fb["off_path"] == 1
     assert {k: v for k, v in fb.items() if k != "off_path"} == fa  # the same episodes, the same test split
+
+
+def test_a_demos_runs_fingerprint_names_its_observation_where_it_is_not_the_papers() -> None:
+    """The block world's policy sees h+proprio by default: a run made with h there is not today's recipe,
+    and Panda's fingerprints (h) are what they were before the per-env default."""
+    from tpil.reproduce.demos import _fingerprint, obs_of
+
+    panda = _fingerprint(ReproduceConfig(table="demos", env="panda", data="-"))
+    block = _fingerprint(ReproduceConfig(table="demos", env="blockworld", data="-"))
+    paper = _fingerprint(ReproduceConfig(table="demos", env="blockworld", data="-", imitate_set=("obs=h",)))
+    assert "obs" not in panda and block["obs"] == "h+proprio" and "obs" not in paper
+    same = ("reward", "advance", "off_gate", "seed", "rep_steps")  # the rest (the PPO budget is per env)
+    assert {k: block[k] for k in same} == {k: panda[k] for k in same}
+    assert obs_of(None) == obs_of("h") == {} and obs_of("h+proprio") == {"obs": "h+proprio"}

@@ -34,6 +34,7 @@ from tpil.reproduce.rows import (
     RECIPE,
     REPRESENTATIONS,
     Row,
+    default_obs,
 )
 from tpil.rl.config import ImitateConfig
 from tpil.rl.imitate import imitate
@@ -153,11 +154,18 @@ def _fingerprint(cfg: ReproduceConfig) -> dict[str, Any]:
     ic = ImitateConfig(
         run="-", **{"reward": RECIPE["reward"], **{k: v for k, v in set_.items() if k in RULES}}
     )
+    obs = set_.get("obs") or default_obs(cfg.env)
     return {"ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,
-            "reward": ic.reward, **rules_of(vars(ic))}  # fmt: skip
+            "reward": ic.reward, **rules_of(vars(ic)), **obs_of(obs)}  # fmt: skip
 
 
 RULES = ("reward", "preset", "advance", "off_gate", "tau")  # what decides a run's reward and its rules
+
+
+def obs_of(obs: str | None) -> dict[str, Any]:
+    """What a run's observation adds to its fingerprint: nothing for the paper's ``h`` (every run made before
+    the observation had a per-env default saw it), else the observation (the block world's h+proprio)."""
+    return {} if obs in (None, "h") else {"obs": obs}
 
 
 def rules_of(config: dict[str, Any]) -> dict[str, Any]:
@@ -185,7 +193,8 @@ def _from_folder(cfg: ReproduceConfig, folder: Path) -> dict[str, Any] | None:
     steps = int(rep.rsplit("-", 1)[1]) if rep.rsplit("-", 1)[-1].isdigit() else -1
     ds = rep.removeprefix(f"{row.rep}-").rsplit("-", 1)[0]
     fp = {"ppo_steps": int(res.get("steps", -1)), "rep_steps": steps, "seed": int(res["config"]["seed"]),
-          "reward": res["config"].get("reward"), **rules_of(res["config"])}  # fmt: skip
+          "reward": res["config"].get("reward"), **rules_of(res["config"]),
+          **obs_of(res["config"].get("obs"))}  # fmt: skip
     return {**demo_record(res, ds, res["demo_traj"]), "slug": row.slug, "fingerprint": fp}
 
 
@@ -201,6 +210,7 @@ def book(cfg: ReproduceConfig) -> Ledger:
                 "seed": old["seed"],
                 "reward": old.get("recipe", {}).get("reward", "progress"),
                 **rules_of({"reward": "progress", **old.get("recipe", {})}),
+                **obs_of(old.get("recipe", {}).get("obs")),
             }  # before 0.2: the progress reward; a recipe without rules: the ordered reward's first
             return {f"{r['slug']}-{rec['data']}-{rec['traj']}": {int(old["seed"]): {
                         **rec, "slug": r["slug"], "row": f"{r['slug']}-{rec['data']}-{rec['traj']}",
