@@ -139,11 +139,15 @@ class DatasetWriter:
         try:
             remove_stale_temps(self.path)
             self.file = h5py.File(self.tmp, "w")
+            self._closed = False
         except OSError as e:
             self.claim.release()
             reason = getattr(e, "strerror", None) or str(e).split("(")[0].strip()
             raise TpilError(f"--out: cannot write {self.path} ({reason}); choose a writable folder") from None
-        self._closed = False
+        except BaseException:  # SIGTERM or Ctrl-C while h5py was creating the file: it may exist already
+            self.tmp.unlink(missing_ok=True)
+            self.claim.release()
+            raise
         try:  # an interrupt before the caller's ``with`` took over must not leave the temporary file
             root = self.file.attrs
             root["format"] = FORMAT
