@@ -133,6 +133,7 @@ def main(argv: list[str]) -> int:
         ("TABLE3_TABLE", "table3.json"),
         ("BW_LADDER_TABLE", "blockworld/tableladder.json"),
         ("BW_TABLE3_TABLE", "blockworld/table3.json"),
+        ("BW_TABLE3_1E5_TABLE", "blockworld/t3-1e5/table3.json"),  # the default reward, 1e5 PPO steps
         ("FIG5_TABLE", "fig5-progress.json"),  # superseded: the progress reward of its time
         ("FIG5_DEFAULT_TABLE", "fig5.json"),
     ):

@@ -95,13 +95,22 @@ def _success(row: dict[str, Any] | None) -> str:
     return f"{row['success_mean']:.2f}{std}"
 
 
-def table3(name: str = "table3.json", env: str = "Panda", key: str = "panda") -> list[str]:
-    """Table III's rows under today's default reward, policy and observation (where recorded), then the
-    superseded ``progress`` ones."""
+def table3(
+    name: str = "table3.json", env: str = "Panda", key: str = "panda", default_name: str = ""
+) -> list[str]:
+    """Table III's rows under today's default reward, policy and observation (where recorded; from
+    ``default_name`` where that table exists, a table of another PPO budget), then the superseded
+    ``progress`` ones and the paper's numbers from ``name``."""
     from tpil.reproduce.rows import OBS_SLUG, default_obs
     from tpil.rl.presets import PRESETS
 
-    rows = {r["slug"]: r for r in _read(name)["rows"]}
+    base = {r["slug"]: r for r in _read(name)["rows"]}
+    rows = dict(base)
+    if default_name and (ROOT / "results" / default_name).exists():
+        rows |= {r["slug"]: r for r in _read(default_name)["rows"]}
+        name_default = default_name
+    else:
+        name_default = name
     preset = PRESETS["default"]
     default = f"{preset['reward']}{OBS_SLUG[default_obs(key)]}-w{preset['policy_width']}"
     lines = []
@@ -112,17 +121,23 @@ def table3(name: str = "table3.json", env: str = "Panda", key: str = "panda") ->
         ours, tcn = rows.get(f"{ours_slug}-{default}"), rows.get(f"{tcn_slug}-{default}")
         if ours is None:
             continue
-        paper = f"{rows[ours_slug]['paper'][0]:.2f} / {rows[tcn_slug]['paper'][0]:.2f}"
+        paper = f"{base[ours_slug]['paper'][0]:.2f} / {base[tcn_slug]['paper'][0]:.2f}"
         lines.append(f"| Table III, {env}, {view}-person ({len(ours['success_per_seed'])} PPO seed(s), the "
-                     f"default reward) | {_success(ours)} | {_success(tcn)} | {paper} | "
-                     f"{source(name.removesuffix('.json'), name)} |")  # fmt: skip
-    ours, tcn = rows["ours-tpv-progress-w64"], rows["tcn-multi-tpv-progress-w64"]
-    paper = f"{rows['ours-tpv']['paper'][0]:.2f} / {rows['tcn-multi-tpv']['paper'][0]:.2f}"
+                     f"default reward{_budget(name_default, name)}) | {_success(ours)} | {_success(tcn)} | "
+                     f"{paper} | {source(name.removesuffix('.json'), name_default)} |")  # fmt: skip
+    ours, tcn = base["ours-tpv-progress-w64"], base["tcn-multi-tpv-progress-w64"]
+    paper = f"{base['ours-tpv']['paper'][0]:.2f} / {base['tcn-multi-tpv']['paper'][0]:.2f}"
     return lines + [
         f"| Table III, {env}, third-person ({len(ours['success_per_seed'])} PPO seeds, the superseded "
         f"`progress` reward) | {_success(ours)} | {_success(tcn)} | {paper} | "
         f"{source(name.removesuffix('.json'), name)} |"
     ]
+
+
+def _budget(name: str, base: str) -> str:
+    """``, 1e5 PPO steps`` where table ``name`` ran another PPO budget than ``base``, else nothing."""
+    steps = _read(name).get("ppo_steps")
+    return f", {steps:.0e} PPO steps".replace("e+0", "e") if name != base and steps else ""
 
 
 def fig5() -> list[str]:
@@ -156,7 +171,7 @@ def demo_spread() -> list[str]:
 
 def block() -> str:
     head = ["| result | ours 8-d v | multi-view TCN | paper (ours / TCN) | from |", "|---|---|---|---|---|"]
-    bw = table3("blockworld/table3.json", "block world", "blockworld")
+    bw = table3("blockworld/table3.json", "block world", "blockworld", "blockworld/t3-1e5/table3.json")
     rows = table1() + sweep() + demo_spread() + table3() + bw
     return "\n".join(head + rows + fig5())
 
