@@ -385,6 +385,19 @@ def test_block_world_best_reward_rows_see_its_default_observation_and_keep_the_h
     }
 
 
+def test_a_table_run_with_another_best_reward_still_shows_the_default_rewards_rows() -> None:
+    """A call with --best-reward progress rewrites the table JSON from its shown rows: the default reward's
+    rows measured in the same folder must stay in it (they were dropped once)."""
+    from tpil.reproduce.imitation import selected_rows
+
+    cfg = ReproduceConfig(table="3", env="blockworld", data="-", policy_width=64, best_reward="progress")
+    rows, shown = selected_rows(cfg)
+    assert "ours-tpv-progress-hp-w64" in {r.slug for r in rows} and "ours-tpv-ordered-hp-w64" not in {
+        r.slug for r in rows
+    }
+    assert {"ours-tpv-ordered-hp-w64", "ours-tpv-progress-hp-w64"} <= {r.slug for r in shown}
+
+
 def test_table1_adds_the_unseen_cameras_and_the_probes(
     tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -40,7 +40,7 @@ from tpil.reproduce.rows import (
     table3_rows,
 )
 from tpil.reproduce.seeds import seed_record, summarise_rows
-from tpil.rl.config import ImitateConfig
+from tpil.rl.config import PRESETS, ImitateConfig
 from tpil.rl.envs import episode_length, evaluate_random
 from tpil.rl.imitate import imitate
 from tpil.train import TrainConfig, train
@@ -205,7 +205,9 @@ def selected_rows(cfg: ReproduceConfig) -> tuple[list[Row], list[Row]]:
     if cfg.table == "3":
         seen: dict[str, Row] = {}
         for w in (0, 64, cfg.policy_width):
-            for best in (cfg.best_reward, "progress", "cosine"):
+            for best in dict.fromkeys(
+                (cfg.best_reward, str(PRESETS["default"]["reward"]), "progress", "cosine")
+            ):
                 for o in dict.fromkeys((obs, "h")):  # the env's default, and the paper's h recorded before
                     for r in table3_rows(best, w, o):
                         seen.setdefault(r.slug, r)
