@@ -484,6 +484,25 @@ def test_the_exploit_bound_starts_from_what_doing_the_task_earns() -> None:
     assert exploit_bound(check) == pytest.approx(-14.0)
 
 
+def test_a_loose_gate_is_warned_of_for_the_gated_frame_rewards_only() -> None:
+    """The block world's calibrated gate (0.041) and Panda's held-out exploit (0.312) are below 0.5 and
+    warned of; the gates of the runs that imitated (0.548 the lowest) are not; nor a reward without a gate
+    or one whose threshold is the paper's own."""
+    from tpil.rl.reward_check import format_reward_check
+    from tpil.rl.stops import loose_gate_warning
+
+    line = loose_gate_warning("ordered", 0.041)
+    assert line is not None and "0.041" in line and "--xi-quantile" in line and "\n" not in line
+    assert loose_gate_warning("progress", 0.312) is not None
+    assert loose_gate_warning("ordered", 0.548) is None and loose_gate_warning("ordered", 0.5) is None
+    assert loose_gate_warning("paper", 0.041) is None and loose_gate_warning("ot", None) is None
+    behaviours = {"expert": {"learned_return_mean": -1.0, "learned_return_std": 0.0, "success_rate": 1.0,
+                             "env_return_mean": 0.0}}  # fmt: skip
+    r = {"behaviours": behaviours, "ordered": True, "auc_success": 1.0, "spearman_env_return": 1.0}
+    shown = format_reward_check({"xi_r": 0.041, "rewards": {"ordered": r, "cosine": r}})
+    assert shown.count("warning: the gate xi_r 0.041") == 1  # under the ordered reward, not the cosine
+
+
 def test_a_run_recorded_before_the_ordered_rules_existed_reloads_with_the_first_ones(tmp_path: Any) -> None:
     """A run's ``imitate.json`` without ``advance`` / ``off_gate`` (issue 32's) ran nearest and penalty,
     whatever today's preset says; a run that recorded them keeps its own."""

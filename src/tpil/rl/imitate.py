@@ -29,7 +29,14 @@ from tpil.rl.policy import action_space_json, load_imitation
 from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED, reward_settings
 from tpil.rl.reward_check import reward_check, verdict
 from tpil.rl.rewards import Reward
-from tpil.rl.stops import Stops, gate_attempts, reward_exploit, selected_step, stopped_line
+from tpil.rl.stops import (
+    Stops,
+    gate_attempts,
+    loose_gate_warning,
+    reward_exploit,
+    selected_step,
+    stopped_line,
+)
 
 __all__ = ["format_result", "imitate", "load_imitation"]
 
@@ -88,6 +95,8 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
     s = reward_check(rc, enc, demo)
     ok, line = verdict(s, cfg.reward)
     print(line + ("" if xi_r is None else f"; gate xi_r {xi_r:.3f}"), flush=True)
+    if warning := loose_gate_warning(cfg.reward, xi_r):
+        print(warning, flush=True)
     r = s["rewards"][cfg.reward]
     return {"episodes": cfg.check_episodes, "ordered": ok, "auc_success": r["auc_success"],
             "gap_expert_30": r["gap_expert_30"], "expert_path_spearman": r["expert_path_spearman"],

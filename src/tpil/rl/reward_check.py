@@ -25,6 +25,7 @@ from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
 from tpil.rl.envs import env_kwargs, episode_length
 from tpil.rl.registry import THRESHOLDED
 from tpil.rl.rewards import Reward, build_reward
+from tpil.rl.stops import loose_gate_warning
 
 BEHAVIOURS: tuple[tuple[str, float], ...] = (
     ("expert", 0.0),
@@ -259,6 +260,8 @@ def format_reward_check(s: dict[str, Any]) -> str:
     for k, r in s["rewards"].items():
         thr = f" (xi_r {s['xi_r']:.3f})" if k in THRESHOLDED and s["xi_r"] is not None else ""
         lines.append(f"reward {k}{thr}")
+        if warning := loose_gate_warning(k, s["xi_r"]):
+            lines.append(f"  {warning}")
         lines.append(f"  {'behaviour':<28}{'learned return':>18}{'success':>9}{'env return':>12}")
         for name, b in r["behaviours"].items():
             ret = f"{b['learned_return_mean']:.2f} +- {b['learned_return_std']:.2f}"

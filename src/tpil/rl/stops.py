@@ -24,6 +24,25 @@ EXPLOIT_MARGIN = 0.3
 EXPLOIT_MARGIN_EXPERT = 0.5  # a check without the demonstration's own return: half the gap past the expert
 
 
+# a calibrated gate below this passes nearly every frame: every run measured at one was exploited (Panda's
+# held-out traj_0002 at 0.31; the block world at 0.04, and at 0.32 with --xi-quantile 0.5), none of the runs
+# that imitated had one (0.55-0.85; BENCHMARKS.md, "Imitation from demonstrations nobody tuned on" and the
+# block world's Table III under the default reward)
+LOOSE_GATE = 0.5
+
+
+def loose_gate_warning(reward: str, xi_r: float | None) -> str | None:
+    """One warning line when the gated frame rewards' (``ordered``, ``progress``) calibrated gate is below
+    :data:`LOOSE_GATE`, else None."""
+    if reward not in ("ordered", "progress") or xi_r is None or xi_r >= LOOSE_GATE:
+        return None
+    return (
+        f"warning: the gate xi_r {xi_r:.3f} is below {LOOSE_GATE}: nearly every frame passes it, and every "
+        f"run measured at such a gate found frames the {reward} reward overpays; try a stricter "
+        "--xi-quantile or another --demo-traj, and read the run's learned return against the check's expert"
+    )
+
+
 def exploit_bound(check: dict[str, Any] | None) -> float | None:
     """The learned return past which a policy is suspected of exploiting the reward: what doing the task
     earns (the better of the reward check's expert and the demonstration's own first-person frames,
