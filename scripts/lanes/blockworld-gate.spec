@@ -7,6 +7,6 @@
 # OUT                                          REP                              FLAGS
 results/blockworld/gate41/ordered-q05-traj_0010-s0  results/blockworld/reps/ours-1000  --data data/blockworld-30.h5 --demo-traj traj_0010 --reward ordered --xi-quantile 0.5 --policy-width 64 --steps 100000 --eval-episodes 40 --seed 0
 # stopped after its first attempt this session, for Fig. 5: results/blockworld/gate41/ordered-auto-traj_0010-s0 results/blockworld/reps/ours-1000  --data data/blockworld-30.h5 --demo-traj traj_0010 --reward ordered --xi-quantile auto --policy-width 64 --steps 100000 --eval-episodes 40 --seed 0
-# not run yet: the paper's h-only observation at 1e5, where the policy cannot walk to a chosen spot as easily
+# the paper's h-only observation at 1e5 (both exploited too: 0.02, 0.01)
 results/blockworld/gate41/ordered-h-traj_0010-s0     results/blockworld/reps/ours-1000  --data data/blockworld-30.h5 --demo-traj traj_0010 --reward ordered --obs h --policy-width 64 --steps 100000 --eval-episodes 40 --seed 0
 results/blockworld/gate41/progress-h-traj_0010-s0    results/blockworld/reps/ours-1000  --data data/blockworld-30.h5 --demo-traj traj_0010 --reward progress --obs h --policy-width 64 --steps 100000 --eval-episodes 40 --seed 0
