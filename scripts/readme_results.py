@@ -105,12 +105,11 @@ def table3(
     from tpil.rl.presets import PRESETS
 
     base = {r["slug"]: r for r in _read(name)["rows"]}
-    rows = dict(base)
+    rows, name_default, budget = dict(base), name, ""
     if default_name and (ROOT / "results" / default_name).exists():
-        rows |= {r["slug"]: r for r in _read(default_name)["rows"]}
-        name_default = default_name
-    else:
-        name_default = name
+        other = _read(default_name)
+        rows |= {r["slug"]: r for r in other["rows"]}
+        name_default, budget = default_name, _budget(other.get("ppo_steps"))
     preset = PRESETS["default"]
     default = f"{preset['reward']}{OBS_SLUG[default_obs(key)]}-w{preset['policy_width']}"
     lines = []
@@ -123,7 +122,7 @@ def table3(
             continue
         paper = f"{base[ours_slug]['paper'][0]:.2f} / {base[tcn_slug]['paper'][0]:.2f}"
         lines.append(f"| Table III, {env}, {view}-person ({len(ours['success_per_seed'])} PPO seed(s), the "
-                     f"default reward{_budget(name_default, name)}) | {_success(ours)} | {_success(tcn)} | "
+                     f"default reward{budget}) | {_success(ours)} | {_success(tcn)} | "
                      f"{paper} | {source(name.removesuffix('.json'), name_default)} |")  # fmt: skip
     ours, tcn = base["ours-tpv-progress-w64"], base["tcn-multi-tpv-progress-w64"]
     paper = f"{base['ours-tpv']['paper'][0]:.2f} / {base['tcn-multi-tpv']['paper'][0]:.2f}"
@@ -134,10 +133,9 @@ def table3(
     ]
 
 
-def _budget(name: str, base: str) -> str:
-    """``, 1e5 PPO steps`` where table ``name`` ran another PPO budget than ``base``, else nothing."""
-    steps = _read(name).get("ppo_steps")
-    return f", {steps:.0e} PPO steps".replace("e+0", "e") if name != base and steps else ""
+def _budget(steps: int | None) -> str:
+    """``, 1e5 PPO steps`` for a table of another PPO budget than its env's first, else nothing."""
+    return f", {steps:.0e} PPO steps".replace("e+0", "e") if steps else ""
 
 
 def fig5() -> list[str]:

@@ -25,9 +25,9 @@ EXPLOIT_MARGIN_EXPERT = 0.5  # a check without the demonstration's own return: h
 
 
 # a calibrated gate below this passes nearly every frame: every run measured at one was exploited (Panda's
-# held-out traj_0002 at 0.31; the block world at 0.04, and at 0.32 with --xi-quantile 0.5), none of the runs
-# that imitated had one (0.55-0.85; BENCHMARKS.md, "Imitation from demonstrations nobody tuned on" and the
-# block world's Table III under the default reward)
+# held-out traj_0002 at 0.31; the block world at 0.04, and at 0.32 with --xi-quantile 0.5; Fig. 5's 0.44 and
+# 0.47), none of the runs that imitated had one (0.51-0.85; BENCHMARKS.md, "Imitation from demonstrations
+# nobody tuned on", "Fig. 5" and the block world's Table III under the default reward)
 LOOSE_GATE = 0.5
 
 
