@@ -214,8 +214,18 @@ def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_pa
                            final_episodes=2, n_steps=32, batch_size=32, check_episodes=0, reward="env",
                            action_repeat=2, out=str(tmp_path / "repeat"))  # fmt: skip
     assert imitate(repeat, progress=False)["config"]["action_repeat"] == 2  # through the workers' envs
-    with pytest.raises(TpilError, match="--action-repeat runs with --reward env"):
-        ImitateConfig(run=str(run), action_repeat=2)  # the default, learned reward
+    # a learned reward at --action-repeat 2: the demonstration's every other frame and its last
+    learned = replace(repeat, reward="progress", check_episodes=2, out=str(tmp_path / "repeat-learned"))
+    r = imitate(learned, progress=False)
+    with open_dataset(data) as ds:
+        frames = len(ds[ds.split_names("test")[0]].fpv)
+    rc = json.loads((tmp_path / "repeat-learned" / "reward_config.json").read_text())
+    assert rc["action_repeat"] == 2 and rc["demo_length"] == (frames + 1) // 2 + (frames % 2 == 0)
+    assert r["reward_check"]["episodes"] == 2
+    # the check at --action-repeat 2 sees the same expert every other step: half its steps, rounded up
+    other = reward_check(RewardCheckConfig(run=str(run), reward="progress", episodes=2, action_repeat=2))
+    steps = [[e["steps"] for e in c["episodes"] if e["behaviour"] == "expert"] for c in (check, other)]
+    assert steps[1] == [(n + 1) // 2 for n in steps[0]] and min(steps[0]) > 2
 
 
 def test_unknown_names_and_bad_adapters_are_refused() -> None:

@@ -49,7 +49,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
     RewardCheckConfig: (
         {"run": "r"},
         {"demo_view": -1, "episodes": 1, "seed": -1, "xi_r": -2.0, "xi_quantile": -0.1, "episode_length": 0,
-         "window": 0, "gamma": 0.0, "tau": -1.0},
+         "window": 0, "gamma": 0.0, "tau": -1.0, "action_repeat": 0},
         {},
     ),
     ReproduceConfig: (

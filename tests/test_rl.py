@@ -3,6 +3,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -665,3 +666,52 @@ def test_frame_stack_shows_the_policy_its_last_observations(tiny_dataset: Path, 
     assert 1 <= len(ep["learned"]) <= 40 and ep["reward"] == "ordered"
     with pytest.raises(TpilError, match=r"--frame-stack must be in \[1, 16\]"):
         ImitateConfig(run="r", frame_stack=17)
+
+
+def test_strided_keeps_every_kth_frame_and_the_last() -> None:
+    from tpil.rl.demo import strided
+
+    assert strided(10, 3).tolist() == [0, 3, 6, 9]
+    assert strided(11, 3).tolist() == [0, 3, 6, 9, 10]  # the last frame (the success) is kept
+    assert strided(5, 1).tolist() == [0, 1, 2, 3, 4]
+
+
+def test_a_strided_rollout_sees_every_kth_frame_and_holds_its_random_actions() -> None:
+    from tpil.rl.reward_check import rollout
+
+    class Counter:
+        """Observation: the steps so far; reward 1 a step; success never; 7 steps an episode."""
+
+        max_steps = 7
+
+        def __init__(self) -> None:
+            self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+            self.t, self.actions = 0, []
+
+        def reset(self, seed: int) -> tuple[np.ndarray, dict[str, bool]]:
+            self.t = 0
+            return np.zeros(1), {"is_success": False}
+
+        def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, bool]]:
+            self.t += 1
+            self.actions.append(float(action[0]))
+            return np.full(1, float(self.t)), 1.0, False, self.t == 7, {"is_success": False}
+
+        def state(self) -> Any:
+            return SimpleNamespace(observation=None, distance=float(self.t))
+
+    class Still:
+        def reset(self) -> None: ...
+
+        def act(self) -> np.ndarray:
+            return np.zeros(1, np.float32)
+
+    env = Counter()
+    ep = rollout(env, Still(), 0, 1.0, np.random.default_rng(0), stride=3)
+    assert ep["frames"][:, 0].tolist() == [0, 3, 6, 7] and ep["env_return"] == 7.0  # every step's reward
+    assert ep["relative_target"][:, 0].tolist() == [0, 3, 6, 7]
+    a = env.actions
+    assert a[0] == a[1] == a[2] != a[3] == a[4] == a[5] != a[6]  # one random action held for 3 steps
+    env.actions = []
+    rollout(env, Still(), 0, 0.0, np.random.default_rng(0), stride=3)
+    assert env.actions == [0.0] * 7  # p_random 0: the expert's own action every step

@@ -44,6 +44,9 @@ class RewardCheckConfig:
     :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
     :param gamma: the discount of that absorbing payment (default: ``tpil imitate``'s for the env).
+    :param action_repeat: K > 1: score the frames an agent acting every K env steps sees, as ``tpil imitate
+        --action-repeat K`` does: the demonstration's and the held-out experts' every K-th frame, and each
+        rollout's (the expert still acts every step; a random action is held for K steps).
     :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
     :param device: where the encoders run: auto (CUDA when torch sees a GPU), cpu or cuda.
     :param overwrite: replace an output written by tpil (never an input).
@@ -54,7 +57,7 @@ class RewardCheckConfig:
         "reward (the same settings as tpil imitate's)": (
             "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
         ),
-        "episodes": ("episodes", "seed", "episode_length", "terminate_on_success", "gamma"),
+        "episodes": ("episodes", "seed", "episode_length", "terminate_on_success", "gamma", "action_repeat"),
         "run": ("out", "device", "overwrite"),
     }  # fmt: skip
 
@@ -76,6 +79,7 @@ class RewardCheckConfig:
     episode_length: int | None = None
     terminate_on_success: bool = True
     gamma: float | None = None
+    action_repeat: int = 1
     out: str | None = None
     device: str = "auto"
     overwrite: bool = False
@@ -100,6 +104,8 @@ class RewardCheckConfig:
         check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
+        if self.action_repeat < 1:
+            raise TpilError(f"--action-repeat must be at least 1, got {self.action_repeat}")
 
     @property
     def kinds(self) -> tuple[str, ...]:

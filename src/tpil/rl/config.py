@@ -139,8 +139,8 @@ class ImitateConfig:
         time-indexed rewards compare with its last frame).
     :param action_repeat: K > 1: each policy action drives K steps of an adapted env (Meta-World), one
         rendered frame and one encoding per K (the env's rewards summed); episodes count the policy's
-        steps. With ``--reward env`` only for now (a demonstration recorded at every step would need
-        resampling).
+        steps. A learned reward compares each frame with the demonstration's every K-th frame (and its
+        last), the held-out experts that calibrate its gate and the reward check likewise.
     :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
         ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
     :param device: where the frozen encoders run: auto (CUDA when torch sees a GPU), cpu or cuda (PPO's
@@ -281,9 +281,6 @@ class ImitateConfig:
                 if self.algo != algo and getattr(self, name) != defaults[name]:
                     raise TpilError(f"--{name.replace('_', '-')} is a setting of --algo {algo}; --algo "
                                     f"{self.algo} has none: drop it")  # fmt: skip
-        if self.action_repeat > 1 and self.reward != "env":
-            raise TpilError("--action-repeat runs with --reward env (the ceiling) only: a learned reward "
-                            "compares each frame with a demonstration recorded at every step")  # fmt: skip
         if self.demo == "fpv" and self.demo_view != "0":
             raise TpilError("--demo-view picks a third-person camera; --demo fpv has one view: drop it")
         if self.reward is not None and self.reward not in LEARNED_REWARDS and self.stop_on_exploit:

@@ -51,11 +51,18 @@ class WorkerEncoder:
 
 
 def load_demo(
-    enc: Encoders, demo: str, demo_traj: str | None, demo_view: str | int = "0", data: str | None = None
+    enc: Encoders,
+    demo: str,
+    demo_traj: str | None,
+    demo_view: str | int = "0",
+    data: str | None = None,
+    stride: int = 1,
 ) -> dict[str, Any]:
     """The demonstration's state codes and the held-out expert runs used to calibrate xi_r, from the run's
     dataset (or ``data``, which must come from the same env). ``demo_view`` ``all`` averages the unit
-    codes of every TPV camera per timestep (the frames kept for figures are camera 0's)."""
+    codes of every TPV camera per timestep (the frames kept for figures are camera 0's). ``stride`` K > 1
+    (``--action-repeat K``): every recording is taken at every K-th frame and its last (:func:`strided`),
+    the frames an agent whose action drives K env steps sees."""
     run_env = enc.config["data"].get("env_id")
     data = data or run_dataset(enc.run, enc.config)
     with open_dataset(data) as ds:
@@ -77,16 +84,26 @@ def load_demo(
         if len(traj.fpv) < 2:
             raise TpilError(f"--demo-traj: {name} of {data} has {len(traj.fpv)} frame(s); a demonstration "
                             "needs at least 2: pick another")  # fmt: skip
+        keep = strided(len(traj.fpv), stride)  # at least its first and last frames
         if demo == "tpv":
-            frames, demo_h = _tpv_demo(enc, traj, str(demo_view), data)
+            frames, demo_h = _tpv_demo(enc, traj, str(demo_view), data, keep)
         else:
-            frames = np.asarray(traj.fpv)
+            frames = np.asarray(traj.fpv)[keep]
             demo_h = enc.fpv(frames)
         others = [np.asarray(ds[n].fpv) for n in test if n != name] or [np.asarray(traj.fpv)]
+        others = [f[strided(len(f), stride)] for f in others]
         env_id = ds.env_id
-        fpv, success_frame = np.asarray(traj.fpv), first_success(traj)
+        fpv, success = np.asarray(traj.fpv)[keep], first_success(traj)
+    success_frame = None if success is None else int(np.searchsorted(keep, success))
     return {"name": name, "h": demo_h, "frames": frames, "held_out_fpv": others, "env_id": env_id,
-            "fpv": fpv, "success_frame": success_frame}  # fmt: skip
+            "fpv": fpv, "success_frame": success_frame, "stride": stride}  # fmt: skip
+
+
+def strided(n: int, k: int) -> np.ndarray:
+    """The frame indices of an ``n``-frame recording an agent acting every ``k`` env steps would see:
+    0, k, 2k, ... and the last one (where the recording, and its success, ends)."""
+    keep = np.arange(0, n, max(1, k))
+    return keep if n == 0 or keep[-1] == n - 1 else np.append(keep, n - 1)
 
 
 def first_success(traj: Any) -> int | None:
@@ -98,18 +115,20 @@ def first_success(traj: Any) -> int | None:
     return int(hit[0]) if len(hit) else None
 
 
-def _tpv_demo(enc: Encoders, traj: Any, view: str, data: str) -> tuple[np.ndarray, np.ndarray]:
-    """(frames, codes) of a third-person demonstration from one camera, or every camera's unit codes
-    averaged per timestep (``all``)."""
+def _tpv_demo(
+    enc: Encoders, traj: Any, view: str, data: str, keep: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, codes) of a third-person demonstration's frames ``keep`` from one camera, or every camera's
+    unit codes averaged per timestep (``all``)."""
     if view == "all":
         if traj.num_views < 2:
             raise TpilError(f"--demo-view all: {data} has {traj.num_views} TPV view; give a camera index (0)")
-        codes = np.stack([unit(enc.tpv(np.asarray(traj.tpv[v]))) for v in range(traj.num_views)])
-        return np.asarray(traj.tpv[0]), codes.mean(axis=0).astype(np.float32)
+        codes = np.stack([unit(enc.tpv(np.asarray(traj.tpv[v])[keep])) for v in range(traj.num_views)])
+        return np.asarray(traj.tpv[0])[keep], codes.mean(axis=0).astype(np.float32)
     v = int(view)
     if not 0 <= v < traj.num_views:
         raise TpilError(f"--demo-view must be in [0, {traj.num_views - 1}] or all, got {v}")
-    frames = np.asarray(traj.tpv[v])
+    frames = np.asarray(traj.tpv[v])[keep]
     return frames, enc.tpv(frames)
 
 

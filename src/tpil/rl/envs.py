@@ -17,6 +17,7 @@ from tpil.envs import adapter_of, default_max_steps, register
 from tpil.envs.adapter import repeat_problem
 from tpil.errors import TpilError
 from tpil.models import resolve_device
+from tpil.rl.check_config import RewardCheckConfig
 from tpil.rl.config import ImitateConfig
 from tpil.rl.demo import Encoders, WorkerEncoder
 from tpil.rl.grouped import GroupedVecEnv
@@ -34,7 +35,7 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
     return default_max_steps(env_id)
 
 
-def check_action_repeat(env_id: str, cfg: ImitateConfig) -> None:
+def check_action_repeat(env_id: str, cfg: ImitateConfig | RewardCheckConfig) -> None:
     """``--action-repeat``, refused in one line before any work: on an env that steps one action a step
     (only adapted envs repeat), and past an outside env's own episode limit."""
     if cfg.action_repeat == 1:

@@ -46,7 +46,7 @@ def _encoders_and_demo(cfg: ImitateConfig) -> tuple[Encoders, dict[str, Any]]:
     enc = Encoders(cfg.run, cfg.device)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
-    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
+    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, cfg.action_repeat)
     return enc, demo
 
 
@@ -70,6 +70,7 @@ def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None,
         "frame_gates": None if (gates := getattr(reward, "frame_gates", None)) is None else gates.tolist(),
         "obs": cfg.obs,
         "episode_length": T,
+        "action_repeat": cfg.action_repeat,
         "demo_length": len(demo["h"]),
         "env_id": demo["env_id"],
         "policy": {
@@ -90,7 +91,8 @@ def check_reward(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], xi_r: 
     rc = RewardCheckConfig(
         run=cfg.run, demo=cfg.demo, demo_traj=demo["name"], demo_view=cfg.demo_view, data=cfg.data,
         episodes=cfg.check_episodes, episode_length=cfg.episode_length,
-        terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma, device=cfg.device, **spec,
+        terminate_on_success=cfg.terminate_on_success, gamma=cfg.gamma, device=cfg.device,
+        action_repeat=cfg.action_repeat, **spec,
     )  # fmt: skip
     s = reward_check(rc, enc, demo)
     ok, line = verdict(s, cfg.reward)

@@ -22,7 +22,7 @@ from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.check_config import RewardCheckConfig
 from tpil.rl.config import env_gamma
 from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
-from tpil.rl.envs import env_kwargs, episode_length
+from tpil.rl.envs import check_action_repeat, env_kwargs, episode_length
 from tpil.rl.registry import THRESHOLDED
 from tpil.rl.rewards import Reward, build_reward
 from tpil.rl.stops import loose_gate_warning
@@ -35,23 +35,30 @@ BEHAVIOURS: tuple[tuple[str, float], ...] = (
 )
 
 
-def rollout(env: Any, expert: Any, seed: int, p_random: float, rng: np.random.Generator) -> dict[str, Any]:
-    """One episode; each step the expert's action is replaced by a random one with probability
-    ``p_random`` (the expert still sees every state, so it recovers where it can)."""
+def rollout(env: Any, expert: Any, seed: int, p_random: float, rng: np.random.Generator, stride: int = 1
+            ) -> dict[str, Any]:  # fmt: skip
+    """One episode of ``env.max_steps`` env steps; each step the expert's action is replaced by a random
+    one with probability ``p_random`` (the expert still sees every state, so it recovers where it can).
+    ``stride`` K > 1: what an agent acting every K steps sees: the frames after every K-th step (and the
+    last), and a random action drawn at those steps and held for K."""
     obs, info = env.reset(seed=seed)
     env.action_space.seed(seed)
     expert.reset()
     frames, env_return, success, terminated = [obs], 0.0, bool(info["is_success"]), False
     rel = [_relative_target(env)]
-    for _ in range(env.max_steps):
+    held = None
+    for i in range(env.max_steps):
         action = expert.act()
-        if rng.random() < p_random:
-            action = env.action_space.sample()
+        if i % stride == 0:
+            held = env.action_space.sample() if rng.random() < p_random else None
+        if held is not None:
+            action = held
         obs, r, terminated, truncated, info = env.step(action)
-        frames.append(obs)
-        rel.append(_relative_target(env))
         env_return += float(r)
         success = success or bool(info["is_success"])
+        if (i + 1) % stride == 0 or terminated or truncated or i + 1 == env.max_steps:
+            frames.append(obs)
+            rel.append(_relative_target(env))
         if terminated or truncated:
             break
     return {
@@ -108,9 +115,10 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     per-step rewards of the first expert and random episodes, for the plot). ``enc`` and ``demo``: the
     run's encoders and demonstration when the caller has them already (``tpil imitate``'s check)."""
     enc = enc or Encoders(cfg.run, cfg.device)
-    demo = demo or load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data)
+    demo = demo or load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, cfg.action_repeat)
     env_id = demo["env_id"]
-    T = episode_length(env_id, cfg.episode_length)
+    check_action_repeat(env_id, cfg)
+    T = episode_length(env_id, cfg.episode_length)  # the agent's steps; the env runs T x action_repeat
     cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma))  # recorded in reward_check.json as used
     xi_r = cfg.xi_r
     if xi_r is None and set(THRESHOLDED) & set(cfg.kinds):
@@ -119,7 +127,7 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     built = {k: build_reward(cfg, demo["h"], xi_r, gates, kind=k) for k in cfg.kinds}
     rewards = {k: r for k, r in built.items() if r is not None}  # the check's kinds are learned ones
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
-    env = make(env_id, image_size=enc.size, max_steps=T, **kw).unwrapped
+    env = make(env_id, image_size=enc.size, max_steps=T * cfg.action_repeat, **kw).unwrapped
     try:
         episodes, traces, probe = _score_behaviours(cfg, env, enc, rewards, T, len(demo["h"]))
     finally:
@@ -165,14 +173,15 @@ def _score_behaviours(
     assert cfg.gamma is not None
     expert = make_expert(env)
     actors = [(name, p, expert) for name, p in BEHAVIOURS]
-    actors += [(name, 0.0, actor) for name, actor in make_off_path(env, demo_length).items()]
+    k = cfg.action_repeat  # the demonstration's frames are every k-th of its env steps
+    actors += [(name, 0.0, actor) for name, actor in make_off_path(env, demo_length * k).items()]
     episodes: list[dict[str, Any]] = []
     traces: dict[str, dict[str, list[float]]] = {}
     probe: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     for b, (name, p, actor) in enumerate(actors):
         rng = np.random.default_rng(cfg.seed + 7919 * b)
         for i in range(cfg.episodes):
-            ep = rollout(env, actor, cfg.seed + i, p, rng)
+            ep = rollout(env, actor, cfg.seed + i, p, rng, k)
             h = enc.fpv(ep["frames"])
             if b < len(BEHAVIOURS):  # the probe reads the four behaviours its figures were measured on
                 probe.append((h, ep["relative_target"], np.full(len(h), i % 2 == 0)))  # even episodes fit
