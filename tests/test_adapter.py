@@ -222,6 +222,11 @@ def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_pa
     rc = json.loads((tmp_path / "repeat-learned" / "reward_config.json").read_text())
     assert rc["action_repeat"] == 2 and rc["demo_length"] == (frames + 1) // 2 + (frames % 2 == 0)
     assert r["reward_check"]["episodes"] == 2
+    with pytest.raises(TpilError, match="--no-auto-grasp switches off Panda's .* tpil/toy-point-v0 has no"):
+        imitate(
+            replace(repeat, auto_grasp=False, out=str(tmp_path / "repeat-grasp")), progress=False
+        )  # refused before anything is written
+    assert not (tmp_path / "repeat-grasp").exists()
     # the check at --action-repeat 2 sees the same expert every other step: half its steps, rounded up
     other = reward_check(RewardCheckConfig(run=str(run), reward="progress", episodes=2, action_repeat=2))
     steps = [[e["steps"] for e in c["episodes"] if e["behaviour"] == "expert"] for c in (check, other)]

@@ -35,6 +35,15 @@ def episode_length(env_id: str, requested: int | None = None) -> int:
     return default_max_steps(env_id)
 
 
+def check_env_options(env_id: str, cfg: ImitateConfig) -> None:
+    """The env settings of ``cfg`` that ``env_id`` does not have, refused in one line before any work:
+    Panda's auto-grasp switch elsewhere, and ``--action-repeat`` (:func:`check_action_repeat`)."""
+    if not cfg.auto_grasp and env_id != "tpil/PandaPick-v0":
+        raise TpilError(f"--no-auto-grasp switches off Panda's gripper closing by itself; {env_id} has no "
+                        "auto-grasp: drop it")  # fmt: skip
+    check_action_repeat(env_id, cfg)
+
+
 def check_action_repeat(env_id: str, cfg: ImitateConfig | RewardCheckConfig) -> None:
     """``--action-repeat``, refused in one line before any work: on an env that steps one action a step
     (only adapted envs repeat), and past an outside env's own episode limit."""

@@ -23,7 +23,7 @@ from tpil.outputs import Claim, check_output_dir, staged_output_dir
 from tpil.rl.check_config import RewardCheckConfig
 from tpil.rl.config import ImitateConfig, env_gamma, env_obs
 from tpil.rl.demo import Encoders, load_demo, reward_of
-from tpil.rl.envs import build_envs, check_action_repeat, episode_length
+from tpil.rl.envs import build_envs, check_env_options, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
 from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED, reward_settings
@@ -125,7 +125,7 @@ def imitate(
     progress = not cfg.quiet if progress is None else progress
     enc, demo = _encoders_and_demo(cfg)
     env_id = demo["env_id"]  # the env's discount and observation unless given
-    check_action_repeat(env_id, cfg)
+    check_env_options(env_id, cfg)
     cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma), obs=env_obs(env_id, cfg.obs))
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, cfg.data or run_dataset(cfg.run, enc.config)]  # the data the demonstration comes from
