@@ -43,7 +43,7 @@ CASES: dict[type, tuple[dict[str, Any], dict[str, Any], dict[str, str]]] = {
          "seed": -1, "threads": -1, "frame_stack": 0,
          "n_steps": 0, "batch_size": 0, "n_epochs": 0, "learning_rate": 0.0, "gamma": 1.5, "ent_coef": -1.0,
          "episode_length": 0, "check_episodes": 1, "learning_starts": -1, "gradient_steps": 0, "window": 0,
-         "stop_on_plateau": -1, "tau": 0.0, "action_repeat": 0},
+         "stop_on_plateau": -1, "tau": 0.0, "action_repeat": 0, "td_steps": 0},
         {},
     ),
     RewardCheckConfig: (

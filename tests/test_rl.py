@@ -599,6 +599,25 @@ def test_sac_refuses_discrete_actions_and_bad_sac_flags() -> None:
         ImitateConfig(run="r", algo="td3")
     with pytest.raises(TpilError, match="--gradient-steps must be at least 1"):
         ImitateConfig(run="r", algo="sac", gradient_steps=0)
+    with pytest.raises(TpilError, match="--td-steps must be at least 1"):
+        ImitateConfig(run="r", algo="sac", td_steps=0)
+
+
+def test_sac_td_steps_are_sb3s_n_step_returns(tmp_path: Path) -> None:
+    """--td-steps 3: SB3's n-step replay, whose targets sum 3 rewards and bootstrap with gamma^3."""
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    from tpil.rl.algos import make_model
+    from tpil.rl.config import ImitateConfig
+
+    venv = DummyVecEnv([lambda: gym.make("Pendulum-v1")])
+    for td, cls in ((1, "ReplayBuffer"), (3, "NStepReplayBuffer")):
+        cfg = ImitateConfig(run="r", algo="sac", n_envs=1, td_steps=td, gamma=0.9, steps=100)
+        model = make_model(cfg, venv, tmp_path)
+        assert type(model.replay_buffer).__name__ == cls
+    buf = model.replay_buffer
+    assert isinstance(buf, NStepReplayBuffer) and buf.n_steps == 3 and buf.gamma == 0.9
+    venv.close()
 
 
 @pytest.mark.parametrize(
@@ -609,6 +628,7 @@ def test_sac_refuses_discrete_actions_and_bad_sac_flags() -> None:
         ({"algo": "sac", "ent_coef": 0.01}, "--ent-coef is a setting of --algo ppo"),
         ({"learning_starts": 100}, "--learning-starts is a setting of --algo sac; --algo ppo has none"),
         ({"gradient_steps": 2}, "--gradient-steps is a setting of --algo sac"),
+        ({"td_steps": 3}, "--td-steps is a setting of --algo sac; --algo ppo has none"),
         (
             {"reward": "cosine", "xi_r": 0.5},
             "--xi-r is the gate of the paper, progress, ordered rewards; --reward cosine has none",

@@ -63,7 +63,7 @@ def make_model(cfg: ImitateConfig, train_env: VecEnv, out: Path) -> BaseAlgorith
         _check_sac_actions(continuous)
         return SAC("MlpPolicy", train_env, buffer_size=max(cfg.steps, 1), learning_starts=cfg.learning_starts,
                    batch_size=cfg.batch_size, train_freq=1, gradient_steps=sac_gradient_steps(cfg),
-                   **common)  # fmt: skip
+                   n_steps=cfg.td_steps, **common)  # fmt: skip
     # a budget below one rollout gets one shorter rollout (SB3 would run a whole n_steps x n_envs one)
     n_steps = max(2, min(cfg.n_steps, math.ceil(cfg.steps / cfg.n_envs)))
     return PPO("MlpPolicy", train_env, n_steps=n_steps, batch_size=min(cfg.batch_size, n_steps * cfg.n_envs),

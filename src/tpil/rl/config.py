@@ -49,7 +49,10 @@ def check_gamma(gamma: float | None) -> None:
 
 MAX_FRAME_STACK = 16  # --frame-stack: the most observations side by side
 # the settings only one learner reads: refused with the other (--algo)
-LEARNER_ONLY = {"ppo": ("n_steps", "n_epochs", "ent_coef"), "sac": ("learning_starts", "gradient_steps")}
+LEARNER_ONLY = {
+    "ppo": ("n_steps", "n_epochs", "ent_coef"),
+    "sac": ("learning_starts", "gradient_steps", "td_steps"),
+}
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,8 @@ class ImitateConfig:
     :param learning_starts: SAC: random-action steps before its first update.
     :param gradient_steps: SAC: gradient steps per vec-env step (default: half of ``n_envs``, one update
         per two transitions).
+    :param td_steps: SAC: the critic's target sums this many rewards before it bootstraps (SB3's n-step
+        returns; DrQ-v2 uses 3 on Meta-World): credit travels that many steps per update.
     :param seed: PPO, env and evaluation seed. :param threads: torch threads in the main process.
     :param n_steps: PPO rollout steps per env. :param batch_size: PPO's minibatch, SAC's batch.
     :param n_epochs: PPO epochs per rollout. :param learning_rate: Adam learning rate.
@@ -158,7 +163,7 @@ class ImitateConfig:
         "environment": ("terminate_on_success", "auto_grasp", "action_repeat", "episode_length", "n_envs",
                         "vec", "encode"),
         "learner": ("algo", "steps", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma",
-                    "ent_coef", "learning_starts", "gradient_steps", "seed"),
+                    "ent_coef", "learning_starts", "gradient_steps", "td_steps", "seed"),
         "evaluation and stopping": ("eval_every", "eval_episodes", "final_episodes", "select",
                                     "check_episodes", "stop_on_exploit", "stop_on_plateau"),
         "run": ("out", "device", "threads", "overwrite", "quiet"),
@@ -199,6 +204,7 @@ class ImitateConfig:
     algo: str = "ppo"
     learning_starts: int = 2000
     gradient_steps: int | None = None
+    td_steps: int = 1
     seed: int = 0
     threads: int = 1
     n_steps: int = 256
@@ -233,6 +239,8 @@ class ImitateConfig:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.algo not in ALGOS:
             raise TpilError(f"--algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
+        if self.td_steps < 1:
+            raise TpilError(f"--td-steps must be at least 1, got {self.td_steps}")
         if self.gradient_steps is not None and self.gradient_steps < 1:
             raise TpilError(f"--gradient-steps must be at least 1, got {self.gradient_steps}")
         for name in ("seed", "threads", "learning_starts"):
