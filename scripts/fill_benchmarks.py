@@ -81,37 +81,41 @@ def representation_tables() -> dict[str, str]:
 ISSUE40 = ("demos-reward=ordered", "demos-advance=furthest", "demos-advance=furthest,off_gate=hold")
 
 
-def _run_settings() -> dict[str, object]:
-    """The settings a runs table names, with tpil imitate's defaults (the default preset's where it sets
-    them): a run shows those it sets away from them, its demonstration whenever it names one, and its
-    observation always (its default is the env's)."""
+def _run_settings(*extra: str) -> dict[str, object]:
+    """The settings a runs table names (and ``extra`` ones), with tpil imitate's defaults (the default
+    preset's where it sets them): a run shows those it sets away from them, its demonstration whenever it
+    names one, and its observation always (its default is the env's)."""
     from dataclasses import fields
 
     from tpil.rl.config import ImitateConfig
     from tpil.rl.presets import PRESETS
 
     defaults = {f.name: f.default for f in fields(ImitateConfig)} | PRESETS["default"]
-    names = ("obs", "frame_stack", "steps", "learning_rate", "n_steps", "policy_width", "demo_traj")
+    names = ("obs", "frame_stack", "steps", "learning_rate", "n_steps", "policy_width", "demo_traj", *extra)
     return {k: defaults[k] for k in names}
 
 
 RUN_SETTINGS = _run_settings()
+# Meta-World's ladder (issue 43) varies the learner too
+LEARNER_SETTINGS = _run_settings("algo", "n_envs", "action_repeat", "td_steps", "gradient_steps", "reward")
 
 
-def runs_table(folder: Path, pattern: str = "*/imitate.json") -> str:
-    """One row per imitate.json under ``folder``: its settings, the kept policy's success (the last one's
-    beside it), the evaluations' curve, its speed (BW_LADDER2_TABLE, DEMO_SPREAD_TABLE)."""
+def runs_table(
+    folder: Path, pattern: str = "*/imitate.json", settings: dict[str, object] = RUN_SETTINGS
+) -> str:
+    """One row per imitate.json under ``folder``: its ``settings``, the kept policy's success (the last
+    one's beside it), the evaluations' curve, its speed (BW_LADDER2_TABLE, DEMO_SPREAD_TABLE)."""
     head = ("| run | settings | success (kept / last policy) | evaluations (step: success) | env steps/s |\n"
             "|---|---|---|---|---|")  # fmt: skip
     rows = [head]
     for f in sorted(folder.glob(pattern)):
         r = json.loads(f.read_text())
         c = r["config"]
-        settings = ", ".join(f"{k} {c[k]}" for k, v in RUN_SETTINGS.items() if c.get(k) is not None
-                             and (v is None or c[k] != v)) or "-"  # fmt: skip
+        shown = ", ".join(f"{k} {c[k]}" for k, v in settings.items() if c.get(k) is not None
+                          and (v is None or c[k] != v)) or "-"  # fmt: skip
         last = r.get("selections", {}).get("last", {}).get("success_rate", r["success_rate"])
         curve = " ".join(f"{h['step'] // 1000}k: {h['success_rate']:.2f}" for h in r["history"])
-        rows.append(f"| {f.parent.name} | {settings} | {r['success_rate']:.2f} / {last:.2f} | {curve} | "
+        rows.append(f"| {f.parent.name} | {shown} | {r['success_rate']:.2f} / {last:.2f} | {curve} | "
                     f"{r['env_steps_per_s']:.0f} |")  # fmt: skip
     return "\n".join(rows)
 
@@ -128,6 +132,8 @@ def main(argv: list[str]) -> int:
     fills["BW_LADDER2_TABLE"] = runs_table(ROOT / "results" / "blockworld" / "ladder2")
     fills["BW_LADDER3_TABLE"] = runs_table(ROOT / "results" / "blockworld" / "ladder3")
     fills["DEMO_SPREAD_TABLE"] = runs_table(ROOT / "results" / "demo-spread", "seed-*/imitate.json")
+    mw_ladder = ROOT / "results" / "metaworld" / "drawer-open-v3" / "ladder"
+    fills["MW_LADDER_TABLE"] = runs_table(mw_ladder, settings=LEARNER_SETTINGS)
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
         ("TABLE3_TABLE", "table3.json"),
@@ -143,7 +149,7 @@ def main(argv: list[str]) -> int:
     for marker, table in fills.items():
         pattern = re.compile(rf"(<!-- {marker} -->\n).*?(\n<!-- /{marker} -->)", re.S)
         if not pattern.search(text):
-            if marker.startswith(("BW_", "FIG5", "TABLE1", "TABLE2")):  # these come when their runs do
+            if marker.startswith(("BW_", "MW_", "FIG5", "TABLE1", "TABLE2")):  # these come when their runs do
                 continue
             sys.exit(f"BENCHMARKS.md: marker {marker} not found")
         text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
