@@ -141,6 +141,21 @@ def test_ppo_discount_of_an_adapted_env_not_yet_registered_in_this_process() -> 
     assert env_gamma("tpil/metaworld-drawer-close-v3", 0.9) == 0.9
 
 
+
+def test_imitation_on_meta_world_defaults_to_the_ladders_observation_and_action_repeat() -> None:
+    """PPO solved drawer-open-v3 from the env's reward on h+proprio at the action repeat 3 (BENCHMARKS,
+    "The learner's ladder"); a flag given still wins, and tpil's own envs keep theirs."""
+    import tpil.envs as envs
+    from tpil.rl.presets import env_action_repeat, env_obs
+
+    envs.ADAPTERS.pop("tpil/metaworld-drawer-close-v3", None)  # read before anything registered it
+    assert env_obs("tpil/metaworld-drawer-close-v3") == "h+proprio"
+    assert env_action_repeat("tpil/metaworld-drawer-close-v3") == 3
+    assert env_action_repeat("tpil/metaworld-drawer-close-v3", 1) == 1
+    assert env_obs("tpil/metaworld-drawer-close-v3", "h") == "h"
+    assert (env_obs("tpil/PandaPick-v0"), env_action_repeat("tpil/PandaPick-v0")) == ("h", 1)
+
+
 def test_proprio_is_the_hand_and_the_gripper_of_meta_worlds_own_observation() -> None:
     import tpil.envs as envs
 

@@ -275,8 +275,8 @@ def test_imitate_takes_its_demonstration_from_another_rig(tiny_dataset: Path, tm
     run = tmp_path / "rep"
     train(TrainConfig(data=str(tiny_dataset), out=str(run), steps=1, k=4, xi=2, groups=1, h_groups=1,
                       h_views=2, width=4), progress=False)  # fmt: skip
-    _, own = _encoders_and_demo(ImitateConfig(run=str(run), demo_view="1"))
-    _, moved = _encoders_and_demo(ImitateConfig(run=str(run), demo_view="1", data=str(other)))
+    *_, own = _encoders_and_demo(ImitateConfig(run=str(run), demo_view="1"))
+    *_, moved = _encoders_and_demo(ImitateConfig(run=str(run), demo_view="1", data=str(other)))
     assert own["name"] == moved["name"]  # the same seeded split
     with open_dataset(other) as ds:
         np.testing.assert_array_equal(moved["frames"], ds[moved["name"]].tpv[1])

@@ -81,6 +81,8 @@ class EnvAdapter:
     :param per_trajectory: the rigs whose poses :meth:`Cameras.redraw` draws at every reset.
     :param fps: frames per second of the recorded videos.
     :param gamma: PPO's discount for this env.
+    :param obs: ``tpil imitate``'s policy observation on this env when ``--obs`` is not given (None: ``h``).
+    :param action_repeat: ``tpil imitate``'s action repeat on this env when ``--action-repeat`` is not given.
     :param demo_after_success: frames a collected demonstration keeps after the expert's first success
         (None: the whole episode).
     :param make_kwargs: keyword arguments for ``make``.
@@ -106,6 +108,8 @@ class EnvAdapter:
     per_trajectory: tuple[str, ...] = ()
     fps: float = 10.0
     gamma: float = 0.99
+    obs: str | None = None
+    action_repeat: int = 1
     demo_after_success: int | None = None
     make_kwargs: Mapping[str, Any] = field(default_factory=dict)
     rig_problem: Callable[[str], str | None] | None = None

@@ -46,7 +46,8 @@ class RewardCheckConfig:
     :param gamma: the discount of that absorbing payment (default: ``tpil imitate``'s for the env).
     :param action_repeat: K > 1: score the frames an agent acting every K env steps sees, as ``tpil imitate
         --action-repeat K`` does: the demonstration's and the held-out experts' every K-th frame, and each
-        rollout's (the expert still acts every step; a random action is held for K steps).
+        rollout's (the expert still acts every step; a random action is held for K steps). Default: the
+        env's, as ``tpil imitate``'s.
     :param out: output directory for ``reward_check.json`` and the plot (default ``RUN/reward-check-DEMO``).
     :param device: where the encoders run: auto (CUDA when torch sees a GPU), cpu or cuda.
     :param overwrite: replace an output written by tpil (never an input).
@@ -79,7 +80,7 @@ class RewardCheckConfig:
     episode_length: int | None = None
     terminate_on_success: bool = True
     gamma: float | None = None
-    action_repeat: int = 1
+    action_repeat: int | None = None
     out: str | None = None
     device: str = "auto"
     overwrite: bool = False
@@ -104,7 +105,7 @@ class RewardCheckConfig:
         check_gamma(self.gamma)
         if self.episode_length is not None and self.episode_length < 1:
             raise TpilError(f"--episode-length must be at least 1, got {self.episode_length}")
-        if self.action_repeat < 1:
+        if self.action_repeat is not None and self.action_repeat < 1:
             raise TpilError(f"--action-repeat must be at least 1, got {self.action_repeat}")
 
     @property

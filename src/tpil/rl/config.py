@@ -145,7 +145,8 @@ class ImitateConfig:
     :param action_repeat: K > 1: each policy action drives K steps of an adapted env (Meta-World), one
         rendered frame and one encoding per K (the env's rewards summed); episodes count the policy's
         steps. A learned reward compares each frame with the demonstration's every K-th frame (and its
-        last), the held-out experts that calibrate its gate and the reward check likewise.
+        last), the held-out experts that calibrate its gate and the reward check likewise. Default: the
+        env's (3 on Meta-World, the ladder's setting; 1 elsewhere).
     :param auto_grasp: Panda only: the gripper closes by itself within 2 cm of the object (see
         ``PandaPickEnv``); the task-design lever that makes 1e5 PPO steps enough.
     :param device: where the frozen encoders run: auto (CUDA when torch sees a GPU), cpu or cuda (PPO's
@@ -214,7 +215,7 @@ class ImitateConfig:
     gamma: float | None = None
     ent_coef: float = 0.0
     auto_grasp: bool = True
-    action_repeat: int = 1
+    action_repeat: int | None = None
     device: str = "auto"
     episode_length: int | None = None
     overwrite: bool = False
@@ -234,11 +235,13 @@ class ImitateConfig:
         if self.check_episodes < 0 or self.check_episodes == 1:
             raise TpilError(f"--check-episodes must be 0 (no check) or at least 2, got {self.check_episodes}")
         for name in ("steps", "n_envs", "eval_every", "eval_episodes", "final_episodes", "n_steps",
-                     "batch_size", "n_epochs", "action_repeat"):  # fmt: skip
+                     "batch_size", "n_epochs"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise TpilError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.algo not in ALGOS:
             raise TpilError(f"--algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
+        if self.action_repeat is not None and self.action_repeat < 1:
+            raise TpilError(f"--action-repeat must be at least 1, got {self.action_repeat}")
         if self.td_steps < 1:
             raise TpilError(f"--td-steps must be at least 1, got {self.td_steps}")
         if self.gradient_steps is not None and self.gradient_steps < 1:

@@ -50,6 +50,16 @@ class WorkerEncoder:
             return self.encoders.fpv(np.asarray(frames))
 
 
+def run_env_id(enc: Encoders, data: str | None = None) -> str:
+    """The env a run's demonstration comes from: its training data's (or ``data``'s, where the run does
+    not record one)."""
+    env_id = enc.config["data"].get("env_id")
+    if env_id is None:
+        with open_dataset(data or run_dataset(enc.run, enc.config)) as ds:
+            env_id = ds.env_id
+    return str(env_id)
+
+
 def load_demo(
     enc: Encoders,
     demo: str,

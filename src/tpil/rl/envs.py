@@ -47,7 +47,7 @@ def check_env_options(env_id: str, cfg: ImitateConfig) -> None:
 def check_action_repeat(env_id: str, cfg: ImitateConfig | RewardCheckConfig) -> None:
     """``--action-repeat``, refused in one line before any work: on an env that steps one action a step
     (only adapted envs repeat), and past an outside env's own episode limit."""
-    if cfg.action_repeat == 1:
+    if cfg.action_repeat in (None, 1):
         return
     adapter = adapter_of(env_id)
     if adapter is None:
@@ -216,7 +216,7 @@ def env_kwargs(env_id: str, cfg: ImitateConfig | None = None, observation: str =
         kw["observation"] = "state"
     if cfg is not None and cfg.terminate_on_success:
         kw["terminate_on_success"] = True
-    if cfg is not None and cfg.action_repeat > 1:
+    if cfg is not None and (cfg.action_repeat or 1) > 1:
         kw["action_repeat"] = cfg.action_repeat
     return kw
 

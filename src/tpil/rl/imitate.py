@@ -22,10 +22,11 @@ from tpil.evaluate import run_dataset
 from tpil.outputs import Claim, check_output_dir, staged_output_dir
 from tpil.rl.check_config import RewardCheckConfig
 from tpil.rl.config import ImitateConfig, env_gamma, env_obs
-from tpil.rl.demo import Encoders, load_demo, reward_of
+from tpil.rl.demo import Encoders, load_demo, reward_of, run_env_id
 from tpil.rl.envs import build_envs, check_env_options, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
+from tpil.rl.presets import env_action_repeat
 from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED, reward_settings
 from tpil.rl.reward_check import reward_check, verdict
 from tpil.rl.rewards import Reward
@@ -41,13 +42,15 @@ from tpil.rl.stops import (
 __all__ = ["format_result", "imitate", "load_imitation"]
 
 
-def _encoders_and_demo(cfg: ImitateConfig) -> tuple[Encoders, dict[str, Any]]:
-    """The run's frozen encoders and the demonstration's codes, with the checks that need them."""
+def _encoders_and_demo(cfg: ImitateConfig) -> tuple[ImitateConfig, Encoders, dict[str, Any]]:
+    """The run's frozen encoders and the demonstration's codes, read at the env's action repeat (resolved
+    into the returned config), with the checks that need them."""
     enc = Encoders(cfg.run, cfg.device)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
+    cfg = replace(cfg, action_repeat=env_action_repeat(run_env_id(enc, cfg.data), cfg.action_repeat))
     demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, cfg.action_repeat)
-    return enc, demo
+    return cfg, enc, demo
 
 
 def _reward_config(cfg: ImitateConfig, demo: dict[str, Any], xi_r: float | None, T: int, train_env: VecEnv,
@@ -123,7 +126,7 @@ def imitate(
     ``cfg.overwrite`` and not ``cfg.quiet``."""
     overwrite = cfg.overwrite if overwrite is None else overwrite
     progress = not cfg.quiet if progress is None else progress
-    enc, demo = _encoders_and_demo(cfg)
+    cfg, enc, demo = _encoders_and_demo(cfg)
     env_id = demo["env_id"]  # the env's discount and observation unless given
     check_env_options(env_id, cfg)
     cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma), obs=env_obs(env_id, cfg.obs))

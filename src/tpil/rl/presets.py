@@ -57,5 +57,19 @@ DEFAULT_OBS = "h"
 
 
 def env_obs(env_id: str, requested: str | None = None) -> str:
-    """``requested`` when given, else the env's observation (:data:`ENV_OBS`, else ``h``)."""
-    return requested if requested is not None else ENV_OBS.get(env_id, DEFAULT_OBS)
+    """``requested`` when given, else the env's observation (:data:`ENV_OBS`, an adapted env's own, else
+    ``h``)."""
+    if requested is not None:
+        return requested
+    adapter = adapter_of(env_id)
+    if adapter is not None and adapter.obs is not None:
+        return adapter.obs
+    return ENV_OBS.get(env_id, DEFAULT_OBS)
+
+
+def env_action_repeat(env_id: str, requested: int | None = None) -> int:
+    """``requested`` when given, else the env's action repeat (an adapted env's own, else 1)."""
+    if requested is not None:
+        return int(requested)
+    adapter = adapter_of(env_id)
+    return adapter.action_repeat if adapter is not None else 1

@@ -21,8 +21,9 @@ from tpil.envs import make, make_expert, make_off_path
 from tpil.outputs import Claim, check_output_dir, prepare_output_dir
 from tpil.rl.check_config import RewardCheckConfig
 from tpil.rl.config import env_gamma
-from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo
+from tpil.rl.demo import Encoders, calibrate_xi, frame_gates, load_demo, run_env_id
 from tpil.rl.envs import check_action_repeat, env_kwargs, episode_length
+from tpil.rl.presets import env_action_repeat
 from tpil.rl.registry import THRESHOLDED
 from tpil.rl.rewards import Reward, build_reward
 from tpil.rl.stops import loose_gate_warning
@@ -115,6 +116,7 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     per-step rewards of the first expert and random episodes, for the plot). ``enc`` and ``demo``: the
     run's encoders and demonstration when the caller has them already (``tpil imitate``'s check)."""
     enc = enc or Encoders(cfg.run, cfg.device)
+    cfg = replace(cfg, action_repeat=env_action_repeat(run_env_id(enc, cfg.data), cfg.action_repeat))
     demo = demo or load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, cfg.action_repeat)
     env_id = demo["env_id"]
     check_action_repeat(env_id, cfg)

@@ -190,6 +190,8 @@ def adapter(task: str) -> EnvAdapter:
         per_trajectory=("random",),
         fps=20.0,
         gamma=0.99,
+        obs="h+proprio",  # the ladder's setting (docs/metaworld.md, "The learner")
+        action_repeat=3,
         demo_after_success=5,
         rig_problem=parts.rig_problem,
         proprio=parts.proprio,
