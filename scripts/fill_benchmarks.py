@@ -104,9 +104,10 @@ def runs_table(
     folder: Path, pattern: str = "*/imitate.json", settings: dict[str, object] = RUN_SETTINGS
 ) -> str:
     """One row per imitate.json under ``folder``: its ``settings``, the kept policy's success (the last
-    one's beside it), the evaluations' curve, its speed (BW_LADDER2_TABLE, DEMO_SPREAD_TABLE)."""
-    head = ("| run | settings | success (kept / last policy) | evaluations (step: success) | env steps/s |\n"
-            "|---|---|---|---|---|")  # fmt: skip
+    one's beside it), the evaluations' curve, its speed and its training's wall time (BW_LADDER2_TABLE,
+    DEMO_SPREAD_TABLE, MW_LADDER_TABLE)."""
+    head = ("| run | settings | success (kept / last policy) | evaluations (step: success) | env steps/s | "
+            "training |\n|---|---|---|---|---|---|")  # fmt: skip
     rows = [head]
     for f in sorted(folder.glob(pattern)):
         r = json.loads(f.read_text())
@@ -116,7 +117,7 @@ def runs_table(
         last = r.get("selections", {}).get("last", {}).get("success_rate", r["success_rate"])
         curve = " ".join(f"{h['step'] // 1000}k: {h['success_rate']:.2f}" for h in r["history"])
         rows.append(f"| {f.parent.name} | {shown} | {r['success_rate']:.2f} / {last:.2f} | {curve} | "
-                    f"{r['env_steps_per_s']:.0f} |")  # fmt: skip
+                    f"{r['env_steps_per_s']:.0f} | {r['train_seconds']:.0f} s |")  # fmt: skip
     return "\n".join(rows)
 
 
