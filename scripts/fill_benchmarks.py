@@ -133,8 +133,13 @@ def main(argv: list[str]) -> int:
     fills["BW_LADDER2_TABLE"] = runs_table(ROOT / "results" / "blockworld" / "ladder2")
     fills["BW_LADDER3_TABLE"] = runs_table(ROOT / "results" / "blockworld" / "ladder3")
     fills["DEMO_SPREAD_TABLE"] = runs_table(ROOT / "results" / "demo-spread", "seed-*/imitate.json")
-    mw_ladder = ROOT / "results" / "metaworld" / "drawer-open-v3" / "ladder"
-    fills["MW_LADDER_TABLE"] = runs_table(mw_ladder, settings=LEARNER_SETTINGS)
+    for marker, task in (
+        ("MW_LADDER_TABLE", "drawer-open-v3"),
+        ("MW_BUTTON_LADDER_TABLE", "button-press-topdown-v3"),
+    ):
+        fills[marker] = runs_table(
+            ROOT / "results" / "metaworld" / task / "ladder", settings=LEARNER_SETTINGS
+        )
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
         ("TABLE3_TABLE", "table3.json"),
