@@ -106,7 +106,7 @@ def load_demo(
         fpv, success = np.asarray(traj.fpv)[keep], first_success(traj)
     success_frame = None if success is None else int(np.searchsorted(keep, success))
     return {"name": name, "h": demo_h, "frames": frames, "held_out_fpv": others, "env_id": env_id,
-            "fpv": fpv, "success_frame": success_frame, "stride": stride}  # fmt: skip
+            "fpv": fpv, "success_frame": success_frame}  # fmt: skip
 
 
 def strided(n: int, k: int) -> np.ndarray:
