@@ -141,7 +141,6 @@ def test_ppo_discount_of_an_adapted_env_not_yet_registered_in_this_process() -> 
     assert env_gamma("tpil/metaworld-drawer-close-v3", 0.9) == 0.9
 
 
-
 def test_imitation_on_meta_world_defaults_to_the_ladders_observation_and_action_repeat() -> None:
     """PPO solved drawer-open-v3 from the env's reward on h+proprio at the action repeat 3 (BENCHMARKS,
     "The learner's ladder"); a flag given still wins, and tpil's own envs keep theirs."""

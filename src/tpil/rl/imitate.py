@@ -48,8 +48,9 @@ def _encoders_and_demo(cfg: ImitateConfig) -> tuple[ImitateConfig, Encoders, dic
     enc = Encoders(cfg.run, cfg.device)
     if enc.config["train"]["model"] == "tcn-single" and cfg.demo == "tpv":
         raise TpilError(f"{cfg.run}: a single-view TCN never saw TPV frames; use --demo fpv")
-    cfg = replace(cfg, action_repeat=env_action_repeat(run_env_id(enc, cfg.data), cfg.action_repeat))
-    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, cfg.action_repeat)
+    repeat = env_action_repeat(run_env_id(enc, cfg.data), cfg.action_repeat)
+    cfg = replace(cfg, action_repeat=repeat)
+    demo = load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, repeat)
     return cfg, enc, demo
 
 

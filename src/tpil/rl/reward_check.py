@@ -116,8 +116,9 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     per-step rewards of the first expert and random episodes, for the plot). ``enc`` and ``demo``: the
     run's encoders and demonstration when the caller has them already (``tpil imitate``'s check)."""
     enc = enc or Encoders(cfg.run, cfg.device)
-    cfg = replace(cfg, action_repeat=env_action_repeat(run_env_id(enc, cfg.data), cfg.action_repeat))
-    demo = demo or load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, cfg.action_repeat)
+    repeat = env_action_repeat(run_env_id(enc, cfg.data), cfg.action_repeat)
+    cfg = replace(cfg, action_repeat=repeat)
+    demo = demo or load_demo(enc, cfg.demo, cfg.demo_traj, cfg.demo_view, cfg.data, repeat)
     env_id = demo["env_id"]
     check_action_repeat(env_id, cfg)
     T = episode_length(env_id, cfg.episode_length)  # the agent's steps; the env runs T x action_repeat
@@ -129,7 +130,7 @@ def reward_check(cfg: RewardCheckConfig, enc: Encoders | None = None, demo: dict
     built = {k: build_reward(cfg, demo["h"], xi_r, gates, kind=k) for k in cfg.kinds}
     rewards = {k: r for k, r in built.items() if r is not None}  # the check's kinds are learned ones
     kw = env_kwargs(env_id) | ({"terminate_on_success": True} if cfg.terminate_on_success else {})
-    env = make(env_id, image_size=enc.size, max_steps=T * cfg.action_repeat, **kw).unwrapped
+    env = make(env_id, image_size=enc.size, max_steps=T * repeat, **kw).unwrapped
     try:
         episodes, traces, probe = _score_behaviours(cfg, env, enc, rewards, T, len(demo["h"]))
     finally:
@@ -176,6 +177,7 @@ def _score_behaviours(
     expert = make_expert(env)
     actors = [(name, p, expert) for name, p in BEHAVIOURS]
     k = cfg.action_repeat  # the demonstration's frames are every k-th of its env steps
+    assert k is not None  # reward_check() resolved it
     actors += [(name, 0.0, actor) for name, actor in make_off_path(env, demo_length * k).items()]
     episodes: list[dict[str, Any]] = []
     traces: dict[str, dict[str, list[float]]] = {}
