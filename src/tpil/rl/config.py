@@ -78,7 +78,8 @@ class ImitateConfig:
         (plus the agent's own body state: Panda's hand position and gripper width, the block world's
         position and heading) or ``state`` (the privileged object and hand state, no images; only with
         ``--reward env``: the learnability ceiling of the task itself); default: the env's, ``h``, and
-        ``h+proprio`` on the block world, where one first-person frame does not say where the player is.
+        ``h+proprio`` on the block world, where one first-person frame does not say where the player is,
+        and on Meta-World (the hand's position and the gripper's opening).
     :param xi_r: threshold of the ``paper`` reward and gate of ``progress`` and ``ordered``; default:
         calibrated, see :func:`calibrate_xi`.
     :param xi_quantile: the calibration's quantile (0.2: an expert run is rewarded on ~80% of its steps), or
@@ -129,8 +130,8 @@ class ImitateConfig:
         are evaluated at the end and reported.
     :param check_episodes: episodes per behaviour of the reward check run before PPO (expert, noisy and
         random rollouts scored by the reward); 0 skips it.
-    :param algo: the learner: ``ppo`` (the paper's) or ``sac`` (off-policy, from a replay buffer of every
-        transition; Meta-World's recipe, docs/imitation.md "Learners").
+    :param algo: the learner: ``ppo`` (the paper's, and Meta-World's with ``--action-repeat 3``) or
+        ``sac`` (off-policy, from a replay buffer of every transition; docs/imitation.md "Learners").
     :param learning_starts: SAC: random-action steps before its first update.
     :param gradient_steps: SAC: gradient steps per vec-env step (default: half of ``n_envs``, one update
         per two transitions).
