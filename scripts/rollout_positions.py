@@ -1,6 +1,7 @@
-"""Where a finished Meta-World ceiling run's kept policy (``tpil imitate --obs state``) takes the hand: one
-line every 10 policy steps of a few episodes, the hand's and the object's positions (Meta-World's own
-observation, entries 0-2 and 4-6), the step's reward and the action. Physics only.
+"""Where a finished Meta-World run's kept policy takes the hand: one line every 10 policy steps of a few
+episodes, the hand's and the object's positions (Meta-World's own observation, entries 0-2 and 4-6), the
+step's reward and the action. On ``--obs state`` physics only; on ``h`` and ``h+proprio`` the first-person
+frame is rendered and encoded by the run's representation, as in training.
 
     python scripts/rollout_positions.py RUN [--episodes 4] [--every 10]
 
@@ -14,6 +15,7 @@ import argparse
 import numpy as np
 
 from tpil.envs import make
+from tpil.rl.demo import Encoders
 from tpil.rl.policy import load_imitation, recorded_config
 
 
@@ -24,21 +26,31 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=10)
     args = ap.parse_args()
     cfg, pol = recorded_config(args.run), load_imitation(args.run)
-    if cfg.obs != "state":
-        raise SystemExit(f"{args.run}: trained on {cfg.obs}; this script replays --obs state runs")
     env_id = pol.reward_config["env_id"]
-    env = make(env_id, observation="state", action_repeat=cfg.action_repeat or 1).unwrapped
+    observation = "state" if cfg.obs == "state" else "fpv"
+    env = make(env_id, observation=observation, action_repeat=cfg.action_repeat or 1)
+    enc = None if cfg.obs == "state" else Encoders(cfg.run)
+
+    def policy_obs(obs: np.ndarray, info: dict) -> np.ndarray:
+        if enc is None:
+            return np.asarray(obs, np.float32)[None]
+        parts = [enc.fpv(np.asarray(obs)[None])]
+        if cfg.obs == "h+proprio":
+            parts.append(np.asarray(info["proprio"], np.float32)[None])
+        return np.concatenate(parts, axis=1)
+
     np.set_printoptions(precision=3, suppress=True)
     for i in range(args.episodes):
         obs, info = env.reset(seed=40_000 + i)
         success = None
         for t in range(int(pol.reward_config["episode_length"])):
-            action = pol.act(np.asarray(obs, np.float32)[None])[0]
+            action = pol.act(policy_obs(obs, info))[0]
             obs, reward, _, truncated, info = env.step(action)
+            state = np.asarray(env.unwrapped.inner_observation)
             success = t if success is None and info["is_success"] else success
             if t % args.every == 0:
                 print(
-                    f"episode {i} step {t:3d}  hand {obs[:3]}  object {obs[4:7]}  reward {reward:5.2f}  "
+                    f"episode {i} step {t:3d}  hand {state[:3]}  object {state[4:7]}  reward {reward:5.2f}  "
                     f"action {np.round(action, 1)}"
                 )
             if truncated:
