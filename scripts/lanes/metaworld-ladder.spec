@@ -23,7 +23,7 @@ results/metaworld/button-press-topdown-v3/ladder/hp-ppo-ar3-3e5-s0 results/metaw
 results/metaworld/drawer-open-v3/ladder/hp-tcn-ppo-ar3-3e5-s0 results/metaworld/drawer-open-v3/reps/tcn-multi-1500 --reward env --obs h+proprio --algo ppo --policy-width 256 --n-envs 8 --vec grouped --no-terminate-on-success --action-repeat 3 --steps 300000 --eval-every 30000 --eval-episodes 10 --final-episodes 30 --check-episodes 0 --seed 0
 # ours' h reads the handle's x offset from the hand at R^2 0.07-0.13: ours trained with hard negatives on a
 # dataset with off-path siblings (scripts/lanes/metaworld-hard-negatives.sh), the same PPO rung
-results/metaworld/drawer-open-v3/ladder/hp-hn-ppo-ar3-3e5-s0  results/metaworld/drawer-open-v3/reps/ours-hn-1500 --reward env --obs h+proprio --algo ppo --policy-width 256 --n-envs 8 --vec grouped --no-terminate-on-success --action-repeat 3 --steps 300000 --eval-every 30000 --eval-episodes 10 --final-episodes 30 --check-episodes 0 --seed 0
+# not run (stopped at its dataset: the rollouts below show the policy finds the handle): results/metaworld/drawer-open-v3/ladder/hp-hn-ppo-ar3-3e5-s0  results/metaworld/drawer-open-v3/reps/ours-hn-1500 --reward env --obs h+proprio --algo ppo --policy-width 256 --n-envs 8 --vec grouped --no-terminate-on-success --action-repeat 3 --steps 300000 --eval-every 30000 --eval-episodes 10 --final-episodes 30 --check-episodes 0 --seed 0
 # the h+proprio policy of hp-ppo-ar3-3e5-s0, rolled out (scripts/rollout_positions.py), reaches the handle to
 # 3 mm in x and cages it from below, and never pulls: exploration, not the handle's offset. Wider initial
 # exploration (log std 0: std 1.0 against 0.37), then with the last two observations side by side (the
