@@ -88,16 +88,20 @@ def _run_settings(*extra: str) -> dict[str, object]:
     from dataclasses import fields
 
     from tpil.rl.config import ImitateConfig
-    from tpil.rl.presets import PRESETS
+    from tpil.rl.presets import DEFAULT_LOG_STD_INIT, PRESETS
 
+    # frame_stack and log_std_init default to the env's: shown where they differ from tpil's own envs'
     defaults = {f.name: f.default for f in fields(ImitateConfig)} | PRESETS["default"]
+    defaults |= {"frame_stack": 1, "log_std_init": DEFAULT_LOG_STD_INIT}
     names = ("obs", "frame_stack", "steps", "learning_rate", "n_steps", "policy_width", "demo_traj", *extra)
     return {k: defaults[k] for k in names}
 
 
 RUN_SETTINGS = _run_settings()
 # Meta-World's ladder (issue 43) varies the learner too
-LEARNER_SETTINGS = _run_settings("algo", "n_envs", "action_repeat", "td_steps", "gradient_steps", "reward")
+LEARNER_SETTINGS = _run_settings(
+    "algo", "n_envs", "action_repeat", "td_steps", "gradient_steps", "log_std_init", "reward"
+)
 
 
 def runs_table(

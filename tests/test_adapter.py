@@ -179,7 +179,10 @@ def test_an_action_repeat_steps_the_outside_env_k_times_and_renders_once() -> No
     check_action_repeat(limited, ImitateConfig(run="r", reward="env", action_repeat=2, episode_length=10))
 
 
-def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_package(tmp_path: Path) -> None:
+def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_package(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import tpil.envs as envs
     from tpil.data.collect import CollectConfig, collect
     from tpil.data.dataset import open_dataset
     from tpil.rl.check_config import RewardCheckConfig
@@ -210,6 +213,15 @@ def test_collect_train_reward_check_and_ppo_run_on_an_env_defined_outside_the_pa
     r = imitate(cfg, progress=False)
     assert r["episodes"] == 2 and r["config"]["gamma"] == 0.9  # the adapter's discount
     assert json.loads((run / "imitate-tpv" / "imitate.json").read_text())["episodes"] == 2
+    # the adapter's frame stack and initial log std are its imitations' defaults, recorded resolved
+    assert (r["config"]["frame_stack"], r["config"]["log_std_init"]) == (1, -1.0)
+    monkeypatch.setitem(envs.ADAPTERS, TOY.env_id, replace(TOY, frame_stack=2, log_std_init=0.0))
+    stacked = imitate(replace(cfg, steps=32, out=str(tmp_path / "stacked")), progress=False)
+    assert (stacked["config"]["frame_stack"], stacked["config"]["log_std_init"]) == (2, 0.0)
+    dims = [json.loads((d / "reward_config.json").read_text())["policy"]["obs_dim"]
+            for d in (run / "imitate-tpv", tmp_path / "stacked")]  # fmt: skip
+    assert dims[1] == 2 * dims[0] > 2 * 16  # the policy sees its last two observations (h and more)
+    monkeypatch.setitem(envs.ADAPTERS, TOY.env_id, TOY)
     repeat = ImitateConfig(run=str(run), steps=64, n_envs=2, vec="subproc", eval_every=32, eval_episodes=2,
                            final_episodes=2, n_steps=32, batch_size=32, check_episodes=0, reward="env",
                            action_repeat=2, out=str(tmp_path / "repeat"))  # fmt: skip

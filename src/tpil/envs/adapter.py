@@ -83,6 +83,10 @@ class EnvAdapter:
     :param gamma: PPO's discount for this env.
     :param obs: ``tpil imitate``'s policy observation on this env when ``--obs`` is not given (None: ``h``).
     :param action_repeat: ``tpil imitate``'s action repeat on this env when ``--action-repeat`` is not given.
+    :param frame_stack: ``tpil imitate``'s frame stack on this env's image observations (``h``,
+        ``h+proprio``) when ``--frame-stack`` is not given; the privileged state keeps 1.
+    :param log_std_init: ``tpil imitate``'s initial log standard deviation of PPO's Gaussian on this env when
+        ``--log-std-init`` is not given (None: tpil's own, -1).
     :param demo_after_success: frames a collected demonstration keeps after the expert's first success
         (None: the whole episode).
     :param make_kwargs: keyword arguments for ``make``.
@@ -110,6 +114,8 @@ class EnvAdapter:
     gamma: float = 0.99
     obs: str | None = None
     action_repeat: int = 1
+    frame_stack: int = 1
+    log_std_init: float | None = None
     demo_after_success: int | None = None
     make_kwargs: Mapping[str, Any] = field(default_factory=dict)
     rig_problem: Callable[[str], str | None] | None = None

@@ -20,6 +20,7 @@ from stable_baselines3.sac.policies import SACPolicy
 
 from tpil.errors import TpilError
 from tpil.rl.config import ImitateConfig
+from tpil.rl.presets import DEFAULT_LOG_STD_INIT
 
 
 def policy_kwargs(cfg: ImitateConfig, obs_dim: int, continuous: bool) -> dict[str, Any]:
@@ -30,7 +31,7 @@ def policy_kwargs(cfg: ImitateConfig, obs_dim: int, continuous: bool) -> dict[st
         return {"net_arch": {"pi": [width, width], "qf": [width, width]}}
     kw: dict[str, Any] = {"net_arch": {"pi": [width, width], "vf": [width, width]}}
     if continuous:
-        kw["log_std_init"] = cfg.log_std_init
+        kw["log_std_init"] = DEFAULT_LOG_STD_INIT if cfg.log_std_init is None else cfg.log_std_init
     return kw
 
 

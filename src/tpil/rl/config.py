@@ -108,9 +108,11 @@ class ImitateConfig:
         default: the preset's.
     :param frame_stack: K > 1: the policy sees its last K observations side by side (SB3's
         ``VecFrameStack``; zeros before an episode's first frame), a memory for tasks whose target leaves
-        the first-person frame (the block world's pillar); 1 (default, the paper's): the current one.
+        the first-person frame (the block world's pillar); 1 (the paper's): the current one. Default: the
+        env's on ``h`` and ``h+proprio`` (1 on tpil's own envs), 1 on ``state``.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
     :param log_std_init: initial log standard deviation of the Gaussian policy (continuous actions).
+        Default: the env's (-1 on tpil's own envs).
     :param terminate_on_success: end an episode when the task is solved (privileged, the same for every
         row). A learned reward then pays the terminal step as if the agent stayed there until the episode's
         end (see EmbeddingReward's absorbing), so finishing early is never worth less than lingering.
@@ -191,9 +193,9 @@ class ImitateConfig:
     off_gate: str | None = None
     tau: float | None = None
     policy_width: int | None = None
-    frame_stack: int = 1
+    frame_stack: int | None = None
     normalize: bool = True
-    log_std_init: float = -1.0
+    log_std_init: float | None = None
     terminate_on_success: bool = True
     n_envs: int = 8
     vec: str = "grouped"
@@ -261,12 +263,12 @@ class ImitateConfig:
             raise TpilError(f"--obs must be one of {', '.join(OBSERVATIONS)}, got {self.obs!r}")
         if self.obs == "state" and self.reward != "env":
             raise TpilError("--obs state has no images to score: use it with --reward env (the ceiling)")
-        if not 1 <= self.frame_stack <= MAX_FRAME_STACK:
+        if self.frame_stack is not None and not 1 <= self.frame_stack <= MAX_FRAME_STACK:
             raise TpilError(f"--frame-stack must be in [1, {MAX_FRAME_STACK}] (observations the policy "
                             f"sees), got {self.frame_stack}")  # fmt: skip
         if self.policy_width is None or self.policy_width < 0:
             raise TpilError(f"--policy-width must be 0 (the input's width) or more, got {self.policy_width}")
-        if not math.isfinite(self.log_std_init):
+        if self.log_std_init is not None and not math.isfinite(self.log_std_init):
             raise TpilError(f"--log-std-init must be a number, got {self.log_std_init}")
         if self.vec not in VEC_ENVS:
             raise TpilError(f"--vec must be one of {', '.join(VEC_ENVS)}, got {self.vec!r}")

@@ -261,8 +261,10 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
             venv = EmbeddingReward(
                 venv, encoder, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
             )
-        if cfg.frame_stack > 1:  # the last K observations side by side (terminal ones stacked too)
-            venv = VecFrameStack(venv, n_stack=cfg.frame_stack)
+        if (
+            stack := cfg.frame_stack or 1
+        ) > 1:  # the last K observations side by side (terminal ones stacked too)
+            venv = VecFrameStack(venv, n_stack=stack)
         if cfg.normalize:
             # SAC's Q-targets need a reward whose scale does not drift: only PPO's is normalised
             # nor an episodic reward's, relabelled after the rollout in its own scale (tpil.rl.learn)

@@ -26,7 +26,7 @@ from tpil.rl.demo import Encoders, load_demo, reward_of, run_env_id
 from tpil.rl.envs import build_envs, check_env_options, episode_length
 from tpil.rl.learn import train_policy
 from tpil.rl.policy import action_space_json, load_imitation
-from tpil.rl.presets import env_action_repeat
+from tpil.rl.presets import env_action_repeat, env_frame_stack, env_log_std_init
 from tpil.rl.registry import LEARNED_REWARDS, THRESHOLDED, reward_settings
 from tpil.rl.reward_check import reward_check, verdict
 from tpil.rl.rewards import Reward
@@ -128,9 +128,12 @@ def imitate(
     overwrite = cfg.overwrite if overwrite is None else overwrite
     progress = not cfg.quiet if progress is None else progress
     cfg, enc, demo = _encoders_and_demo(cfg)
-    env_id = demo["env_id"]  # the env's discount and observation unless given
+    env_id = demo["env_id"]  # the env's discount, observation and policy settings unless given
     check_env_options(env_id, cfg)
-    cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma), obs=env_obs(env_id, cfg.obs))
+    obs = env_obs(env_id, cfg.obs)
+    cfg = replace(cfg, gamma=env_gamma(env_id, cfg.gamma), obs=obs,
+                  frame_stack=env_frame_stack(env_id, obs, cfg.frame_stack),
+                  log_std_init=env_log_std_init(env_id, cfg.log_std_init))  # fmt: skip
     out_arg = cfg.out or Path(cfg.run) / f"imitate-{cfg.demo}"
     inputs = [cfg.run, cfg.data or run_dataset(cfg.run, enc.config)]  # the data the demonstration comes from
     check_output_dir(out_arg, "imitate", inputs, overwrite, finished="imitate.json")

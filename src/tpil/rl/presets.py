@@ -73,3 +73,25 @@ def env_action_repeat(env_id: str, requested: int | None = None) -> int:
         return int(requested)
     adapter = adapter_of(env_id)
     return adapter.action_repeat if adapter is not None else 1
+
+
+DEFAULT_LOG_STD_INIT = -1.0
+
+
+def env_frame_stack(env_id: str, obs: str, requested: int | None = None) -> int:
+    """``requested`` when given, else the env's frame stack on an image observation (an adapted env's own,
+    else 1); the privileged state (``obs`` ``state``) keeps 1."""
+    if requested is not None:
+        return int(requested)
+    adapter = adapter_of(env_id)
+    return adapter.frame_stack if adapter is not None and obs != "state" else 1
+
+
+def env_log_std_init(env_id: str, requested: float | None = None) -> float:
+    """``requested`` when given, else the env's initial log standard deviation (an adapted env's own, else
+    :data:`DEFAULT_LOG_STD_INIT`)."""
+    if requested is not None:
+        return float(requested)
+    adapter = adapter_of(env_id)
+    own = adapter.log_std_init if adapter is not None else None
+    return DEFAULT_LOG_STD_INIT if own is None else own

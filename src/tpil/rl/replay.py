@@ -31,8 +31,8 @@ def replay_episode(out: str | Path, seed: int = 30_000) -> dict[str, Any]:
     T = int(rc["episode_length"])
     base = make_vec_env(rc["env_id"], enc.size, T, 1, seed, "dummy", kw)
     venv: Any = EmbeddingReward(base, enc.fpv, pol.reward, demo_h, proprio=cfg.obs == "h+proprio")
-    if cfg.frame_stack > 1:  # as the policy saw its observations in training
-        venv = VecFrameStack(venv, n_stack=cfg.frame_stack)
+    if (stack := cfg.frame_stack or 1) > 1:  # as the policy saw its observations in training
+        venv = VecFrameStack(venv, n_stack=stack)
     try:
         obs: Any = venv.reset()
         steps: dict[str, list[float]] = {"learned": [], "cosine": [], "env": []}
