@@ -33,3 +33,5 @@ results/metaworld/drawer-open-v3/ladder/hp-ppo-ar3-lsi0-fs2-3e5-s0 results/metaw
 # log std 0 alone: 0.00 to 1.2e5 (stopped); with the 2-frame stack 0.10 from 6e4: the observation's history
 # is the lever. Four observations side by side
 results/metaworld/drawer-open-v3/ladder/hp-ppo-ar3-lsi0-fs4-3e5-s0 results/metaworld/drawer-open-v3/reps/ours-1500 --reward env --obs h+proprio --algo ppo --policy-width 256 --n-envs 8 --vec grouped --no-terminate-on-success --action-repeat 3 --log-std-init 0 --frame-stack 4 --steps 300000 --eval-every 30000 --eval-episodes 10 --final-episodes 30 --check-episodes 0 --seed 0
+# button-press-topdown-v3's h+proprio rung at the drawer's solving setting (chosen there, measured here after)
+results/metaworld/button-press-topdown-v3/ladder/hp-ppo-ar3-lsi0-fs4-3e5-s0 results/metaworld/button-press-topdown-v3/reps/ours-1500 --reward env --obs h+proprio --algo ppo --policy-width 256 --n-envs 8 --vec grouped --no-terminate-on-success --action-repeat 3 --log-std-init 0 --frame-stack 4 --steps 300000 --eval-every 30000 --eval-episodes 10 --final-episodes 30 --check-episodes 0 --seed 0
