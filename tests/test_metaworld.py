@@ -141,11 +141,12 @@ def test_ppo_discount_of_an_adapted_env_not_yet_registered_in_this_process() -> 
     assert env_gamma("tpil/metaworld-drawer-close-v3", 0.9) == 0.9
 
 
-def test_imitation_on_meta_world_defaults_to_the_ladders_observation_and_action_repeat() -> None:
-    """PPO solved drawer-open-v3 from the env's reward on h+proprio at the action repeat 3 (BENCHMARKS,
-    "The learner's ladder"); a flag given still wins, and tpil's own envs keep theirs."""
+def test_imitation_on_meta_world_defaults_to_the_ladders_learner_settings() -> None:
+    """PPO solved drawer-open-v3 from the env's reward on h+proprio at the action repeat 3, seeing its last
+    4 observations, its Gaussian starting at std 1 (BENCHMARKS, "The learner's ladder"); a flag given still
+    wins, the privileged state keeps one observation, and tpil's own envs keep theirs."""
     import tpil.envs as envs
-    from tpil.rl.presets import env_action_repeat, env_obs
+    from tpil.rl.presets import env_action_repeat, env_frame_stack, env_log_std_init, env_obs
 
     envs.ADAPTERS.pop("tpil/metaworld-drawer-close-v3", None)  # read before anything registered it
     assert env_obs("tpil/metaworld-drawer-close-v3") == "h+proprio"
@@ -153,6 +154,17 @@ def test_imitation_on_meta_world_defaults_to_the_ladders_observation_and_action_
     assert env_action_repeat("tpil/metaworld-drawer-close-v3", 1) == 1
     assert env_obs("tpil/metaworld-drawer-close-v3", "h") == "h"
     assert (env_obs("tpil/PandaPick-v0"), env_action_repeat("tpil/PandaPick-v0")) == ("h", 1)
+    mw = "tpil/metaworld-drawer-close-v3"
+    assert (env_frame_stack(mw, "h+proprio"), env_frame_stack(mw, "h"), env_log_std_init(mw)) == (4, 4, 0.0)
+    assert (env_frame_stack(mw, "state"), env_frame_stack(mw, "h+proprio", 1), env_log_std_init(mw, -1)) == (
+        1,
+        1,
+        -1.0,
+    )
+    assert (env_frame_stack("tpil/PandaPick-v0", "h"), env_log_std_init("tpil/BlockWorldReach-v0")) == (
+        1,
+        -1.0,
+    )
 
 
 def test_proprio_is_the_hand_and_the_gripper_of_meta_worlds_own_observation() -> None:

@@ -109,10 +109,11 @@ class ImitateConfig:
     :param frame_stack: K > 1: the policy sees its last K observations side by side (SB3's
         ``VecFrameStack``; zeros before an episode's first frame), a memory for tasks whose target leaves
         the first-person frame (the block world's pillar); 1 (the paper's): the current one. Default: the
-        env's on ``h`` and ``h+proprio`` (1 on tpil's own envs), 1 on ``state``.
+        env's on ``h`` and ``h+proprio`` (4 on Meta-World, the ladder's setting; 1 on tpil's own envs), 1 on
+        ``state``.
     :param normalize: SB3 ``VecNormalize`` of observations and rewards (running mean and variance).
     :param log_std_init: initial log standard deviation of the Gaussian policy (continuous actions).
-        Default: the env's (-1 on tpil's own envs).
+        Default: the env's (0 on Meta-World, the ladder's setting; -1 on tpil's own envs).
     :param terminate_on_success: end an episode when the task is solved (privileged, the same for every
         row). A learned reward then pays the terminal step as if the agent stayed there until the episode's
         end (see EmbeddingReward's absorbing), so finishing early is never worth less than lingering.

@@ -192,6 +192,8 @@ def adapter(task: str) -> EnvAdapter:
         gamma=0.99,
         obs="h+proprio",  # the ladder's setting (docs/metaworld.md, "The learner")
         action_repeat=3,
+        frame_stack=4,  # on h+proprio: the last 4 observations side by side, PPO's Gaussian from std 1
+        log_std_init=0.0,
         demo_after_success=5,
         rig_problem=parts.rig_problem,
         proprio=parts.proprio,
