@@ -154,6 +154,29 @@ def test_grouped_workers_give_what_one_process_gives(tiny_run: Path) -> None:
             v.close()
 
 
+def test_grouped_workers_close_after_a_step_cut_short(tiny_run: Path) -> None:
+    """Ctrl-C or SIGTERM inside ``step_wait`` after the first worker's reply was read and before the
+    second's: ``close`` must not wait for a reply already read (it hung there), and ends every worker."""
+    import threading
+
+    from tpil.rl.demo import Encoders
+    from tpil.rl.envs import _env_fn, env_kwargs, start_method
+    from tpil.rl.grouped import GroupedVecEnv
+
+    size = Encoders(str(tiny_run)).size
+    venv = GroupedVecEnv(
+        [_env_fn(ENV, size, 4, i, env_kwargs(ENV)) for i in range(4)], 2, None, start_method()
+    )
+    venv.reset()
+    venv.step_async(np.zeros((4, 4), np.float32))
+    venv.remotes[0].recv()  # step_wait read the first worker's reply, then the signal came
+    closing = threading.Thread(target=venv.close, daemon=True)
+    closing.start()
+    closing.join(60)
+    assert not closing.is_alive(), "close() waited for a reply that had been read"
+    assert venv.closed and not any(p.is_alive() for p in venv.processes)
+
+
 def same_infos(a: list[dict], b: list[dict]) -> bool:  # type: ignore[type-arg]
     """Equal info dicts, arrays compared by value."""
     return len(a) == len(b) and all(

@@ -22,6 +22,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, VecEnvIndices, VecEnvStepReturn
 
 
+CLOSE_TIMEOUT = 10.0  # seconds close() waits for a worker's reply, then for its exit
+
+
 def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper, encoder_run: str | None) -> None:
     """One worker's loop: a ``DummyVecEnv`` of its envs, commands from the pipe, codes or frames back."""
     if multiprocessing.parent_process() is not None:  # the parent handles Ctrl-C
@@ -95,19 +98,27 @@ class GroupedVecEnv(VecEnv):
             proc.start()
             self.processes.append(proc)
             work.close()
-        self.remotes[0].send(("get_spaces", None))
-        observation_space, action_space = self.remotes[0].recv()
-        self.waiting, self.closed = False, False
+        self.pending = [0] * len(self.remotes)  # each worker's replies not yet read
+        self._ask(self.remotes[0], ("get_spaces", None))
+        observation_space, action_space = self._answer(self.remotes[0])
+        self.closed = False
         super().__init__(n, observation_space, action_space)
+
+    def _ask(self, remote: Any, message: tuple[str, Any]) -> None:
+        remote.send(message)
+        self.pending[self.remotes.index(remote)] += 1
+
+    def _answer(self, remote: Any) -> Any:
+        out = remote.recv()
+        self.pending[self.remotes.index(remote)] -= 1
+        return out
 
     def step_async(self, actions: np.ndarray) -> None:
         for remote, sl in zip(self.remotes, self.slices, strict=True):
-            remote.send(("step", actions[sl]))
-        self.waiting = True
+            self._ask(remote, ("step", actions[sl]))
 
     def step_wait(self) -> VecEnvStepReturn:
-        results = [remote.recv() for remote in self.remotes]
-        self.waiting = False
+        results = [self._answer(remote) for remote in self.remotes]
         self.reset_infos = [info for r in results for info in r[4]]
         infos = [info for r in results for info in r[3]]
         return (np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results]),
@@ -115,23 +126,32 @@ class GroupedVecEnv(VecEnv):
 
     def reset(self) -> np.ndarray:
         for remote, sl in zip(self.remotes, self.slices, strict=True):
-            remote.send(("reset", (self._seeds[sl], self._options[sl])))
-        results = [remote.recv() for remote in self.remotes]
+            self._ask(remote, ("reset", (self._seeds[sl], self._options[sl])))
+        results = [self._answer(remote) for remote in self.remotes]
         self.reset_infos = [info for r in results for info in r[1]]
         self._reset_seeds()
         self._reset_options()
         return np.concatenate([r[0] for r in results])
 
     def close(self) -> None:
+        """Read what each worker still owes (a step that Ctrl-C or SIGTERM cut short may have read some
+        workers' replies and not others'), ask them to close, and end any that do not within
+        :data:`CLOSE_TIMEOUT` seconds."""
         if self.closed:
             return
-        if self.waiting:
-            for remote in self.remotes:
-                remote.recv()
-        for remote in self.remotes:
-            remote.send(("close", None))
+        for remote, owed in zip(self.remotes, self.pending, strict=True):
+            try:
+                for _ in range(owed):
+                    if remote.poll(CLOSE_TIMEOUT):
+                        remote.recv()
+                remote.send(("close", None))
+            except (OSError, EOFError, ValueError):  # a worker gone, or a reply cut off mid-read
+                pass
         for proc in self.processes:
-            proc.join()
+            proc.join(CLOSE_TIMEOUT)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
         self.closed = True
 
     def _by_worker(self, indices: VecEnvIndices) -> list[tuple[Any, list[int]]]:
@@ -149,8 +169,8 @@ class GroupedVecEnv(VecEnv):
     ) -> list[Any]:
         targets = self._by_worker(indices)
         for remote, local in targets:
-            remote.send(("call", (name, args, kwargs, local)))
-        return [x for remote, _ in targets for x in remote.recv()]
+            self._ask(remote, ("call", (name, args, kwargs, local)))
+        return [x for remote, _ in targets for x in self._answer(remote)]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return self._call("get_attr", (attr_name,), {}, indices)
@@ -158,9 +178,9 @@ class GroupedVecEnv(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         targets = self._by_worker(indices)
         for remote, local in targets:
-            remote.send(("set_attr", (attr_name, value, local)))
+            self._ask(remote, ("set_attr", (attr_name, value, local)))
         for remote, _ in targets:
-            remote.recv()
+            self._answer(remote)
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
                    **method_kwargs: Any) -> list[Any]:  # fmt: skip
