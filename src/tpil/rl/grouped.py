@@ -21,7 +21,6 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, VecEnvIndices, VecEnvStepReturn
 
-
 CLOSE_TIMEOUT = 10.0  # seconds close() waits for a worker's reply, then for its exit
 
 
