@@ -17,7 +17,7 @@ import numpy as np
 
 from tpil.envs import make
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
-from tpil.rl.policy import load_imitation, recorded_config
+from tpil.rl.policy import load_imitation, recorded_config, stack_observation
 
 
 def unit(x: np.ndarray) -> np.ndarray:
@@ -54,9 +54,7 @@ def main() -> None:
                 parts = [own.fpv(frame)] + ([np.asarray(info["proprio"], np.float32)[None]]
                                             if cfg.obs == "h+proprio" else [])  # fmt: skip
                 new = np.concatenate(parts, axis=1)
-                k = cfg.frame_stack or 1
-                seen = np.concatenate([np.zeros((1, new.shape[1] * (k - 1)), np.float32) if seen is None
-                                       else seen[:, new.shape[1]:], new], axis=1)  # fmt: skip
+                seen = stack_observation(seen, new, cfg.frame_stack or 1)
                 action = (
                     pol.act(seen)[0] if behaviour == "policy" else rng.uniform(-1, 1, env.action_space.shape)
                 )

@@ -16,7 +16,7 @@ import numpy as np
 
 from tpil.envs import make
 from tpil.rl.demo import Encoders
-from tpil.rl.policy import load_imitation, recorded_config
+from tpil.rl.policy import load_imitation, recorded_config, stack_observation
 
 
 def main() -> None:
@@ -39,23 +39,16 @@ def main() -> None:
             parts.append(np.asarray(info["proprio"], np.float32)[None])
         return np.concatenate(parts, axis=1)
 
-    def stacked(last: np.ndarray | None, new: np.ndarray) -> np.ndarray:
-        """``--frame-stack K``: the last K observations side by side, zeros before the first (SB3's
-        ``VecFrameStack``)."""
-        if last is None:
-            last = np.zeros((1, new.shape[1] * cfg.frame_stack), np.float32)
-        return np.concatenate([last[:, new.shape[1] :], new], axis=1)
-
     np.set_printoptions(precision=3, suppress=True)
     successes = 0
     for i in range(args.episodes):
         obs, info = env.reset(seed=40_000 + i)
-        seen = stacked(None, policy_obs(obs, info))
+        seen = stack_observation(None, policy_obs(obs, info), cfg.frame_stack or 1)
         success = None
         for t in range(int(pol.reward_config["episode_length"])):
             action = pol.act(seen)[0]
             obs, reward, _, truncated, info = env.step(action)
-            seen = stacked(seen, policy_obs(obs, info))
+            seen = stack_observation(seen, policy_obs(obs, info), cfg.frame_stack or 1)
             state = np.asarray(env.unwrapped.inner_observation)
             success = t if success is None and info["is_success"] else success
             if t % args.every == 0:

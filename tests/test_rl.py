@@ -688,6 +688,38 @@ def test_frame_stack_shows_the_policy_its_last_observations(tiny_dataset: Path, 
         ImitateConfig(run="r", frame_stack=17)
 
 
+def test_stack_observation_gives_what_sb3s_frame_stack_gives() -> None:
+    """The saved policy's observation stacked by hand (scripts that roll a policy out step by step) is
+    SB3's ``VecFrameStack``'s: the last 3 observations, oldest first, zeros before an episode's first."""
+    import gymnasium as gym
+    from gymnasium import spaces
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
+
+    from tpil.rl.policy import stack_observation
+
+    class Count(gym.Env):  # type: ignore[type-arg]
+        observation_space = spaces.Box(-100, 100, (2,), np.float32)
+        action_space = spaces.Box(-1, 1, (1,), np.float32)
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple:  # type: ignore[type-arg]
+            self.t = 1
+            return np.array([self.t, -self.t], np.float32), {}
+
+        def step(self, action: np.ndarray) -> tuple:  # type: ignore[type-arg]
+            self.t += 1
+            return np.array([self.t, -self.t], np.float32), 0.0, self.t == 4, False, {}
+
+    venv = VecFrameStack(DummyVecEnv([Count]), n_stack=3)
+    mine = stack_observation(None, venv.venv.reset(), 3)
+    np.testing.assert_array_equal(venv.reset(), mine)
+    assert mine.tolist() == [[0, 0, 0, 0, 1, -1]]
+    for _ in range(5):  # through the episode's end (its 4th observation) and into the next one
+        theirs, _, done, _ = venv.step(np.zeros((1, 1), np.float32))
+        mine = stack_observation(None if done[0] else mine, theirs[:, -2:], 3)  # a done: the reset's
+        np.testing.assert_array_equal(theirs, mine)
+    assert mine.tolist() == [[1, -1, 2, -2, 3, -3]]
+
+
 def test_strided_keeps_every_kth_frame_and_the_last() -> None:
     from tpil.rl.demo import strided
 

@@ -120,5 +120,14 @@ class ImitationPolicy:
         return np.asarray(actions)
 
 
+def stack_observation(last: np.ndarray | None, new: np.ndarray, k: int) -> np.ndarray:
+    """What a ``--frame-stack K`` policy sees, one step at a time, as SB3's ``VecFrameStack`` gives it: the
+    last ``k`` observations (B, D) side by side, oldest first, zeros before an episode's first (``last``
+    None: ``new`` starts an episode)."""
+    if last is None:
+        last = np.zeros((new.shape[0], new.shape[1] * k), np.float32)
+    return np.concatenate([last[:, new.shape[1] :], new], axis=1).astype(np.float32)
+
+
 def load_imitation(out: str | Path) -> ImitationPolicy:
     return ImitationPolicy(out)
