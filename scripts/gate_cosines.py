@@ -17,7 +17,7 @@ import numpy as np
 
 from tpil.envs import make
 from tpil.rl.demo import Encoders, calibrate_xi, load_demo
-from tpil.rl.policy import load_imitation, recorded_config, stack_observation
+from tpil.rl.policy import load_imitation, recorded_config, stack_observation, step_observation
 
 
 def unit(x: np.ndarray) -> np.ndarray:
@@ -51,9 +51,7 @@ def main() -> None:
                 frame = np.asarray(obs)[None]
                 c = unit(enc.fpv(frame)) @ codes.T
                 best.append(f"{c.max():.2f}@{c.argmax()}")
-                parts = [own.fpv(frame)] + ([np.asarray(info["proprio"], np.float32)[None]]
-                                            if cfg.obs == "h+proprio" else [])  # fmt: skip
-                new = np.concatenate(parts, axis=1)
+                new = step_observation(cfg, own.fpv, obs, info)
                 seen = stack_observation(seen, new, cfg.frame_stack or 1)
                 action = (
                     pol.act(seen)[0] if behaviour == "policy" else rng.uniform(-1, 1, env.action_space.shape)

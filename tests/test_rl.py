@@ -720,6 +720,25 @@ def test_stack_observation_gives_what_sb3s_frame_stack_gives() -> None:
     assert mine.tolist() == [[1, -1, 2, -2, 3, -3]]
 
 
+def test_step_observation_is_the_code_then_the_proprioception() -> None:
+    from dataclasses import replace
+
+    from tpil.rl.config import ImitateConfig
+    from tpil.rl.policy import step_observation
+
+    frame = np.full((4, 4, 3), 7, np.uint8)
+    info = {"proprio": [0.5, -0.5]}
+
+    def fpv(frames: np.ndarray) -> np.ndarray:  # a stand-in encoder: the batch's mean pixel, twice
+        return np.repeat(frames.reshape(len(frames), -1).mean(1, keepdims=True), 2, axis=1).astype(np.float32)
+
+    hp = ImitateConfig(run="r", reward="env", obs="h+proprio")
+    assert step_observation(hp, fpv, frame, info).tolist() == [[7.0, 7.0, 0.5, -0.5]]
+    assert step_observation(replace(hp, obs="h"), fpv, frame, info).tolist() == [[7.0, 7.0]]
+    state = np.array([1.0, 2.0, 3.0])
+    assert step_observation(replace(hp, obs="state"), None, state, {}).tolist() == [[1.0, 2.0, 3.0]]
+
+
 def test_strided_keeps_every_kth_frame_and_the_last() -> None:
     from tpil.rl.demo import strided
 

@@ -261,9 +261,8 @@ def build_envs(cfg: ImitateConfig, enc: Encoders, demo: dict[str, Any], reward: 
             venv = EmbeddingReward(
                 venv, encoder, reward, demo["h"], proprio=cfg.obs == "h+proprio", absorbing=absorbing
             )
-        if (
-            stack := cfg.frame_stack or 1
-        ) > 1:  # the last K observations side by side (terminal ones stacked too)
+        # the last K observations side by side (terminal ones stacked too)
+        if (stack := cfg.frame_stack or 1) > 1:
             venv = VecFrameStack(venv, n_stack=stack)
         if cfg.normalize:
             # SAC's Q-targets need a reward whose scale does not drift: only PPO's is normalised

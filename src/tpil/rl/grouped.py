@@ -98,35 +98,35 @@ class GroupedVecEnv(VecEnv):
             self.processes.append(proc)
             work.close()
         self.pending = [0] * len(self.remotes)  # each worker's replies not yet read
-        self._ask(self.remotes[0], ("get_spaces", None))
-        observation_space, action_space = self._answer(self.remotes[0])
+        self._ask(0, ("get_spaces", None))
+        observation_space, action_space = self._answer(0)
         self.closed = False
         super().__init__(n, observation_space, action_space)
 
-    def _ask(self, remote: Any, message: tuple[str, Any]) -> None:
-        remote.send(message)
-        self.pending[self.remotes.index(remote)] += 1
+    def _ask(self, i: int, message: tuple[str, Any]) -> None:
+        self.remotes[i].send(message)
+        self.pending[i] += 1
 
-    def _answer(self, remote: Any) -> Any:
-        out = remote.recv()
-        self.pending[self.remotes.index(remote)] -= 1
+    def _answer(self, i: int) -> Any:
+        out = self.remotes[i].recv()
+        self.pending[i] -= 1
         return out
 
     def step_async(self, actions: np.ndarray) -> None:
-        for remote, sl in zip(self.remotes, self.slices, strict=True):
-            self._ask(remote, ("step", actions[sl]))
+        for i, sl in enumerate(self.slices):
+            self._ask(i, ("step", actions[sl]))
 
     def step_wait(self) -> VecEnvStepReturn:
-        results = [self._answer(remote) for remote in self.remotes]
+        results = [self._answer(i) for i in range(len(self.remotes))]
         self.reset_infos = [info for r in results for info in r[4]]
         infos = [info for r in results for info in r[3]]
         return (np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results]),
                 np.concatenate([r[2] for r in results]), infos)  # fmt: skip
 
     def reset(self) -> np.ndarray:
-        for remote, sl in zip(self.remotes, self.slices, strict=True):
-            self._ask(remote, ("reset", (self._seeds[sl], self._options[sl])))
-        results = [self._answer(remote) for remote in self.remotes]
+        for i, sl in enumerate(self.slices):
+            self._ask(i, ("reset", (self._seeds[sl], self._options[sl])))
+        results = [self._answer(i) for i in range(len(self.remotes))]
         self.reset_infos = [info for r in results for info in r[1]]
         self._reset_seeds()
         self._reset_options()
@@ -153,33 +153,33 @@ class GroupedVecEnv(VecEnv):
                 proc.join()
         self.closed = True
 
-    def _by_worker(self, indices: VecEnvIndices) -> list[tuple[Any, list[int]]]:
-        """Each worker's remote with the local indices of the wanted envs it holds."""
+    def _by_worker(self, indices: VecEnvIndices) -> list[tuple[int, list[int]]]:
+        """Each worker (its index) with the local indices of the wanted envs it holds."""
         wanted = set(self._get_indices(indices))
         out = []
-        for remote, sl in zip(self.remotes, self.slices, strict=True):
+        for w, sl in enumerate(self.slices):
             local = [i - sl.start for i in range(sl.start, sl.stop) if i in wanted]
             if local:
-                out.append((remote, local))
+                out.append((w, local))
         return out
 
     def _call(
         self, name: str, args: Sequence[Any], kwargs: dict[str, Any], indices: VecEnvIndices
     ) -> list[Any]:
         targets = self._by_worker(indices)
-        for remote, local in targets:
-            self._ask(remote, ("call", (name, args, kwargs, local)))
-        return [x for remote, _ in targets for x in self._answer(remote)]
+        for i, local in targets:
+            self._ask(i, ("call", (name, args, kwargs, local)))
+        return [x for i, _ in targets for x in self._answer(i)]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return self._call("get_attr", (attr_name,), {}, indices)
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         targets = self._by_worker(indices)
-        for remote, local in targets:
-            self._ask(remote, ("set_attr", (attr_name, value, local)))
-        for remote, _ in targets:
-            self._answer(remote)
+        for i, local in targets:
+            self._ask(i, ("set_attr", (attr_name, value, local)))
+        for i, _ in targets:
+            self._answer(i)
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
                    **method_kwargs: Any) -> list[Any]:  # fmt: skip

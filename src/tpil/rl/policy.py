@@ -120,6 +120,19 @@ class ImitationPolicy:
         return np.asarray(actions)
 
 
+def step_observation(cfg: ImitateConfig, fpv: Any, obs: Any, info: dict[str, Any]) -> np.ndarray:
+    """One env's observation (1, D) as a run's policy sees it before any frame stack (what
+    :class:`~tpil.rl.wrapper.EmbeddingReward` gives it in training, without an observed reward's fraction):
+    the env's own observation on ``state``; else ``fpv`` (the run's FPV encoder) of the frame, then the
+    proprioception on ``h+proprio``."""
+    if cfg.obs == "state":
+        return np.asarray(obs, np.float32)[None]
+    parts = [fpv(np.asarray(obs)[None])]
+    if cfg.obs == "h+proprio":
+        parts.append(np.asarray(info["proprio"], np.float32)[None])
+    return np.concatenate(parts, axis=1)
+
+
 def stack_observation(last: np.ndarray | None, new: np.ndarray, k: int) -> np.ndarray:
     """What a ``--frame-stack K`` policy sees, one step at a time, as SB3's ``VecFrameStack`` gives it: the
     last ``k`` observations (B, D) side by side, oldest first, zeros before an episode's first (``last``
