@@ -125,6 +125,41 @@ def runs_table(
     return "\n".join(rows)
 
 
+def demo_sweep_table(folder: Path, replay: Path, reps: dict[str, str] = REPS) -> str:
+    """A demonstration sweep's runs (``folder/REP-tpv-TRAJ-s0/imitate.json``) by demonstration, beside each
+    demonstration's blind replay (``replay``, scripts/replay_demonstrations.py): the success of the policy
+    the true success selects, the last one and the one the learned return selects, and their means over
+    the demonstrations that ran (MW_TOT_SWEEP_TABLE)."""
+    blind = json.loads(replay.read_text())["success"]
+    names = sorted({f.parent.name.split("-tpv-")[0] for f in folder.glob("*-tpv-*/imitate.json")},
+                   key=list(reps).index)  # fmt: skip
+    head = "| demonstration | blind replay | " + " | ".join(f"{reps[n]} (best / last / learned return)"
+                                                       for n in names)  # fmt: skip
+    rows = [head + " |", "|---" * (2 + len(names)) + "|"]
+    picked: dict[str, list[tuple[float, float, float]]] = {n: [] for n in names}
+    for traj, b in blind.items():
+        cells = []
+        for n in names:
+            f = folder / f"{n}-tpv-{traj}-s0" / "imitate.json"
+            if not f.exists():
+                cells.append("(not run)")
+                continue
+            r = json.loads(f.read_text())
+            sel = r.get("selections", {})
+            got = tuple(sel.get(k, {}).get("success_rate", r["success_rate"])
+                        for k in ("best", "last", "learned-return"))  # fmt: skip
+            picked[n].append(got)  # type: ignore[arg-type]
+            cells.append(" / ".join(f"{x:.2f}" for x in got))
+        rows.append(f"| {traj} | {b:.2f} | " + " | ".join(cells) + " |")
+    means = []
+    for n in names:
+        runs = picked[n]
+        avg = [sum(col) / len(runs) for col in zip(*runs, strict=True)] if runs else []
+        means.append(" / ".join(f"**{x:.2f}**" for x in avg) + f" ({len(runs)} of {len(blind)})")
+    rows.append(f"| mean | **{sum(blind.values()) / len(blind):.2f}** | " + " | ".join(means) + " |")
+    return "\n".join(rows)
+
+
 def main(argv: list[str]) -> int:
     path = ROOT / "BENCHMARKS.md"
     text = path.read_text()
@@ -144,6 +179,8 @@ def main(argv: list[str]) -> int:
         fills[marker] = runs_table(
             ROOT / "results" / "metaworld" / task / "ladder", settings=LEARNER_SETTINGS
         )
+    mw = ROOT / "results" / "metaworld" / "drawer-open-v3"
+    fills["MW_TOT_SWEEP_TABLE"] = demo_sweep_table(mw / "imitate-ppo-ar3-fs4-tot", mw / "replay.json")
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
         ("TABLE3_TABLE", "table3.json"),
