@@ -5,7 +5,9 @@
 (Not ``bench/metaworld.py``: a script of that name would shadow the ``metaworld`` package.)
 
 * **physics**: the task's env stepped with random actions and the privileged observation (no camera);
-* **physics + wrist render**: the same with the 64x64 first-person frame (``gripperPOV``) each step;
+* **physics + wrist render**: the same with the 64x64 first-person frame (``gripperPOV``) each step, and
+  again with the whole scene drawn (no culling of the geoms outside the camera's view; ``culling_speedup``
+  is the whole scene's render time over the culled one's, same image);
 * **encoder**: the frozen FPV encoder of RUN_DIR on one frame, and per frame in a batch of 8;
 * **SAC update**: one gradient step of SB3's SAC (batch 256, 64-64 actor and critics) on codes of that
   width, with the replay buffer full of random transitions.
@@ -40,10 +42,11 @@ def per_step(fn, n: int) -> float:  # type: ignore[no-untyped-def]
     return (time.perf_counter() - t0) / n
 
 
-def env_step_seconds(task: str, steps: int, observation: str) -> float:
+def env_step_seconds(task: str, steps: int, observation: str, cull: bool = True) -> float:
     from tpil.envs import make
 
     env = make(f"metaworld/{task}", image_size=64, observation=observation)
+    env.unwrapped.cams.cull = cull
     env.reset(seed=0)
     rng = np.random.default_rng(0)
 
@@ -102,6 +105,7 @@ def main() -> None:
     t0 = time.perf_counter()
     physics = env_step_seconds(a.task, a.steps, "state")
     rendered = env_step_seconds(a.task, a.steps, "fpv")
+    whole = env_step_seconds(a.task, a.steps, "fpv", cull=False)  # every geom drawn, the arm behind too
     enc_one, enc_batched, h_dim = encoder_seconds(a.run, a.steps)
     update = sac_update_seconds(h_dim + 4, a.steps)  # h+proprio: the hand's position and gripper
     parts = {"physics": physics, "wrist render": max(rendered - physics, 0.0), "encoder (one frame)": enc_one,
@@ -111,8 +115,12 @@ def main() -> None:
         print(f"{name:<22} {1000 * s:7.2f} ms  {s / total:6.1%}")
     print(f"{'a SAC env step':<22} {1000 * total:7.2f} ms  ({1 / total:.0f} env steps/s at one thread); "
           f"encoder batched by 8: {1000 * enc_batched:.2f} ms a frame")  # fmt: skip
+    speedup = (whole - physics) / max(rendered - physics, 1e-9)
+    print(f"wrist render with the whole scene drawn: {1000 * (whole - physics):.2f} ms "
+          f"({speedup:.2f}x the culled one's)")  # fmt: skip
     out = {"task": a.task, "run": a.run, "steps": a.steps, "ms": {k: 1000 * v for k, v in parts.items()},
            "share": {k: v / total for k, v in parts.items()}, "encoder_batched_8_ms": 1000 * enc_batched,
+           "wrist_render_whole_scene_ms": 1000 * (whole - physics), "culling_speedup": speedup,
            "env_steps_per_s": 1 / total, "wall_s": time.perf_counter() - t0, "machine": platform.processor()
            or platform.machine(), "cpus": os.cpu_count()}  # fmt: skip
     Path(a.out).write_text(json.dumps(out, indent=2) + "\n")

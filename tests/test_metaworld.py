@@ -77,6 +77,55 @@ def test_the_renderer_is_sized_to_the_image_without_multisampling() -> None:
     env.close()
 
 
+def test_a_sphere_is_outside_the_view_only_when_wholly_beyond_a_plane() -> None:
+    from types import SimpleNamespace
+
+    from tpil.envs.metaworld.cameras import outside_view
+
+    # at the origin looking along +y, up +z (so right is +x); 90 degrees high, 2:1 wide (half-width slope 2)
+    cam = SimpleNamespace(pos=[0, 0, 0], forward=[0, 1, 0], up=[0, 0, 1], frustum_near=0.1, frustum_top=0.1,
+                          frustum_bottom=-0.1, frustum_center=0.0, frustum_width=0.0)  # fmt: skip
+    centres = np.array([
+        [0, 5, 0],  # straight ahead
+        [0, -1, 0],  # behind, radius 0.5: outside
+        [0, -1, 0],  # behind, radius 2 (reaches past the near plane at y 0.1): kept
+        [0, 1, 1.5],  # above the top plane z = y: its distance (1.5 - 1) / sqrt(2) = 0.354
+        [0, 1, 1.5],  # the same with radius 0.36: it touches the view
+        [2.5, 1, 0],  # beyond the right plane x = 2y at (2.5 - 2) / sqrt(5) = 0.224 (radius 0.2)
+        [1.5, 1, 0],  # inside the wide image's side plane although beyond the top's slope
+        [0, -3, 0],  # behind with radius 0: a plane, never culled
+    ], float)  # fmt: skip
+    radii = np.array([0.1, 0.5, 2.0, 0.35, 0.36, 0.2, 0.1, 0.0])
+    got = outside_view(centres, radii, cam, aspect=2.0)
+    np.testing.assert_array_equal(got, [False, True, False, True, False, True, False, False])
+
+
+def test_culling_the_scene_leaves_every_camera_image_the_same() -> None:
+    import gymnasium as gym
+
+    from tpil.envs import resolve
+
+    env = gym.make(resolve("metaworld/drawer-open-v3"), image_size=32).unwrapped
+    env.reset(seed=3)
+    rng, dropped = np.random.default_rng(0), []
+    for t in range(24):
+        env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        if t % 6:
+            continue
+        images, counts = [], []
+        for cull in (True, False):
+            env.cams.cull = cull
+            images.append((env.render_fpv(), env.render_tpv(list(range(5)))))
+            counts.append([r.scene.ngeom for r in env.cams._renderers.values()])
+        np.testing.assert_array_equal(images[0][0], images[1][0])
+        np.testing.assert_array_equal(images[0][1], images[1][1])
+        dropped.append(np.subtract(counts[1], counts[0]))
+    env.close()
+    # the wrist camera's view leaves out the arm behind it (at least its 7 links); the five fixed cameras,
+    # which film the whole table, keep every geom
+    assert all(d[0] >= 7 and not d[1:].any() for d in dropped) and len(dropped[0]) == 6
+
+
 def test_bad_meta_world_inputs_are_one_line_and_write_nothing(tmp_path: Path) -> None:
     before = snapshot(tmp_path)
     out = tmp_path / "x.h5"
