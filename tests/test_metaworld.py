@@ -80,7 +80,7 @@ def test_the_renderer_is_sized_to_the_image_without_multisampling() -> None:
 def test_a_sphere_is_outside_the_view_only_when_wholly_beyond_a_plane() -> None:
     from types import SimpleNamespace
 
-    from tpil.envs.metaworld.cameras import outside_view
+    from tpil.envs.metaworld.culling import outside_view
 
     # at the origin looking along +y, up +z (so right is +x); 90 degrees high, 2:1 wide (half-width slope 2)
     cam = SimpleNamespace(pos=[0, 0, 0], forward=[0, 1, 0], up=[0, 0, 1], frustum_near=0.1, frustum_top=0.1,
@@ -121,9 +121,9 @@ def test_culling_the_scene_leaves_every_camera_image_the_same() -> None:
         np.testing.assert_array_equal(images[0][1], images[1][1])
         dropped.append(np.subtract(counts[1], counts[0]))
     env.close()
-    # the wrist camera's view leaves out the arm behind it (at least its 7 links); the five fixed cameras,
-    # which film the whole table, keep every geom
-    assert all(d[0] >= 7 and not d[1:].any() for d in dropped) and len(dropped[0]) == 6
+    # the wrist camera's view leaves out the arm behind it (its links, pedestal and head: 11 geoms); the
+    # five fixed cameras film the table and keep all but a geom or so at an image's edge
+    assert all(d[0] >= 10 and d[1:].max() <= 1 for d in dropped) and len(dropped[0]) == 6
 
 
 def test_bad_meta_world_inputs_are_one_line_and_write_nothing(tmp_path: Path) -> None:

@@ -3,10 +3,10 @@ env's life, with shadows, reflections, the skybox and multisampling off.
 
 MuJoCo renders into an offscreen buffer of the size the model declares (640x480 for Meta-World) and
 multisamples it; at 64x64 that is most of the cost. Here each renderer's buffer is the image's size.
-At that size the cost is the triangles, not the pixels: the Sawyer arm's meshes hold 66k of the scene's 68k
-faces, and the wrist camera sees almost none of them. Each render first drops from MuJoCo's scene every geom
-whose bounding sphere lies wholly outside the camera's view (:func:`cull_outside_view`): such a geom draws
-no pixel (shadows and reflections are off), so the image is the same, about three times sooner.
+At that size the cost is the triangles, not the pixels: the Sawyer arm's links, base and head hold 52k of
+the scene's 68k mesh faces, and the wrist camera sees none of them. Each render first drops from MuJoCo's
+scene every geom wholly outside the camera's view (:mod:`tpil.envs.metaworld.culling`): such a geom draws
+no pixel (shadows and reflections are off), so the image is the same, sooner.
 
 Rigs: ``train``, the model's five fixed cameras (``corner``, ``corner2``, ``corner3``, ``corner4``,
 ``topview``); ``random``, nine free cameras drawn for every trajectory around the table
@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from tpil.envs.metaworld.culling import cull_outside_view
 
 _LIVE: weakref.WeakSet[MetaWorldCameras] = weakref.WeakSet()
 
@@ -93,58 +95,6 @@ def _perspective(fovy: float, near: float, far: float) -> list[float]:
     m[0, 0] = m[1, 1] = f
     m[2, 2], m[2, 3], m[3, 2] = (far + near) / (near - far), 2 * far * near / (near - far), -1.0
     return [float(x) for x in m.T.reshape(-1)]
-
-
-_GEOM_FIELDS = ("type", "dataid", "objtype", "objid", "category", "matid", "texcoord", "segid", "size",
-                "pos", "mat", "rgba", "emission", "specular", "shininess", "reflectance", "label", "camdist",
-                "modelrbound", "transparent")  # fmt: skip
-
-
-def outside_view(centres: np.ndarray, radii: np.ndarray, camera: Any, aspect: float) -> np.ndarray:
-    """Which spheres (``centres`` (n, 3), ``radii`` (n,)) lie wholly outside the view of a perspective
-    MuJoCo camera (an ``mjvGLCamera`` as ``mjv_updateScene`` leaves it) whose image is ``aspect`` wide
-    for 1 high: behind its near plane or beyond one of its four side planes. Conservative: a sphere that
-    touches the view is kept. A radius of 0 (a plane: unbounded) is never outside."""
-    forward, up = np.asarray(camera.forward, float), np.asarray(camera.up, float)
-    right = np.cross(forward, up)
-    rel = centres - np.asarray(camera.pos, float)
-    x, y, z = rel @ right, rel @ up, rel @ forward
-    near = float(camera.frustum_near)
-    # the side planes' slopes; MuJoCo leaves frustum_width 0 when the image's aspect sets it
-    half_h = max(abs(camera.frustum_top), abs(camera.frustum_bottom)) / near
-    half_w = half_h * aspect
-    if camera.frustum_width:
-        half_w = (abs(camera.frustum_center) + camera.frustum_width) / near
-    out = z < near - radii
-    for slope, coord in ((half_w, x), (half_h, y)):
-        # a side plane through the eye, x = slope * z: the sphere is beyond it when its centre's signed
-        # distance from the plane exceeds its radius
-        out |= (np.abs(coord) - slope * z) / np.sqrt(1.0 + slope * slope) > radii
-    return out & (radii > 0)
-
-
-def cull_outside_view(scene: Any, aspect: float) -> int:
-    """Drop from ``scene`` (after ``mjv_updateScene``) every geom wholly outside its first camera's view,
-    moving the kept ones to the front; returns how many were kept. The image is unchanged: with shadows
-    and reflections off, a geom outside the view draws nothing."""
-    n, cam = scene.ngeom, scene.camera[0]
-    if n == 0 or cam.orthographic:
-        return n
-    geoms = scene.geoms
-    centres = np.array([geoms[i].pos for i in range(n)], float)
-    radii = np.array([geoms[i].modelrbound for i in range(n)], float)
-    keep = np.flatnonzero(~outside_view(centres, radii, cam, aspect))
-    for j, i in enumerate(keep):
-        if i != j:
-            src, dst = geoms[i], geoms[j]
-            for name in _GEOM_FIELDS:
-                value = getattr(src, name)
-                if isinstance(value, np.ndarray):
-                    getattr(dst, name)[...] = value
-                else:
-                    setattr(dst, name, value)
-    scene.ngeom = len(keep)
-    return len(keep)
 
 
 class MetaWorldCameras:
