@@ -17,10 +17,6 @@ from typing import Any
 
 import numpy as np
 
-_GEOM_FIELDS = ("type", "dataid", "objtype", "objid", "category", "matid", "texcoord", "segid", "size",
-                "pos", "mat", "rgba", "emission", "specular", "shininess", "reflectance", "label", "camdist",
-                "modelrbound", "transparent")  # fmt: skip
-
 
 def beyond_planes(points: np.ndarray, camera: Any, aspect: float) -> np.ndarray:
     """Each point's signed distance (n, 5) beyond the five planes of a perspective MuJoCo camera's view (an
@@ -61,10 +57,11 @@ def cull_outside_view(scene: Any, aspect: float) -> int:
     centres = np.array([geoms[i].pos for i in range(n)], float)
     radii = np.array([geoms[i].modelrbound for i in range(n)], float)
     keep = np.flatnonzero(~outside_view(centres, radii, cam, aspect))
+    fields = [f for f in dir(mujoco.MjvGeom) if not f.startswith("_")]  # all of an mjvGeom's fields
     for j, i in enumerate(keep):
         if i != j:
             src, dst = geoms[i], geoms[j]
-            for name in _GEOM_FIELDS:
+            for name in fields:
                 value = getattr(src, name)
                 if isinstance(value, np.ndarray):
                     getattr(dst, name)[...] = value
