@@ -365,6 +365,14 @@ def test_the_ordered_rules_and_tau_are_refused_with_another_reward(tmp_path: obj
     assert ImitateConfig(run="r", reward="progress").advance is None  # the preset's rules only with ordered
     assert ImitateConfig(run="r", reward="orca").tau == 1.0
     assert RewardCheckConfig(run="r", reward="all", advance="furthest").advance == "furthest"
+    # ot's pace: refused with a reward that has none, checked, resolved to stretch (the first rule)
+    with pytest.raises(TpilError, match="--pace is a setting of the ot and temporal-ot reward"):
+        ImitateConfig(run="r", reward="ordered", pace="hold")
+    with pytest.raises(TpilError, match="--pace must be one of stretch, hold, got 'slow'"):
+        ImitateConfig(run="r", reward="temporal-ot", pace="slow")
+    assert ImitateConfig(run="r", reward="temporal-ot").pace == "stretch"
+    assert ImitateConfig(run="r", reward="ot", pace="hold").pace == "hold"
+    assert RewardCheckConfig(run="r", reward="all", pace="hold").pace == "hold"
 
 
 def test_every_reward_is_in_the_help_and_the_docs_table_from_one_registry() -> None:
@@ -516,3 +524,6 @@ def test_a_run_recorded_before_the_ordered_rules_existed_reloads_with_the_first_
     new = {"run": "r", "reward": "ordered", "advance": "furthest", "off_gate": "hold"}
     (tmp_path / "imitate.json").write_text(json.dumps({"config": new}))
     assert (recorded_config(tmp_path).advance, recorded_config(tmp_path).off_gate) == ("furthest", "hold")
+    # a temporal-ot run recorded before its pace was a setting stretched the demonstration
+    (tmp_path / "imitate.json").write_text(json.dumps({"config": {"run": "r", "reward": "temporal-ot"}}))
+    assert recorded_config(tmp_path).pace == "stretch"

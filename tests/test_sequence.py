@@ -65,6 +65,27 @@ def test_what_ot_and_temporal_ot_pay() -> None:
     assert ot.paid_at_end and rewards.tolist() == [0.0, 0.0, 0.0] and t.tolist() == [1, 2, 5]
 
 
+def test_hold_meets_a_longer_episode_at_the_demonstrations_own_pace() -> None:
+    demo = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])  # e0, e1, e2: costs 0, 1, 2 apart
+    held, slowed = demo[[0, 1, 2, 2, 2, 2]], demo[[0, 0, 1, 1, 2, 2]]  # 6-frame episodes
+    for kind in ("ot", "temporal-ot"):
+        # the demonstration at its pace, then its end held: all a held demonstration pays is the blur
+        np.testing.assert_allclose(ot_rewards(held, demo, kind, pace="hold"), 0.0, atol=1e-3)
+        np.testing.assert_allclose(ot_rewards(slowed, demo, kind), 0.0, atol=1e-3)  # stretch's match
+    # by hand, plain OT: stretch weighs e0, e1, e2 a third each, so the held episode (e2 four sixths) moves
+    # a sixth from e2 to e1 (cost 1) and a sixth to e0 (cost 2); hold pads the demonstration to
+    # e0, e1, e2, e2, e2, e2, so the slowed one moves a sixth of e0 and a sixth of e1 onto e2: 3 / 6 each,
+    # and a frame pays 6 times its row's cost
+    assert abs(ot_rewards(held, demo, "ot").sum() + 3.0) < 1e-2
+    assert abs(ot_rewards(slowed, demo, "ot", pace="hold").sum() + 3.0) < 1e-2
+    # an episode no longer than the demonstration meets all of it under either pace
+    short = demo[[0, 2]]
+    np.testing.assert_allclose(ot_rewards(short, demo, pace="hold"), ot_rewards(short, demo))
+    # the reward's own API carries the pace (frames after the reset frame)
+    ep = np.concatenate([demo[:1], held])
+    np.testing.assert_allclose(make_reward("temporal-ot", demo, pace="hold").episode(ep), 0.0, atol=1e-3)
+
+
 class Ending(gym.Env[np.ndarray, np.ndarray]):
     """Frames 10 * t; episodes that terminate after 3 steps."""
 

@@ -38,7 +38,7 @@ from tpil.reproduce.rows import (
 )
 from tpil.rl.config import ImitateConfig
 from tpil.rl.imitate import imitate
-from tpil.rl.registry import ORDERED_RULES
+from tpil.rl.registry import ORDERED_RULES, OT_PACE
 from tpil.rl.stops import selected_step
 from tpil.train import TrainConfig, train
 
@@ -159,7 +159,7 @@ def _fingerprint(cfg: ReproduceConfig) -> dict[str, Any]:
             "reward": ic.reward, **rules_of(vars(ic)), **obs_of(obs)}  # fmt: skip
 
 
-RULES = ("reward", "preset", "advance", "off_gate", "tau")  # what decides a run's reward and its rules
+RULES = ("reward", "preset", "advance", "off_gate", "tau", "pace")  # what decides a run's reward, its rules
 
 
 def obs_of(obs: str | None) -> dict[str, Any]:
@@ -171,11 +171,13 @@ def obs_of(obs: str | None) -> dict[str, Any]:
 def rules_of(config: dict[str, Any]) -> dict[str, Any]:
     """The reward's rules a run was made with, from its config (``imitate.json``'s): the ordered reward's
     ``advance`` and ``off_gate`` (a run made before they existed had the first rules: nearest, penalty),
-    orca's ``tau``; nothing for the other rewards."""
+    orca's ``tau``, ot's and temporal-ot's ``pace`` (before it existed: stretch); nothing for the others."""
     if config.get("reward") == "ordered":
         return {name: config.get(name) or first for name, first in ORDERED_RULES.items()}
     if config.get("reward") == "orca":
         return {"tau": config.get("tau")}
+    if config.get("reward") in ("ot", "temporal-ot"):
+        return {"pace": config.get("pace") or OT_PACE}
     return {}
 
 
@@ -325,7 +327,7 @@ def summarise(cfg: ReproduceConfig, wall: float) -> dict[str, Any]:
     found = _found(cfg)
     rows = [row_summary(r, found[r.slug], found) for r in DEMO_ROWS if found.get(r.slug)]
     fp = _fingerprint(cfg)
-    rules: dict[str, Any] = {k: fp[k] for k in ("advance", "off_gate", "tau") if k in fp}
+    rules: dict[str, Any] = {k: fp[k] for k in ("advance", "off_gate", "tau", "pace") if k in fp}
     recipe: dict[str, Any] = {**RECIPE, **dict(cfg.imitate_overrides()), **rules}
     return {"table": "demos", "datasets": [str(d) for d in cfg.datasets], "demos_per_dataset": cfg.demos,
             "ppo_steps": cfg.ppo_budget, "rep_steps": cfg.imitation_rep_steps, "seed": cfg.demos_seed,

@@ -40,6 +40,8 @@ class RewardCheckConfig:
     :param off_gate: the ``ordered`` reward's pay off the gate: ``penalty`` (-1) or ``hold`` (default: as
         ``tpil imitate``'s default preset).
     :param tau: the ``orca`` reward's temperature (default 1, ORCA's).
+    :param pace: the ``ot`` and ``temporal-ot`` rewards' pace for an episode longer than the demonstration:
+        ``stretch`` (the default) or ``hold``.
     :param episode_length: steps per episode (default: the env's).
     :param terminate_on_success: end episodes on success, and pay the terminal step as if the agent stayed
         there (as ``tpil imitate`` does by default): the returns are those PPO would see.
@@ -57,6 +59,7 @@ class RewardCheckConfig:
         "demonstration": ("demo", "demo_traj", "demo_view", "data"),
         "reward (the same settings as tpil imitate's)": (
             "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
+            "pace",
         ),
         "episodes": ("episodes", "seed", "episode_length", "terminate_on_success", "gamma", "action_repeat"),
         "run": ("out", "device", "overwrite"),
@@ -77,6 +80,7 @@ class RewardCheckConfig:
     advance: str | None = None
     off_gate: str | None = None
     tau: float | None = None
+    pace: str | None = None
     episode_length: int | None = None
     terminate_on_success: bool = True
     gamma: float | None = None

@@ -104,6 +104,9 @@ class ImitateConfig:
     :param off_gate: the ``ordered`` reward's pay for a frame that passes no gate: ``penalty`` (-1) or
         ``hold`` (the pointer's own value); default: the preset's.
     :param tau: the ``orca`` reward's temperature: ``p = exp(-(1 - cos) / tau)`` (default 1, ORCA's).
+    :param pace: the ``ot`` and ``temporal-ot`` rewards' pace for an episode longer than the demonstration:
+        ``stretch`` (the demonstration spread over the episode's length; the default) or ``hold`` (at its
+        own pace, its last frame held to the episode's end).
     :param policy_width: hidden units of the policy's two layers; 0 = the input's width (the paper's MLP);
         default: the preset's.
     :param frame_stack: K > 1: the policy sees its last K observations side by side (SB3's
@@ -163,6 +166,7 @@ class ImitateConfig:
         "demonstration": ("demo", "demo_traj", "demo_view", "data"),
         "reward (--preset sets the reward and the policy's width)": (
             "preset", "reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau",
+            "pace",
         ),
         "policy and observation": ("obs", "frame_stack", "policy_width", "normalize", "log_std_init"),
         "environment": ("terminate_on_success", "auto_grasp", "action_repeat", "episode_length", "n_envs",
@@ -193,6 +197,7 @@ class ImitateConfig:
     advance: str | None = None
     off_gate: str | None = None
     tau: float | None = None
+    pace: str | None = None
     policy_width: int | None = None
     frame_stack: int | None = None
     normalize: bool = True

@@ -18,7 +18,7 @@ from tpil.errors import TpilError
 from tpil.rl.algos import make_policy
 from tpil.rl.config import ImitateConfig
 from tpil.rl.envs import greedy
-from tpil.rl.registry import ORDERED_RULES
+from tpil.rl.registry import EPISODIC, ORDERED_RULES, OT_PACE
 from tpil.rl.rewards import build_reward
 
 
@@ -61,11 +61,13 @@ class Snapshot:
 def recorded_config(out: str | Path) -> ImitateConfig:
     """The config a finished run recorded in its ``imitate.json``. A run of the ordered reward recorded
     before its rules were settings (no ``advance``, no ``off_gate``) ran the first rules, not today's
-    preset's."""
+    preset's; one of ot or temporal-ot recorded before its pace was a setting stretched the demonstration."""
     config = dict(ckpt.read_json(Path(out) / "imitate.json")["config"])
     if config.get("reward") == "ordered":
         for name, first in ORDERED_RULES.items():
             config.setdefault(name, first)
+    if config.get("reward") in EPISODIC:
+        config.setdefault("pace", OT_PACE)
     return ImitateConfig(**config)
 
 

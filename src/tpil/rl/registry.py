@@ -63,9 +63,15 @@ REWARD_SPECS = (
         "ot",
         "minus each frame's cost under the optimal transport of the episode onto the "
         "demonstration (ROT), paid when the episode ends",
+        ("pace",),
         episodic=True,
     ),  # fmt: skip
-    RewardSpec("temporal-ot", "ot with the plan kept near the diagonal in time (TemporalOT)", episodic=True),
+    RewardSpec(
+        "temporal-ot",
+        "ot with the plan kept near the diagonal in time (TemporalOT)",
+        ("pace",),
+        episodic=True,
+    ),  # fmt: skip
     RewardSpec("goal", "minus the code's distance to the demonstration's goal code (XIRL)"),
     RewardSpec("env", "the env's own dense reward (privileged): the ceiling, not imitation"),
 )
@@ -88,6 +94,10 @@ ORDERED_WINDOW = 3  # the default --window of the ordered reward (docs/imitation
 ADVANCES = ("nearest", "furthest")  # --advance of the ordered reward: where a gated step moves the pointer
 OFF_GATES = ("penalty", "hold")  # --off-gate of the ordered reward: what a frame that passes no gate earns
 ORDERED_RULES = {"advance": "nearest", "off_gate": "penalty"}  # the ordered reward's rules when not given
+# --pace of ot and temporal-ot: an episode longer than the demonstration meets it spread over the episode's
+# length (stretch, the first rule) or at its own pace, its last frame held (hold; docs/imitation.md, "ot")
+PACES = ("stretch", "hold")
+OT_PACE = "stretch"
 ORCA_TAU = 1.0  # --tau of the orca reward, ORCA's own: p = exp(-(1 - cos) / tau) (docs/imitation.md, "orca")
 
 
@@ -105,11 +115,11 @@ def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, o
                                 f"reward; --reward {kinds[0]} has none: drop it or use --reward "
                                 f"{users[0]}")  # fmt: skip
             continue
-        if name in ORDERED_RULES:
+        if name in ORDERED_RULES or name == "pace":
             value = getattr(cfg, name)
             if value is None:
-                value = (preset or {}).get(name, ORDERED_RULES[name])
-            allowed = ADVANCES if name == "advance" else OFF_GATES
+                value = (preset or {}).get(name, {**ORDERED_RULES, "pace": OT_PACE}[name])
+            allowed = {"advance": ADVANCES, "off_gate": OFF_GATES, "pace": PACES}[name]
             if value not in allowed:
                 raise TpilError(
                     f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got {value!r}"
@@ -129,7 +139,7 @@ def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, o
 
 # the reward's settings, the same fields in every config that builds a reward (ImitateConfig,
 # RewardCheckConfig): copied between them as one spec (:func:`reward_settings`), never field by field
-REWARD_FIELDS = ("reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau")
+REWARD_FIELDS = ("reward", "xi_r", "xi_quantile", "window", "gate", "advance", "off_gate", "tau", "pace")
 
 
 def reward_settings(cfg: Any) -> dict[str, Any]:
@@ -139,9 +149,10 @@ def reward_settings(cfg: Any) -> dict[str, Any]:
 
 def reward_options(cfg: Any) -> dict[str, Any]:
     """The keyword arguments of :func:`tpil.rl.rewards.make_reward` a resolved config gives (the window,
-    the ordered reward's rules, orca's temperature), for every place that builds a reward from one."""
+    the ordered reward's rules, orca's temperature, ot's pace), for every place that builds a reward from
+    one."""
     opts: dict[str, Any] = {"window": int(cfg.window)}
-    for name in (*ORDERED_RULES, "tau"):
+    for name in (*ORDERED_RULES, "tau", "pace"):
         if getattr(cfg, name, None) is not None:
             opts[name] = getattr(cfg, name)
     return opts

@@ -17,6 +17,7 @@ from tpil.rl.registry import (
     LEARNED_REWARDS,
     ORCA_TAU,
     ORDERED_WINDOW,
+    OT_PACE,
     REWARDS,
     THRESHOLDED,
     reward_options,
@@ -35,11 +36,12 @@ AT_LEAST_TWO = ("progress", "ordered", "orca", "goal")  # rewards that need a de
 
 def make_reward(kind: str, demo_h: np.ndarray, xi_r: float | None = None, *, window: int = ORDERED_WINDOW,
                 frame_gates: np.ndarray | None = None, advance: str = "nearest", off_gate: str = "penalty",
-                tau: float = ORCA_TAU) -> Reward:  # fmt: skip
+                tau: float = ORCA_TAU, pace: str = OT_PACE) -> Reward:  # fmt: skip
     """The reward ``kind`` of :data:`~tpil.rl.registry.LEARNED_REWARDS` on the demonstration's codes
     ``demo_h`` (T, D). ``xi_r``: the threshold of ``paper`` and the gate of ``progress`` and ``ordered``
     (required for them); ``window``, ``frame_gates``, ``advance`` and ``off_gate``: ``ordered``'s
-    (:class:`OrderedReward`); ``tau``: ``orca``'s (:class:`OrcaReward`)."""
+    (:class:`OrderedReward`); ``tau``: ``orca``'s (:class:`OrcaReward`); ``pace``: ``ot``'s and
+    ``temporal-ot``'s (:class:`EpisodeReward`)."""
     if kind not in LEARNED_REWARDS:
         raise TpilError(f"--reward must be one of {', '.join(REWARDS)}, got {kind!r}")
     if kind in THRESHOLDED and xi_r is None:
@@ -52,7 +54,7 @@ def make_reward(kind: str, demo_h: np.ndarray, xi_r: float | None = None, *, win
     if kind == "orca":
         return OrcaReward(demo_h, tau)
     if kind in EPISODIC:
-        return EpisodeReward(kind, demo_h)
+        return EpisodeReward(kind, demo_h, pace)
     return FrameReward(kind, demo_h, xi_r)
 
 

@@ -9,6 +9,14 @@ worst): the whole episode has to cover the whole demonstration, so frames that a
 earn the cost of leaving its beginning uncovered. ``temporal-ot`` forbids pairs whose places in their
 sequences (``i / (T' - 1)`` and ``j / (T_E - 1)``) differ by more than :data:`BAND`, which keeps the plan in
 order.
+
+An episode longer than the demonstration (one that has not ended on success, say) meets it in one of two
+paces (``--pace``): ``stretch`` spreads the demonstration over the episode's length, so a 150-step episode
+is compared with a 34-frame demonstration slowed five times (frames that loiter near the start then match
+its early frames); ``hold`` keeps the demonstration's own pace and holds its last frame for the rest of the
+episode, as TemporalOT's demonstrations and episodes share one length: the agent is paid for reaching the
+demonstration's end in its time and staying there. An episode no longer than the demonstration meets it
+whole in both.
 """
 
 from __future__ import annotations
@@ -58,9 +66,18 @@ def transport_plan(cost: np.ndarray, mask: np.ndarray | None = None, reg: float 
     return np.asarray(ot.sinkhorn(a, b, c, reg, method="sinkhorn", numItermax=2000, stopThr=1e-7))
 
 
-def ot_rewards(h: np.ndarray, demo_h: np.ndarray, kind: str = "ot", reg: float = REG) -> np.ndarray:
+def paced(demo_h: np.ndarray, n: int, pace: str = "stretch") -> np.ndarray:
+    """The demonstration's codes an ``n``-frame episode is transported onto: all of them, and under
+    ``hold`` its last code repeated up to ``n`` frames when the episode is longer."""
+    if pace == "hold" and n > len(demo_h):
+        return np.concatenate([demo_h, np.repeat(demo_h[-1:], n - len(demo_h), axis=0)])
+    return demo_h
+
+
+def ot_rewards(h: np.ndarray, demo_h: np.ndarray, kind: str = "ot", reg: float = REG, pace: str = "stretch"
+               ) -> np.ndarray:  # fmt: skip
     """The per-frame rewards (T',) of an episode's codes ``h`` (the frames after each step)."""
-    cost = cost_matrix(h, demo_h)
+    cost = cost_matrix(h, paced(demo_h, len(h), pace))
     mask = band_mask(*cost.shape) if kind == "temporal-ot" else None
     plan = transport_plan(cost, mask, reg)
     return (-len(h) * (plan * cost).sum(axis=1)).astype(np.float32)
@@ -73,8 +90,12 @@ class EpisodeReward(Reward):
 
     paid_at_end = True
 
+    def __init__(self, kind: str, demo_h: np.ndarray, pace: str = "stretch") -> None:
+        super().__init__(kind, demo_h)
+        self.pace = pace
+
     def step(self, h: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(len(h), dtype=np.float32), np.asarray(state, dtype=np.int64) + 1
 
     def state_path(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return ot_rewards(h[1:], self.demo_h, self.kind), np.arange(1, len(h), dtype=np.int64)
+        return ot_rewards(h[1:], self.demo_h, self.kind, pace=self.pace), np.arange(1, len(h), dtype=np.int64)
