@@ -131,6 +131,8 @@ def demo_sweep_table(folder: Path, replay: Path, reps: dict[str, str] = REPS) ->
     the true success selects, the last one and the one the learned return selects, and their means over
     the demonstrations that ran (MW_TOT_SWEEP_TABLE)."""
     blind = json.loads(replay.read_text())["success"]
+    if not list(folder.glob("*-tpv-*/imitate.json")):
+        return "(no run has finished yet)"
     names = sorted({f.parent.name.split("-tpv-")[0] for f in folder.glob("*-tpv-*/imitate.json")},
                    key=list(reps).index)  # fmt: skip
     head = "| demonstration | blind replay | " + " | ".join(f"{reps[n]} (best / last / learned return)"
@@ -160,6 +162,18 @@ def demo_sweep_table(folder: Path, replay: Path, reps: dict[str, str] = REPS) ->
     return "\n".join(rows)
 
 
+def ot_pace_table(path: Path) -> str:
+    """scripts/ot_pace.py's output: each scripted behaviour's success and what ot and temporal-ot pay it
+    under each pace (MW_OT_PACE_TABLE)."""
+    r = json.loads(path.read_text())
+    cols = [c for c in r["rows"][0] if c not in ("behaviour", "success")]
+    rows = ["| behaviour | success | " + " | ".join(cols) + " |", "|---" * (2 + len(cols)) + "|"]
+    for row in r["rows"]:
+        rows.append(f"| {row['behaviour']} | {row['success']:.2f} | "
+                    + " | ".join(f"{row[c]:.1f}" for c in cols) + " |")  # fmt: skip
+    return "\n".join(rows)
+
+
 def main(argv: list[str]) -> int:
     path = ROOT / "BENCHMARKS.md"
     text = path.read_text()
@@ -181,6 +195,8 @@ def main(argv: list[str]) -> int:
         )
     mw = ROOT / "results" / "metaworld" / "drawer-open-v3"
     fills["MW_TOT_SWEEP_TABLE"] = demo_sweep_table(mw / "imitate-ppo-ar3-fs4-tot", mw / "replay.json")
+    fills["MW_TOT_HOLD_TABLE"] = demo_sweep_table(mw / "imitate-ppo-ar3-fs4-tot-hold", mw / "replay.json")
+    fills["MW_OT_PACE_TABLE"] = ot_pace_table(mw / "ot-pace" / "ours-traj_0004.json")
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
         ("TABLE3_TABLE", "table3.json"),
