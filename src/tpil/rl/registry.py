@@ -98,14 +98,17 @@ ORDERED_RULES = {"advance": "nearest", "off_gate": "penalty"}  # the ordered rew
 # length (stretch, the first rule) or at its own pace, its last frame held (hold; docs/imitation.md, "ot")
 PACES = ("stretch", "hold")
 OT_PACE = "stretch"
+# the rules with a fixed set of values: their choices, and what each is when neither flag nor preset sets it
+RULE_CHOICES = {"advance": ADVANCES, "off_gate": OFF_GATES, "pace": PACES}
+RULE_DEFAULTS = {**ORDERED_RULES, "pace": OT_PACE}
 ORCA_TAU = 1.0  # --tau of the orca reward, ORCA's own: p = exp(-(1 - cos) / tau) (docs/imitation.md, "orca")
 
 
 def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, object] | None = None) -> None:
     """The settings only some rewards use (:attr:`RewardSpec.options`: ``--window``, ``--gate``,
-    ``--advance``, ``--off-gate``, ``--tau``) on a frozen config whose rewards are ``kinds``: refused when
-    given (not their default) and none of its rewards uses them, resolved to the preset's (or the built-in)
-    value when one does. The resolved values are the recorded ones."""
+    ``--advance``, ``--off-gate``, ``--tau``, ``--pace``) on a frozen config whose rewards are ``kinds``:
+    refused when given (not their default) and none of its rewards uses them, resolved to the preset's (or
+    the built-in) value when one does. The resolved values are the recorded ones."""
     defaults = {f.name: f.default for f in fields(cfg)}
     for name in sorted({o for s in REWARD_SPECS for o in s.options}):
         users = [s.name for s in REWARD_SPECS if name in s.options]
@@ -115,11 +118,11 @@ def resolve_reward_options(cfg: Any, kinds: tuple[str, ...], preset: dict[str, o
                                 f"reward; --reward {kinds[0]} has none: drop it or use --reward "
                                 f"{users[0]}")  # fmt: skip
             continue
-        if name in ORDERED_RULES or name == "pace":
+        if name in RULE_CHOICES:
             value = getattr(cfg, name)
             if value is None:
-                value = (preset or {}).get(name, {**ORDERED_RULES, "pace": OT_PACE}[name])
-            allowed = {"advance": ADVANCES, "off_gate": OFF_GATES, "pace": PACES}[name]
+                value = (preset or {}).get(name, RULE_DEFAULTS[name])
+            allowed = RULE_CHOICES[name]
             if value not in allowed:
                 raise TpilError(
                     f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got {value!r}"
