@@ -13,9 +13,18 @@ costs more than drawing it saves.
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any
 
 import numpy as np
+
+
+@cache
+def _geom_fields() -> tuple[str, ...]:
+    """Every field of MuJoCo's ``mjvGeom`` (read once, not on every render)."""
+    import mujoco
+
+    return tuple(f for f in dir(mujoco.MjvGeom) if not f.startswith("_"))
 
 
 def beyond_planes(points: np.ndarray, camera: Any, aspect: float) -> np.ndarray:
@@ -57,7 +66,7 @@ def cull_outside_view(scene: Any, aspect: float) -> int:
     centres = np.array([geoms[i].pos for i in range(n)], float)
     radii = np.array([geoms[i].modelrbound for i in range(n)], float)
     keep = np.flatnonzero(~outside_view(centres, radii, cam, aspect))
-    fields = [f for f in dir(mujoco.MjvGeom) if not f.startswith("_")]  # all of an mjvGeom's fields
+    fields = _geom_fields()
     for j, i in enumerate(keep):
         if i != j:
             src, dst = geoms[i], geoms[j]
