@@ -197,8 +197,11 @@ def main(argv: list[str]) -> int:
     fills["MW_TOT_SWEEP_TABLE"] = demo_sweep_table(mw / "imitate-ppo-ar3-fs4-tot", mw / "replay.json")
     fills["MW_TOT_HOLD_TABLE"] = demo_sweep_table(mw / "imitate-ppo-ar3-fs4-tot-hold", mw / "replay.json")
     fills["MW_OT_PACE_TABLE"] = ot_pace_table(mw / "ot-pace" / "ours-traj_0004.json")
-    button = ROOT / "results" / "metaworld" / "button-press-topdown-v3" / "ot-pace" / "ours-traj_0004.json"
-    fills["MW_OT_PACE_BUTTON_TABLE"] = ot_pace_table(button)
+    button = ROOT / "results" / "metaworld" / "button-press-topdown-v3"
+    fills["MW_OT_PACE_BUTTON_TABLE"] = ot_pace_table(button / "ot-pace" / "ours-traj_0004.json")
+    fills["MW_BUTTON_TOT_TABLE"] = demo_sweep_table(
+        button / "imitate-ppo-ar3-fs4-tot", button / "replay.json"
+    )
     for marker, name in (
         ("LADDER_TABLE", "tableladder.json"),
         ("TABLE3_TABLE", "table3.json"),
