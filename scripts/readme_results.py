@@ -41,6 +41,7 @@ SECTIONS = {
     "table3": "table-iii-panda-3-ppo-seeds-for-every-row-but-the-extra-cosine-row",
     "blockworld/table3": "imitation-issue-9-block-world-the-ladder-the-reward-check-table-iii",
     "fig5": "fig-5-panda-success-against-the-number-of-training-trajectories",
+    "metaworld": "the-demonstration-sweep-with-temporalots-reward-issue-43",
 }
 
 
@@ -167,10 +168,27 @@ def demo_spread() -> list[str]:
             f"{min(xs):.2f} to {max(xs):.2f} | - | - | {source('demo', 'demo-spread/')} |"]  # fmt: skip
 
 
+def metaworld(task: str = "drawer-open-v3", sweep: str = "imitate-ppo-ar3-fs4-tot") -> list[str]:
+    """Meta-World's demonstration sweep: ours' and multi-view TCN's mean success over the demonstrations
+    that ran (one PPO seed each), beside the same demonstrations' blind replay."""
+    folder = ROOT / "results" / "metaworld" / task / sweep
+    blind = _read(f"metaworld/{task}/replay.json")["success"]
+    means = {}
+    for rep in ("ours", "tcn-multi"):
+        xs = [float(json.loads(f.read_text())["success_rate"])
+              for f in sorted(folder.glob(f"{rep}-tpv-*-s0/imitate.json"))]  # fmt: skip
+        means[rep] = f"{statistics.fmean(xs):.2f} ({len(xs)} of {len(blind)})" if xs else "-"
+    path = f"metaworld/{task}/{sweep}/"
+    return [f"| imitation on Meta-World {task} from one third-person demonstration (TemporalOT's reward, PPO "
+            f"seed 0): success, mean over {len(blind)} demonstrations (their blind replay: "
+            f"{statistics.fmean(blind.values()):.2f}) | {means['ours']} | {means['tcn-multi']} | - | "
+            f"{source('metaworld', path)} |"]  # fmt: skip
+
+
 def block() -> str:
     head = ["| result | ours 8-d v | multi-view TCN | paper (ours / TCN) | from |", "|---|---|---|---|---|"]
     bw = table3("blockworld/table3.json", "block world", "blockworld", "blockworld/t3-1e5/table3.json")
-    rows = table1() + sweep() + demo_spread() + table3() + bw
+    rows = table1() + sweep() + demo_spread() + table3() + bw + metaworld()
     return "\n".join(head + rows + fig5())
 
 
